@@ -1,0 +1,2 @@
+//! ubk-drivers (being written).
+#![no_std]

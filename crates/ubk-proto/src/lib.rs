@@ -1,0 +1,2 @@
+//! ubk-proto (being written).
+#![no_std]

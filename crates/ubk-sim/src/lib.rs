@@ -1,0 +1,1 @@
+//! ubk-sim (being written).

@@ -1,0 +1,10 @@
+//! `ubk record` (being written).
+
+/// Arguments of this subcommand.
+#[derive(clap::Args)]
+pub struct Args {}
+
+/// Runs the subcommand.
+pub fn run(_args: Args) -> anyhow::Result<()> {
+    anyhow::bail!("not built yet")
+}

@@ -1,0 +1,2 @@
+//! ubk-tracker (being written).
+fn main() {}

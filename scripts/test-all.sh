@@ -1,0 +1,28 @@
+#!/usr/bin/env bash
+# Runs every test of ubk, installing what it needs first (idempotent). This is the README's
+# test command and what CI (.ci/run) calls. Run it from anywhere.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+step() { printf '\n==> %s\n' "$*"; }
+
+step "set-up: system packages and the Rust target"
+bash scripts/setup.sh
+
+step "format"
+cargo fmt --all --check
+
+step "clippy (host workspace)"
+cargo clippy --workspace --all-targets --locked -- -D warnings
+
+step "docs"
+RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps --locked
+
+step "tests (host workspace)"
+cargo test --workspace --locked
+
+step "no_std gate: the shared crates for the Cortex-M3"
+cargo build --locked -p ubk-core --no-default-features --features libm --target thumbv7m-none-eabi
+cargo build --locked -p ubk-proto -p ubk-drivers --target thumbv7m-none-eabi
+
+echo
+echo "all tests passed"
