@@ -1,0 +1,811 @@
+//! The messages: what each one means, its fields, and its exact payload layout.
+//!
+//! A payload is one type byte followed by the message body. All integers are little-endian
+//! and unaligned. Board → host types are 0x01..=0x7F, host → board (commands) 0x81..=0xFF.
+//! Every command's body starts with the host-chosen command id that the board echoes in its
+//! [`Ack`] or [`Nack`]. Decoding demands the exact body length listed in `PROTOCOL.md`.
+
+use core::fmt;
+
+use crate::quat::PackedQuaternion;
+use crate::wire::{Cursor, Sink};
+
+/// Largest payload (type byte + body), before the CRC and COBS are added.
+pub const MAX_PAYLOAD_LEN: usize = 64;
+
+/// Message type codes (the first payload byte).
+pub mod msg_type {
+    /// [`super::Hello`].
+    pub const HELLO: u8 = 0x01;
+    /// [`super::Sample`].
+    pub const SAMPLE: u8 = 0x02;
+    /// [`super::RawSample`].
+    pub const RAW_SAMPLE: u8 = 0x03;
+    /// [`super::Status`].
+    pub const STATUS: u8 = 0x04;
+    /// [`super::Ack`].
+    pub const ACK: u8 = 0x05;
+    /// [`super::Nack`].
+    pub const NACK: u8 = 0x06;
+    /// [`super::Action::StartStreaming`].
+    pub const START_STREAMING: u8 = 0x81;
+    /// [`super::Action::StopStreaming`].
+    pub const STOP_STREAMING: u8 = 0x82;
+    /// [`super::Action::Identify`].
+    pub const IDENTIFY: u8 = 0x83;
+    /// [`super::Action::SetName`].
+    pub const SET_NAME: u8 = 0x84;
+    /// [`super::Action::CalibrateGyroBias`].
+    pub const CALIBRATE_GYRO_BIAS: u8 = 0x85;
+    /// [`super::Action::SetTime`].
+    pub const SET_TIME: u8 = 0x86;
+    /// [`super::Action::GetInfo`].
+    pub const GET_INFO: u8 = 0x87;
+    /// [`super::Action::Reboot`].
+    pub const REBOOT: u8 = 0x88;
+
+    /// True for host → board types (top bit set).
+    pub const fn is_command(ty: u8) -> bool {
+        ty & 0x80 != 0
+    }
+}
+
+/// Why a payload does not decode into a message.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+#[non_exhaustive]
+pub enum MessageError {
+    /// The payload is empty (no type byte).
+    Empty,
+    /// The type byte is not one this protocol version defines.
+    UnknownType(u8),
+    /// The body length does not match the type's fixed length.
+    BadLength {
+        /// The message type.
+        msg_type: u8,
+        /// The body length received.
+        len: u8,
+    },
+    /// A field holds a value the protocol forbids (e.g. a name that is not UTF-8).
+    InvalidField {
+        /// The message type.
+        msg_type: u8,
+    },
+}
+
+impl fmt::Display for MessageError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match *self {
+            Self::Empty => f.write_str("empty payload"),
+            Self::UnknownType(t) => write!(f, "unknown message type 0x{t:02x}"),
+            Self::BadLength { msg_type, len } => {
+                write!(
+                    f,
+                    "message type 0x{msg_type:02x} with wrong body length {len}"
+                )
+            }
+            Self::InvalidField { msg_type } => {
+                write!(f, "message type 0x{msg_type:02x} has an invalid field")
+            }
+        }
+    }
+}
+
+impl core::error::Error for MessageError {}
+
+/// Why a message or frame could not be encoded.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+#[non_exhaustive]
+pub enum EncodeError {
+    /// The output buffer is too small; [`crate::MAX_FRAME_LEN`] always suffices for a frame.
+    BufferTooSmall,
+    /// A payload handed to the framer is empty or longer than [`MAX_PAYLOAD_LEN`].
+    BadPayloadLength,
+}
+
+impl fmt::Display for EncodeError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::BufferTooSmall => f.write_str("output buffer too small"),
+            Self::BadPayloadLength => f.write_str("payload empty or too long"),
+        }
+    }
+}
+
+impl core::error::Error for EncodeError {}
+
+/// Why a board name is not acceptable.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+#[non_exhaustive]
+pub enum NameError {
+    /// Longer than [`Name::MAX_LEN`] bytes of UTF-8.
+    TooLong,
+    /// Contains a NUL character (NUL pads the field on the wire).
+    ContainsNul,
+}
+
+impl fmt::Display for NameError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::TooLong => write!(f, "name longer than {} bytes", Name::MAX_LEN),
+            Self::ContainsNul => f.write_str("name contains a NUL character"),
+        }
+    }
+}
+
+impl core::error::Error for NameError {}
+
+/// A user-given board name: up to 16 bytes of UTF-8, NUL-padded on the wire.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct Name {
+    bytes: [u8; Name::MAX_LEN],
+    len: u8,
+}
+
+impl Name {
+    /// Longest name in bytes.
+    pub const MAX_LEN: usize = 16;
+
+    /// Checks and stores `name`.
+    pub fn new(name: &str) -> Result<Self, NameError> {
+        if name.len() > Self::MAX_LEN {
+            return Err(NameError::TooLong);
+        }
+        if name.as_bytes().contains(&0) {
+            return Err(NameError::ContainsNul);
+        }
+        let mut bytes = [0u8; Self::MAX_LEN];
+        bytes[..name.len()].copy_from_slice(name.as_bytes());
+        Ok(Self {
+            bytes,
+            len: name.len() as u8,
+        })
+    }
+
+    /// The name.
+    pub fn as_str(&self) -> &str {
+        // Only valid UTF-8 is ever stored (checked in `new` and `from_wire`).
+        core::str::from_utf8(&self.bytes[..usize::from(self.len)]).unwrap_or("")
+    }
+
+    /// The 16-byte NUL-padded field.
+    pub const fn to_wire(&self) -> [u8; Self::MAX_LEN] {
+        self.bytes
+    }
+
+    /// From the 16-byte field: UTF-8 up to the first NUL, then only NULs.
+    pub fn from_wire(field: [u8; Self::MAX_LEN]) -> Option<Self> {
+        let len = field.iter().position(|&b| b == 0).unwrap_or(Self::MAX_LEN);
+        if field[len..].iter().any(|&b| b != 0) {
+            return None;
+        }
+        core::str::from_utf8(&field[..len]).ok()?;
+        Some(Self {
+            bytes: field,
+            len: len as u8,
+        })
+    }
+}
+
+/// Declares a transparent bit-set newtype over `u8` with named flags.
+macro_rules! bit_set {
+    ($(#[$meta:meta])* $name:ident { $($(#[$fmeta:meta])* $flag:ident = $bit:expr;)* }) => {
+        $(#[$meta])*
+        #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+        #[cfg_attr(feature = "defmt", derive(defmt::Format))]
+        pub struct $name(pub u8);
+
+        impl $name {
+            $($(#[$fmeta])* pub const $flag: Self = Self(1 << $bit);)*
+            /// No flag set.
+            pub const EMPTY: Self = Self(0);
+
+            /// True if every flag of `other` is set in `self`.
+            pub const fn contains(self, other: Self) -> bool {
+                self.0 & other.0 == other.0
+            }
+
+            /// `self` with the flags of `other` set (`on`) or cleared.
+            #[must_use]
+            pub const fn with(self, other: Self, on: bool) -> Self {
+                if on { Self(self.0 | other.0) } else { Self(self.0 & !other.0) }
+            }
+        }
+
+        impl core::ops::BitOr for $name {
+            type Output = Self;
+            fn bitor(self, rhs: Self) -> Self {
+                Self(self.0 | rhs.0)
+            }
+        }
+    };
+}
+
+bit_set! {
+    /// State flags of an orientation [`Sample`]. Only the low 4 bits exist on the wire.
+    SampleFlags {
+        /// The fusion filter detects the board at rest.
+        REST = 0;
+        /// The magnetic field deviates from the reference (norm or dip): heading is held.
+        MAG_DISTURBED = 1;
+        /// The gyro bias estimate has converged.
+        BIAS_CONVERGED = 2;
+    }
+}
+
+bit_set! {
+    /// Which sensors answered at start-up ([`Hello::sensors`]).
+    Sensors {
+        /// ADXL345 accelerometer.
+        ACCEL = 0;
+        /// LPY5150AL gyroscope (through the ADC).
+        GYRO = 1;
+        /// HMC5843 magnetometer.
+        MAG = 2;
+    }
+}
+
+bit_set! {
+    /// Which message streams the board sends ([`Action::StartStreaming`]).
+    Streams {
+        /// Orientation [`Sample`]s at the stream rate.
+        ORIENTATION = 0;
+        /// [`RawSample`]s at the stream rate.
+        RAW = 1;
+        /// [`Status`] once per second.
+        STATUS = 2;
+    }
+}
+
+/// Firmware version, semantic-versioning style.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct FirmwareVersion {
+    /// Major version.
+    pub major: u8,
+    /// Minor version.
+    pub minor: u8,
+    /// Patch version.
+    pub patch: u8,
+}
+
+/// A board's unique id: the MCU's factory id (96 bits on an STM32F1), zero-padded.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, PartialOrd, Ord)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct BoardId(pub [u8; 12]);
+
+/// How to turn raw counts into physical units (sent in the [`Hello`]).
+///
+/// Defaults describe the paper's board: ADXL345 full resolution (3.9 mg/LSB), LPY5150AL
+/// (0.67 mV/(°/s) at its ±1500 °/s outputs) through a 12-bit ADC on 3.3 V
+/// (0.806 mV/LSB → 1.203 °/s/LSB = 20 996 µrad/s/LSB, zero rate at 1.23 V = 1526 counts),
+/// HMC5843 at gain 1300 counts/gauss (±1.0 Ga range).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct RawScales {
+    /// Accelerometer: micro-g per count (ADXL345 full resolution: 3900).
+    pub accel_ug_per_lsb: u16,
+    /// Gyroscope: micro-radians per second per ADC count.
+    pub gyro_urad_s_per_lsb: u32,
+    /// Gyroscope: nominal ADC count at zero rate (the host calibrates the exact bias).
+    pub gyro_zero_counts: u16,
+    /// Magnetometer: counts per gauss at the configured gain (HMC5843 default: 1300).
+    pub mag_counts_per_gauss: u16,
+}
+
+impl Default for RawScales {
+    fn default() -> Self {
+        Self {
+            accel_ug_per_lsb: 3900,
+            gyro_urad_s_per_lsb: 20_996,
+            gyro_zero_counts: 1526,
+            mag_counts_per_gauss: 1300,
+        }
+    }
+}
+
+/// Board → host, type 0x01: who the board is. Sent at boot, on connect and after
+/// [`Action::GetInfo`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct Hello {
+    /// The board's [`crate::PROTOCOL_VERSION`].
+    pub protocol_version: u16,
+    /// Firmware version.
+    pub firmware: FirmwareVersion,
+    /// Unique board id.
+    pub board_id: BoardId,
+    /// Sensors that answered at start-up.
+    pub sensors: Sensors,
+    /// Current stream rate in Hz (0 when not streaming).
+    pub rate_hz: u16,
+    /// Highest stream rate the board supports, in Hz.
+    pub max_rate_hz: u16,
+    /// Streams currently enabled.
+    pub streams: Streams,
+    /// Raw-count scales.
+    pub scales: RawScales,
+    /// User-given name.
+    pub name: Name,
+}
+
+/// Board → host, type 0x02: one fused orientation. 16 bytes on the wire.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct Sample {
+    /// Sample counter, wrapping at 256; consecutive samples differ by 1.
+    pub seq: u8,
+    /// Board time of the sensor reading, µs, wrapping at 2³² (71.6 min).
+    pub t_micros: u32,
+    /// `world_from_sensor`, packed.
+    pub world_from_sensor: PackedQuaternion,
+    /// Filter state flags (4 bits on the wire; bit 3 is reserved and must be 0).
+    pub flags: SampleFlags,
+}
+
+/// Board → host, type 0x03: one raw sensor reading, the one that produced the [`Sample`]
+/// with the same `seq` and `t_micros`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct RawSample {
+    /// Sample counter, shared with [`Sample::seq`].
+    pub seq: u8,
+    /// Board time of the reading, µs, wrapping at 2³².
+    pub t_micros: u32,
+    /// Accelerometer counts, sensor axes x, y, z (scale: [`RawScales::accel_ug_per_lsb`]).
+    pub accel: [i16; 3],
+    /// Gyro ADC counts, sensor axes x, y, z (scale and zero: [`RawScales`]).
+    pub gyro: [u16; 3],
+    /// Magnetometer counts, sensor axes x, y, z (scale: [`RawScales::mag_counts_per_gauss`]).
+    pub mag: [i16; 3],
+}
+
+/// Board → host, type 0x04: health, once per second while [`Streams::STATUS`] is on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct Status {
+    /// Board time, µs.
+    pub t_micros: u32,
+    /// Battery voltage in millivolts (0 = not measured).
+    pub battery_mv: u16,
+    /// Board temperature in hundredths of a degree Celsius.
+    pub temperature_centi_c: i16,
+    /// I²C/ADC bus errors since boot (saturating).
+    pub bus_errors: u16,
+    /// Sample periods whose work overran the period, since boot (saturating).
+    pub overruns: u16,
+    /// Samples dropped because the UART queue was full, since boot (saturating).
+    pub dropped_samples: u16,
+    /// Received command frames rejected (CRC, COBS, length), since boot (saturating).
+    pub rx_errors: u16,
+}
+
+/// Board → host, type 0x05: a command was accepted (and, for quick commands, done).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct Ack {
+    /// The command's id.
+    pub command_id: u8,
+    /// The command's type byte.
+    pub command_type: u8,
+    /// Board time when the command was handled, µs (for clock sync after [`Action::SetTime`]).
+    pub t_micros: u32,
+}
+
+/// Board → host, type 0x06: a command was rejected.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct Nack {
+    /// The command's id (0 if the frame was too short to hold one).
+    pub command_id: u8,
+    /// The command's type byte, as received (it may be unknown to the board).
+    pub command_type: u8,
+    /// Why.
+    pub reason: NackReason,
+}
+
+impl Nack {
+    /// The Nack a board sends for an intact frame whose payload did not decode: `payload`
+    /// is [`crate::Decoder::last_payload`], `error` the decode error. `None` if the payload
+    /// is not a command (board → host types are not answered).
+    ///
+    /// ```
+    /// use ubk_proto::{Message, Nack, NackReason};
+    /// let payload = [0xC0, 17]; // an unknown command type, id 17
+    /// let Err(error) = Message::decode_payload(&payload) else { unreachable!() };
+    /// let nack = Nack::for_rejected(&payload, error).unwrap();
+    /// assert_eq!((nack.command_id, nack.command_type, nack.reason), (17, 0xC0, NackReason::UnknownCommand));
+    /// ```
+    pub fn for_rejected(payload: &[u8], error: MessageError) -> Option<Self> {
+        let (&command_type, body) = payload.split_first()?;
+        if !msg_type::is_command(command_type) {
+            return None;
+        }
+        let reason = match error {
+            MessageError::UnknownType(_) => NackReason::UnknownCommand,
+            _ => NackReason::Malformed,
+        };
+        Some(Self {
+            command_id: body.first().copied().unwrap_or(0),
+            command_type,
+            reason,
+        })
+    }
+}
+
+/// Why a command was rejected.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+#[non_exhaustive]
+pub enum NackReason {
+    /// Code 1: the board does not know this command type.
+    UnknownCommand,
+    /// Code 2: the command's body has the wrong length or an invalid field.
+    Malformed,
+    /// Code 3: an argument is out of range (e.g. a rate above `max_rate_hz`).
+    InvalidArgument,
+    /// Code 4: another command is still running (e.g. a calibration).
+    Busy,
+    /// Code 5: gyro-bias calibration saw motion; hold the board still and retry.
+    NotAtRest,
+    /// Code 6: a sensor the command needs did not answer.
+    SensorMissing,
+    /// Code 7: not possible in the current state (e.g. set name while streaming).
+    WrongState,
+    /// Any other code, kept as received so newer boards can be reported.
+    Other(u8),
+}
+
+impl NackReason {
+    /// The wire code.
+    pub const fn code(self) -> u8 {
+        match self {
+            Self::UnknownCommand => 1,
+            Self::Malformed => 2,
+            Self::InvalidArgument => 3,
+            Self::Busy => 4,
+            Self::NotAtRest => 5,
+            Self::SensorMissing => 6,
+            Self::WrongState => 7,
+            Self::Other(code) => code,
+        }
+    }
+
+    /// From the wire code.
+    pub const fn from_code(code: u8) -> Self {
+        match code {
+            1 => Self::UnknownCommand,
+            2 => Self::Malformed,
+            3 => Self::InvalidArgument,
+            4 => Self::Busy,
+            5 => Self::NotAtRest,
+            6 => Self::SensorMissing,
+            7 => Self::WrongState,
+            other => Self::Other(other),
+        }
+    }
+}
+
+impl fmt::Display for NackReason {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::UnknownCommand => f.write_str("unknown command"),
+            Self::Malformed => f.write_str("malformed command"),
+            Self::InvalidArgument => f.write_str("argument out of range"),
+            Self::Busy => f.write_str("busy with another command"),
+            Self::NotAtRest => f.write_str("board moved during calibration"),
+            Self::SensorMissing => f.write_str("required sensor missing"),
+            Self::WrongState => f.write_str("not possible in the current state"),
+            Self::Other(code) => write!(f, "reason code {code}"),
+        }
+    }
+}
+
+/// Host → board: a command with its id. The board answers each with one [`Ack`] or [`Nack`]
+/// carrying the same id.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct Command {
+    /// Host-chosen id, echoed in the answer (the host increments it per command).
+    pub id: u8,
+    /// What to do.
+    pub action: Action,
+}
+
+/// What a [`Command`] asks for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum Action {
+    /// 0x81: stream `streams` at `rate_hz` (samples; status is 1 Hz). Restarts `seq` at 0.
+    StartStreaming {
+        /// Sample rate in Hz (1..=max_rate_hz).
+        rate_hz: u16,
+        /// Streams to send.
+        streams: Streams,
+    },
+    /// 0x82: stop all streams.
+    StopStreaming,
+    /// 0x83: blink the board's LED for `duration_ms` so a person can find it.
+    Identify {
+        /// Blink time in ms.
+        duration_ms: u16,
+    },
+    /// 0x84: store a new name (kept across reboots).
+    SetName(Name),
+    /// 0x85: estimate the gyro bias over `duration_ms` with the board at rest. Acked when
+    /// done, or nacked with [`NackReason::NotAtRest`].
+    CalibrateGyroBias {
+        /// Averaging time in ms.
+        duration_ms: u16,
+    },
+    /// 0x86: set the board clock so that now is `t_micros` (clock sync; the [`Ack`] carries
+    /// the board time after setting it).
+    SetTime {
+        /// New board time, µs.
+        t_micros: u32,
+    },
+    /// 0x87: send a [`Hello`] (after the [`Ack`]).
+    GetInfo,
+    /// 0x88: stop streaming, ack, then reset into the idle (not streaming) state.
+    Reboot,
+}
+
+impl Action {
+    /// The action's type byte.
+    pub const fn msg_type(&self) -> u8 {
+        match self {
+            Self::StartStreaming { .. } => msg_type::START_STREAMING,
+            Self::StopStreaming => msg_type::STOP_STREAMING,
+            Self::Identify { .. } => msg_type::IDENTIFY,
+            Self::SetName(_) => msg_type::SET_NAME,
+            Self::CalibrateGyroBias { .. } => msg_type::CALIBRATE_GYRO_BIAS,
+            Self::SetTime { .. } => msg_type::SET_TIME,
+            Self::GetInfo => msg_type::GET_INFO,
+            Self::Reboot => msg_type::REBOOT,
+        }
+    }
+}
+
+/// Any message of either direction.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum Message {
+    /// Board → host: [`Hello`].
+    Hello(Hello),
+    /// Board → host: [`Sample`].
+    Sample(Sample),
+    /// Board → host: [`RawSample`].
+    RawSample(RawSample),
+    /// Board → host: [`Status`].
+    Status(Status),
+    /// Board → host: [`Ack`].
+    Ack(Ack),
+    /// Board → host: [`Nack`].
+    Nack(Nack),
+    /// Host → board: [`Command`].
+    Command(Command),
+}
+
+/// Body lengths (after the type byte) of every type, `None` for unknown types.
+pub const fn body_len(msg_type: u8) -> Option<usize> {
+    Some(match msg_type {
+        msg_type::HELLO => 49,
+        msg_type::SAMPLE => 11,
+        msg_type::RAW_SAMPLE => 23,
+        msg_type::STATUS => 16,
+        msg_type::ACK => 6,
+        msg_type::NACK => 3,
+        msg_type::START_STREAMING => 4,
+        msg_type::STOP_STREAMING => 1,
+        msg_type::IDENTIFY => 3,
+        msg_type::SET_NAME => 17,
+        msg_type::CALIBRATE_GYRO_BIAS => 3,
+        msg_type::SET_TIME => 5,
+        msg_type::GET_INFO => 1,
+        msg_type::REBOOT => 1,
+        _ => return None,
+    })
+}
+
+impl Message {
+    /// The type byte.
+    pub const fn msg_type(&self) -> u8 {
+        match self {
+            Self::Hello(_) => msg_type::HELLO,
+            Self::Sample(_) => msg_type::SAMPLE,
+            Self::RawSample(_) => msg_type::RAW_SAMPLE,
+            Self::Status(_) => msg_type::STATUS,
+            Self::Ack(_) => msg_type::ACK,
+            Self::Nack(_) => msg_type::NACK,
+            Self::Command(c) => c.action.msg_type(),
+        }
+    }
+
+    /// The payload length (type byte + body).
+    pub const fn payload_len(&self) -> usize {
+        match body_len(self.msg_type()) {
+            Some(len) => 1 + len,
+            None => 1, // unreachable: every variant has a known type
+        }
+    }
+
+    /// Writes the payload (type byte + body) into `out`; returns its length.
+    pub fn encode_payload(&self, out: &mut [u8]) -> Result<usize, EncodeError> {
+        let len = self.payload_len();
+        let out = out.get_mut(..len).ok_or(EncodeError::BufferTooSmall)?;
+        let mut w = Sink::new(out);
+        w.u8(self.msg_type());
+        match self {
+            Self::Hello(h) => {
+                w.u16(h.protocol_version);
+                w.u8(h.firmware.major);
+                w.u8(h.firmware.minor);
+                w.u8(h.firmware.patch);
+                w.bytes(&h.board_id.0);
+                w.u8(h.sensors.0);
+                w.u16(h.rate_hz);
+                w.u16(h.max_rate_hz);
+                w.u8(h.streams.0);
+                w.u16(h.scales.accel_ug_per_lsb);
+                w.u32(h.scales.gyro_urad_s_per_lsb);
+                w.u16(h.scales.gyro_zero_counts);
+                w.u16(h.scales.mag_counts_per_gauss);
+                w.bytes(&h.name.to_wire());
+            }
+            Self::Sample(s) => {
+                w.u8(s.seq);
+                w.u32(s.t_micros);
+                let packed = s.world_from_sensor.bits() | (u64::from(s.flags.0 & 0x0F) << 44);
+                w.bytes(&packed.to_le_bytes()[..6]);
+            }
+            Self::RawSample(r) => {
+                w.u8(r.seq);
+                w.u32(r.t_micros);
+                r.accel.iter().for_each(|&v| w.i16(v));
+                r.gyro.iter().for_each(|&v| w.u16(v));
+                r.mag.iter().for_each(|&v| w.i16(v));
+            }
+            Self::Status(s) => {
+                w.u32(s.t_micros);
+                w.u16(s.battery_mv);
+                w.i16(s.temperature_centi_c);
+                w.u16(s.bus_errors);
+                w.u16(s.overruns);
+                w.u16(s.dropped_samples);
+                w.u16(s.rx_errors);
+            }
+            Self::Ack(a) => {
+                w.u8(a.command_id);
+                w.u8(a.command_type);
+                w.u32(a.t_micros);
+            }
+            Self::Nack(n) => {
+                w.u8(n.command_id);
+                w.u8(n.command_type);
+                w.u8(n.reason.code());
+            }
+            Self::Command(c) => {
+                w.u8(c.id);
+                match c.action {
+                    Action::StartStreaming { rate_hz, streams } => {
+                        w.u16(rate_hz);
+                        w.u8(streams.0);
+                    }
+                    Action::Identify { duration_ms }
+                    | Action::CalibrateGyroBias { duration_ms } => {
+                        w.u16(duration_ms);
+                    }
+                    Action::SetName(name) => w.bytes(&name.to_wire()),
+                    Action::SetTime { t_micros } => w.u32(t_micros),
+                    Action::StopStreaming | Action::GetInfo | Action::Reboot => {}
+                }
+            }
+        }
+        debug_assert_eq!(w.written(), len);
+        Ok(len)
+    }
+
+    /// Decodes a payload (type byte + body, CRC already checked and removed).
+    pub fn decode_payload(payload: &[u8]) -> Result<Self, MessageError> {
+        let (&ty, body) = payload.split_first().ok_or(MessageError::Empty)?;
+        let expected = body_len(ty).ok_or(MessageError::UnknownType(ty))?;
+        if body.len() != expected {
+            return Err(MessageError::BadLength {
+                msg_type: ty,
+                len: body.len().min(255) as u8,
+            });
+        }
+        let invalid = MessageError::InvalidField { msg_type: ty };
+        let mut r = Cursor::new(body);
+        let message = match ty {
+            msg_type::HELLO => Self::Hello(Hello {
+                protocol_version: r.u16(),
+                firmware: FirmwareVersion {
+                    major: r.u8(),
+                    minor: r.u8(),
+                    patch: r.u8(),
+                },
+                board_id: BoardId(r.array()),
+                sensors: Sensors(r.u8()),
+                rate_hz: r.u16(),
+                max_rate_hz: r.u16(),
+                streams: Streams(r.u8()),
+                scales: RawScales {
+                    accel_ug_per_lsb: r.u16(),
+                    gyro_urad_s_per_lsb: r.u32(),
+                    gyro_zero_counts: r.u16(),
+                    mag_counts_per_gauss: r.u16(),
+                },
+                name: Name::from_wire(r.array()).ok_or(invalid)?,
+            }),
+            msg_type::SAMPLE => {
+                let seq = r.u8();
+                let t_micros = r.u32();
+                let six: [u8; 6] = r.array();
+                let mut eight = [0u8; 8];
+                eight[..6].copy_from_slice(&six);
+                let packed = u64::from_le_bytes(eight);
+                Self::Sample(Sample {
+                    seq,
+                    t_micros,
+                    world_from_sensor: PackedQuaternion::from_bits(packed),
+                    flags: SampleFlags((packed >> 44) as u8 & 0x0F),
+                })
+            }
+            msg_type::RAW_SAMPLE => Self::RawSample(RawSample {
+                seq: r.u8(),
+                t_micros: r.u32(),
+                accel: [r.i16(), r.i16(), r.i16()],
+                gyro: [r.u16(), r.u16(), r.u16()],
+                mag: [r.i16(), r.i16(), r.i16()],
+            }),
+            msg_type::STATUS => Self::Status(Status {
+                t_micros: r.u32(),
+                battery_mv: r.u16(),
+                temperature_centi_c: r.i16(),
+                bus_errors: r.u16(),
+                overruns: r.u16(),
+                dropped_samples: r.u16(),
+                rx_errors: r.u16(),
+            }),
+            msg_type::ACK => Self::Ack(Ack {
+                command_id: r.u8(),
+                command_type: r.u8(),
+                t_micros: r.u32(),
+            }),
+            msg_type::NACK => Self::Nack(Nack {
+                command_id: r.u8(),
+                command_type: r.u8(),
+                reason: NackReason::from_code(r.u8()),
+            }),
+            _ => {
+                let id = r.u8();
+                let action = match ty {
+                    msg_type::START_STREAMING => Action::StartStreaming {
+                        rate_hz: r.u16(),
+                        streams: Streams(r.u8()),
+                    },
+                    msg_type::STOP_STREAMING => Action::StopStreaming,
+                    msg_type::IDENTIFY => Action::Identify {
+                        duration_ms: r.u16(),
+                    },
+                    msg_type::SET_NAME => {
+                        Action::SetName(Name::from_wire(r.array()).ok_or(invalid)?)
+                    }
+                    msg_type::CALIBRATE_GYRO_BIAS => Action::CalibrateGyroBias {
+                        duration_ms: r.u16(),
+                    },
+                    msg_type::SET_TIME => Action::SetTime { t_micros: r.u32() },
+                    msg_type::GET_INFO => Action::GetInfo,
+                    msg_type::REBOOT => Action::Reboot,
+                    other => return Err(MessageError::UnknownType(other)),
+                };
+                Self::Command(Command { id, action })
+            }
+        };
+        Ok(message)
+    }
+}

@@ -1,0 +1,235 @@
+//! Golden byte vectors: the exact wire bytes of one message of every type.
+//!
+//! These pin the format. An independent encoder written from PROTOCOL.md alone
+//! (`tools/second_impl.py`) must reproduce them: see `second_implementation_agrees`. If one of
+//! these fails, the wire format changed: bump `PROTOCOL_VERSION` and update PROTOCOL.md.
+
+#![allow(clippy::unwrap_used)] // tests may unwrap
+
+use ubk_proto::*;
+
+fn name(s: &str) -> Name {
+    Name::new(s).unwrap()
+}
+
+fn vectors() -> Vec<(&'static str, Message, &'static str)> {
+    vec![
+        (
+            "sample identity",
+            Message::Sample(Sample {
+                seq: 7,
+                t_micros: 1_000_000,
+                world_from_sensor: PackedQuaternion::IDENTITY,
+                flags: SampleFlags::REST | SampleFlags::BIAS_CONVERGED,
+            }),
+            "06 02 07 40 42 0f 01 01 01 01 01 04 50 3d c3 00",
+        ),
+        (
+            "sample 90 deg about z",
+            Message::Sample(Sample {
+                seq: 255,
+                t_micros: 0xFFFF_FFF0,
+                world_from_sensor: Quaternion::from_wxyz([
+                    core::f32::consts::FRAC_1_SQRT_2,
+                    0.0,
+                    0.0,
+                    core::f32::consts::FRAC_1_SQRT_2,
+                ])
+                .pack()
+                .unwrap(),
+                flags: SampleFlags::MAG_DISTURBED,
+            }),
+            "07 02 ff f0 ff ff ff 01 01 06 f0 ff 21 40 69 00",
+        ),
+        (
+            "hello",
+            Message::Hello(Hello {
+                protocol_version: PROTOCOL_VERSION,
+                firmware: FirmwareVersion {
+                    major: 0,
+                    minor: 1,
+                    patch: 2,
+                },
+                board_id: BoardId([
+                    0x10, 0x20, 0x30, 0x40, 0x50, 0x60, 0x70, 0x80, 0x90, 0xA0, 0xB0, 0xC0,
+                ]),
+                sensors: Sensors::ACCEL | Sensors::GYRO | Sensors::MAG,
+                rate_hz: 0,
+                max_rate_hz: 400,
+                streams: Streams::EMPTY,
+                scales: RawScales::default(),
+                name: name("forearm-L"),
+            }),
+            "03 01 01 01 10 01 02 10 20 30 40 50 60 70 80 90 a0 b0 c0 07 01 03 90 01 05 3c 0f 04 52 01 0e f6 05 14 05 66 6f 72 65 61 72 6d 2d 4c 01 01 01 01 01 01 03 3e 95 00",
+        ),
+        (
+            "raw sample",
+            Message::RawSample(RawSample {
+                seq: 8,
+                t_micros: 1_005_000,
+                accel: [-12, 3, 256],
+                gyro: [1526, 1530, 1400],
+                mag: [-300, 120, 0],
+            }),
+            "06 03 08 c8 55 0f 04 f4 ff 03 01 0b 01 f6 05 fa 05 78 05 d4 fe 78 01 01 03 a3 a2 00",
+        ),
+        (
+            "status",
+            Message::Status(Status {
+                t_micros: 60_000_000,
+                battery_mv: 3700,
+                temperature_centi_c: -550,
+                bus_errors: 1,
+                overruns: 0,
+                dropped_samples: 2,
+                rx_errors: 3,
+            }),
+            "02 04 09 87 93 03 74 0e da fd 01 01 01 02 02 02 03 03 bb 82 00",
+        ),
+        (
+            "ack",
+            Message::Ack(Ack {
+                command_id: 42,
+                command_type: msg_type::SET_TIME,
+                t_micros: 123_456,
+            }),
+            "07 05 2a 86 40 e2 01 03 ca 47 00",
+        ),
+        (
+            "nack",
+            Message::Nack(Nack {
+                command_id: 43,
+                command_type: msg_type::CALIBRATE_GYRO_BIAS,
+                reason: NackReason::NotAtRest,
+            }),
+            "07 06 2b 85 05 a6 61 00",
+        ),
+        (
+            "start streaming",
+            Message::Command(Command {
+                id: 1,
+                action: Action::StartStreaming {
+                    rate_hz: 200,
+                    streams: Streams::ORIENTATION | Streams::RAW,
+                },
+            }),
+            "04 81 01 c8 04 03 0c 50 00",
+        ),
+        (
+            "stop streaming",
+            Message::Command(Command {
+                id: 2,
+                action: Action::StopStreaming,
+            }),
+            "05 82 02 b7 40 00",
+        ),
+        (
+            "identify",
+            Message::Command(Command {
+                id: 3,
+                action: Action::Identify { duration_ms: 3000 },
+            }),
+            "07 83 03 b8 0b bb bd 00",
+        ),
+        (
+            "set name",
+            Message::Command(Command {
+                id: 4,
+                action: Action::SetName(name("hand-R")),
+            }),
+            "09 84 04 68 61 6e 64 2d 52 01 01 01 01 01 01 01 01 01 03 58 3d 00",
+        ),
+        (
+            "calibrate gyro bias",
+            Message::Command(Command {
+                id: 5,
+                action: Action::CalibrateGyroBias { duration_ms: 2000 },
+            }),
+            "07 85 05 d0 07 8d 6b 00",
+        ),
+        (
+            "set time",
+            Message::Command(Command {
+                id: 6,
+                action: Action::SetTime {
+                    t_micros: 0x0102_0304,
+                },
+            }),
+            "09 86 06 04 03 02 01 b6 7f 00",
+        ),
+        (
+            "get info",
+            Message::Command(Command {
+                id: 7,
+                action: Action::GetInfo,
+            }),
+            "05 87 07 e7 ef 00",
+        ),
+        (
+            "reboot",
+            Message::Command(Command {
+                id: 0,
+                action: Action::Reboot,
+            }),
+            "02 88 03 3e 8f 00",
+        ),
+    ]
+}
+
+fn hex(bytes: &[u8]) -> String {
+    bytes
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
+#[test]
+fn golden_vectors() {
+    let mut failures = Vec::new();
+    for (label, message, expected) in vectors() {
+        let mut buf = [0u8; MAX_FRAME_LEN];
+        let n = encode_frame(&message, &mut buf).unwrap();
+        let got = hex(&buf[..n]);
+        if got != expected {
+            failures.push(format!("{label}: {got}"));
+        }
+        // And back.
+        let mut decoder = Decoder::new();
+        let mut input = &buf[..n];
+        let decoded = decoder.feed(&mut input).unwrap().unwrap();
+        assert_eq!(decoded, message, "{label}");
+        assert_eq!(n, frame_len(&message), "{label}");
+    }
+    assert!(
+        failures.is_empty(),
+        "golden vectors differ:\n{}",
+        failures.join("\n")
+    );
+}
+
+/// The independent Python encoder (written from PROTOCOL.md alone) must produce the same
+/// bytes. Skipped, with a note, where `python3` is not installed.
+#[test]
+fn second_implementation_agrees() {
+    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/tools/second_impl.py");
+    let output = match std::process::Command::new("python3").arg(script).output() {
+        Ok(output) if output.status.success() => output,
+        Ok(output) => panic!(
+            "second_impl.py failed: {}",
+            String::from_utf8_lossy(&output.stderr)
+        ),
+        Err(e) => {
+            eprintln!("skipping: python3 not available ({e})");
+            return;
+        }
+    };
+    let text = String::from_utf8(output.stdout).unwrap();
+    let theirs: Vec<(&str, &str)> = text.lines().filter_map(|l| l.split_once(": ")).collect();
+    let ours = vectors();
+    assert_eq!(theirs.len(), ours.len());
+    for ((label, hex), (our_label, _, our_hex)) in theirs.iter().zip(&ours) {
+        assert_eq!(label, our_label);
+        assert_eq!(hex, our_hex, "{label}");
+    }
+}

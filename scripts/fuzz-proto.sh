@@ -1,0 +1,25 @@
+#!/usr/bin/env bash
+# Fuzz ubk-proto's streaming decoder for a bounded time.
+#
+#   scripts/fuzz-proto.sh [SECONDS]      (default 60)
+#
+# Needs the nightly toolchain (installed beside the pinned stable) and cargo-fuzz, which
+# this script installs with `cargo install` if it is missing (about 1.5 min on 2 cores).
+# Crashes land in crates/ubk-proto/fuzz/artifacts/decoder/; the script fails if one is found.
+set -euo pipefail
+
+seconds="${1:-60}"
+root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+cd "$root/crates/ubk-proto/fuzz"
+
+if ! cargo +nightly fuzz --version >/dev/null 2>&1; then
+    echo "fuzz-proto: installing cargo-fuzz" >&2
+    cargo install cargo-fuzz --locked
+fi
+
+# Its own target dir, so fuzz builds (sanitizer flags) never invalidate the host builds.
+export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$root/target}/fuzz"
+mkdir -p corpus/decoder
+cargo +nightly fuzz build decoder
+cargo +nightly fuzz run decoder corpus/decoder -- \
+    -max_total_time="$seconds" -max_len=4096 -print_final_stats=1
