@@ -1,1 +1,631 @@
-//! (being written)
+//! The paper's inverse kinematics (§II.B): six measured segment orientations → the eleven
+//! joint variables, per frame, warm-started.
+//!
+//! # Arms: Newton–Raphson on SO(3), eqs. (7)–(11)
+//!
+//! Per arm the unknowns are `q = (q_s, q_e)` (shoulder rotation vector, elbow angle). The base
+//! is the **measured** torso (eq. (1) starts from `T_t`), so with `A_u = torso_from_upper_arm`
+//! and `A_f = torso_from_forearm` measured, the rotational equations (7) are
+//! `f_u(q) = exp(q_s) = A_u` and `f_f(q) = exp(q_s)·exp(q_e a) = A_f` (`a` the hinge axis).
+//! Each iteration linearises both with their body Jacobians (eq. (9)):
+//!
+//! ```text
+//! r_u = lin(f_u⁻¹ A_u − I) ≈ J_r(q_s) δq_s
+//! r_f = lin(f_f⁻¹ A_f − I) ≈ E ᵀ J_r(q_s) δq_s + a δq_e          (E = exp(q_e a))
+//! ```
+//!
+//! stacks them into the 6×4 system of eq. (11), `[r_u; r_f] = J δq`, and steps
+//! `q ← q + J⁺ [r_u; r_f]`. The residuals are eq. (10)'s `lin` in vee order (an orthogonal
+//! reordering of the paper's rows, which leaves the step unchanged; see [`crate::so3::lin`]);
+//! while a residual is large (above [`IkConfig::lin_below_rad`], i.e. far from convergence,
+//! typically a cold start) the exact log replaces it, because `lin` ∝ sin θ stalls near π.
+//!
+//! ## Why the plain pseudo-inverse, not damped normal equations
+//!
+//! `J` factors as `J = J' · diag(J_r(q_s), 1)` with `J' = [[I, 0], [Eᵀ, a]]`, and since
+//! `E a = a`, `J'ᵀJ' = [[2I, a], [aᵀ, 1]]`: a constant matrix with eigenvalues 2, 2, (3 ± √5)/2.
+//! `J` therefore has full column rank whenever `J_r(q_s)` is invertible, i.e. for
+//! `|q_s| < 2π`, and its condition number is at most 4.3 · cond(J_r) ≤ 4.3 · π/2 for
+//! `|q_s| ≤ π`. Orientation-only IK has **no** kinematic singularity: a straight elbow, which
+//! is singular for position IK, is harmless here because the forearm sensor measures the
+//! elbow rotation directly. Damping would only bias and slow the step, so we use the exact
+//! least-squares step `J⁺ r = (JᵀJ)⁻¹Jᵀ r`, solved in closed form through the factorisation
+//! (no matrix inverse at run time):
+//!
+//! ```text
+//! b₁ = r_u + E r_f,  b₂ = a·r_f,  α = a·b₁ − b₂
+//! ξ  = (b₁ − (a·b₁) a)/2 + α a,   δq_e = 2 b₂ − a·b₁,   δq_s = J_r(q_s)⁻¹ ξ
+//! ```
+//!
+//! The shoulder's exponential coordinates are kept in `|q_s| ≤ π` (an equivalent vector is
+//! taken when an iterate leaves that ball), where `J_r⁻¹` is bounded. Near `|q_s| = π` the
+//! coordinates themselves are ambiguous (`q_s` and `q_s − 2π q̂_s` are the same rotation):
+//! the solution is flagged [`ArmStatus::shoulder_near_pi`]. Steps longer than
+//! [`IkConfig::max_step_rad`] are shortened (a simple trust region for cold starts). The best
+//! iterate is returned, flagged not converged, if the iteration budget runs out.
+//!
+//! # Example
+//!
+//! ```
+//! use ubk_core::ik::IkSolver;
+//! use ubk_core::kinematics::{forward, JointVariables};
+//! use ubk_core::model::{BodyModel, Side};
+//! use ubk_core::types::{Quat, Vec3};
+//!
+//! let model = BodyModel::from_height(1.75)?;
+//! let mut truth = JointVariables::ZERO;
+//! truth.shoulder[Side::Right] = Vec3::new(-0.3, -0.8, 0.1);
+//! truth.elbow_rad[Side::Right] = 1.2;
+//! // What six perfect sensors read in that pose (the pelvis upright here).
+//! let world_from_sensor = forward(&model, &Quat::identity(), &truth).world_from_sensor(&model);
+//!
+//! let mut solver = IkSolver::default(); // keep it across frames: it warm-starts
+//! let sol = solver.solve(&model, &world_from_sensor)?;
+//! assert!(sol.converged());
+//! assert!((sol.joints.elbow_rad[Side::Right] - 1.2).abs() < 1e-9);
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
+//!
+//! # Waist: closed form, eq. (12)
+//!
+//! `q_w = log(world_from_pelvisᵀ · world_from_torso)`: the rotation part of eq. (12) in our
+//! pelvis-up chain (see [`crate::kinematics`]).
+
+use crate::kinematics::JointVariables;
+use crate::math;
+use crate::model::{ArmModel, BodyModel, ModelError, Segment, SegmentMap, Side, Sides};
+use crate::so3;
+use crate::types::{Mat3, Quat, RotMat, Vec3};
+use core::f64::consts::PI;
+use core::fmt;
+
+/// Solver settings.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct IkConfig {
+    /// Iteration cap per arm.
+    pub max_iterations: u16,
+    /// Stop after a step whose largest component is below this (rad). Newton converges
+    /// quadratically here, so the error left after such a step is about its square.
+    pub step_tolerance_rad: f64,
+    /// Stop when both residuals are below this (rad).
+    pub residual_tolerance_rad: f64,
+    /// Longest step allowed (rad, Euclidean over the four variables); longer ones are scaled.
+    pub max_step_rad: f64,
+    /// Use eq. (10)'s `lin` while a residual angle is below this (rad), the exact log above.
+    pub lin_below_rad: f64,
+    /// Flag a shoulder whose `|q_s|` is within this of π (rad).
+    pub near_pi_margin_rad: f64,
+    /// Flag an elbow whose `|q_e|` is below this (rad). Informational: not a singularity here.
+    pub elbow_straight_below_rad: f64,
+    /// Accepted deviation of an input quaternion's norm from 1.
+    pub quat_norm_tolerance: f64,
+    /// Warm-start [`IkSolver::solve`] from a constant-velocity extrapolation of the two
+    /// previous solutions (when no variable moved more than 0.5 rad between them) instead of
+    /// the previous solution itself: along a smooth motion this saves about one iteration.
+    pub extrapolate_warm_start: bool,
+}
+
+impl Default for IkConfig {
+    fn default() -> Self {
+        Self {
+            max_iterations: 30,
+            step_tolerance_rad: 1e-8,
+            residual_tolerance_rad: 1e-10,
+            max_step_rad: 1.0,
+            lin_below_rad: 0.3,
+            near_pi_margin_rad: 10f64.to_radians(),
+            elbow_straight_below_rad: 5f64.to_radians(),
+            quat_norm_tolerance: 1e-6,
+            extrapolate_warm_start: true,
+        }
+    }
+}
+
+/// Why the IK refused a frame (bad input; a hard pose is a flag, never an error).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+#[non_exhaustive]
+pub enum IkError {
+    /// A sensor orientation is NaN/infinite or not of unit norm.
+    InvalidOrientation {
+        /// The segment whose sensor gave it.
+        segment: Segment,
+    },
+    /// The body model is invalid.
+    InvalidModel(ModelError),
+}
+
+impl fmt::Display for IkError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::InvalidOrientation { segment } => {
+                write!(
+                    f,
+                    "the {segment} sensor orientation is not a finite unit quaternion"
+                )
+            }
+            Self::InvalidModel(e) => write!(f, "invalid body model: {e}"),
+        }
+    }
+}
+
+impl core::error::Error for IkError {}
+
+impl From<ModelError> for IkError {
+    fn from(e: ModelError) -> Self {
+        Self::InvalidModel(e)
+    }
+}
+
+/// How one arm's solve went.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct ArmStatus {
+    /// Newton–Raphson steps taken.
+    pub iterations: u16,
+    /// A tolerance was met before the iteration cap.
+    pub converged: bool,
+    /// `|q_e|` is below [`IkConfig::elbow_straight_below_rad`] (informational).
+    pub elbow_straight: bool,
+    /// `|q_s|` is within [`IkConfig::near_pi_margin_rad`] of π: the exponential coordinates
+    /// may jump to the equivalent vector of the other sign between frames.
+    pub shoulder_near_pi: bool,
+}
+
+/// One arm's result.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ArmSolution {
+    /// Shoulder rotation vector `q_s` (rad), `|q_s| ≤ π`.
+    pub shoulder: Vec3,
+    /// Elbow angle `q_e` (rad), in (−π, π].
+    pub elbow_rad: f64,
+    /// Angle between model and measurement for the upper-arm and forearm sensors (rad), at
+    /// the returned iterate (after a final short step, from the linear model `r − J δq`,
+    /// exact to the step's square).
+    pub residual_rad: [f64; 2],
+    /// Flags and iteration count.
+    pub status: ArmStatus,
+}
+
+/// The solution of one frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[non_exhaustive]
+pub struct IkSolution {
+    /// The eleven joint variables.
+    pub joints: JointVariables,
+    /// Per sensor, the angle between the model's and the measured segment orientation
+    /// (degrees). Pelvis and torso are exact by construction (0).
+    pub residual_deg: SegmentMap<f64>,
+    /// Per arm: iterations and flags.
+    pub arms: Sides<ArmStatus>,
+    /// Iterations of both arms together.
+    pub iterations: u16,
+    /// Wrist positions by forward kinematics (§III.B), world frame, m.
+    pub wrist_in_world_m: Sides<Vec3>,
+}
+
+impl IkSolution {
+    /// Both arms converged.
+    pub fn converged(&self) -> bool {
+        self.arms.right.converged && self.arms.left.converged
+    }
+
+    /// Any flag is raised (not converged, near π, straight elbow).
+    pub fn flagged(&self) -> bool {
+        let f = |a: &ArmStatus| !a.converged || a.shoulder_near_pi || a.elbow_straight;
+        f(&self.arms.right) || f(&self.arms.left)
+    }
+}
+
+/// The per-frame solver: holds the configuration and the previous solution for warm starts.
+#[derive(Debug, Clone)]
+pub struct IkSolver {
+    config: IkConfig,
+    /// The previous frame's solution.
+    warm: Option<JointVariables>,
+    /// The solution of the frame before that (for extrapolation).
+    before: Option<JointVariables>,
+}
+
+impl Default for IkSolver {
+    fn default() -> Self {
+        Self::new(IkConfig::default())
+    }
+}
+
+impl IkSolver {
+    /// A solver with no previous frame (the first solve is cold, from the neutral pose).
+    pub fn new(config: IkConfig) -> Self {
+        Self {
+            config,
+            warm: None,
+            before: None,
+        }
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &IkConfig {
+        &self.config
+    }
+
+    /// Forgets the previous frame: the next [`IkSolver::solve`] starts from the neutral pose.
+    pub fn reset(&mut self) {
+        self.warm = None;
+        self.before = None;
+    }
+
+    /// The previous frame's solution, which the next solve starts from (extrapolated when
+    /// [`IkConfig::extrapolate_warm_start`] is set); `None`: the next solve is cold.
+    pub fn warm_start(&self) -> Option<&JointVariables> {
+        self.warm.as_ref()
+    }
+
+    /// Sets the next solve's starting point (e.g. a pose known from calibration). Non-finite
+    /// values are ignored (the next solve then starts cold).
+    pub fn set_warm_start(&mut self, q: JointVariables) {
+        self.warm = q.is_finite().then_some(q);
+        self.before = None;
+    }
+
+    /// The starting point of the next solve.
+    fn start(&self) -> JointVariables {
+        let Some(last) = self.warm else {
+            return JointVariables::ZERO;
+        };
+        let Some(before) = self.before.filter(|_| self.config.extrapolate_warm_start) else {
+            return last;
+        };
+        let (a, b) = (last.to_array(), before.to_array());
+        let mut next = a;
+        for ((n, x), y) in next.iter_mut().zip(a).zip(b) {
+            let d = x - y;
+            if !d.is_finite() || math::abs(d) >= 0.5 {
+                // A jump (e.g. the shoulder's coordinates flipping near π): no extrapolation.
+                return last;
+            }
+            *n = x + d;
+        }
+        JointVariables::from_array(&next)
+    }
+
+    /// Solves one frame from the six sensor orientations `world_from_sensor` (indexed by
+    /// segment), warm-started from the previous solution, which it then replaces.
+    pub fn solve(
+        &mut self,
+        model: &BodyModel,
+        world_from_sensor: &SegmentMap<Quat>,
+    ) -> Result<IkSolution, IkError> {
+        let start = self.start();
+        let sol = solve_from(model, world_from_sensor, &start, &self.config)?;
+        self.before = self.warm;
+        self.warm = Some(sol.joints);
+        Ok(sol)
+    }
+}
+
+/// Solves one frame starting from `initial` (a non-finite `initial` is replaced by the neutral
+/// pose). Stateless form of [`IkSolver::solve`].
+pub fn solve_from(
+    model: &BodyModel,
+    world_from_sensor: &SegmentMap<Quat>,
+    initial: &JointVariables,
+    config: &IkConfig,
+) -> Result<IkSolution, IkError> {
+    model.validate()?;
+    let initial = if initial.is_finite() {
+        *initial
+    } else {
+        JointVariables::ZERO
+    };
+    // world_from_segment = world_from_sensor · sensor_from_segment, as matrices.
+    let mut seg = [Mat3::identity(); Segment::COUNT];
+    for s in Segment::ALL {
+        let q = so3::validate_quat(
+            world_from_sensor[s].quaternion(),
+            config.quat_norm_tolerance,
+        )
+        .map_err(|_| IkError::InvalidOrientation { segment: s })?;
+        let w = q * model.segment_from_sensor[s].inverse();
+        seg[s.index()] = *w.to_rotation_matrix().matrix();
+    }
+    let world_from_pelvis = &seg[Segment::Pelvis.index()];
+    let world_from_torso = &seg[Segment::Torso.index()];
+    let waist = solve_waist_mat(world_from_pelvis, world_from_torso);
+    let waist_in_world = world_from_pelvis * model.waist_in_pelvis_m;
+
+    let mut joints = JointVariables {
+        waist,
+        ..JointVariables::ZERO
+    };
+    let mut residual_deg = SegmentMap::splat(0.0);
+    let mut arms = Sides::<ArmStatus>::default();
+    let mut wrists = Sides::<Vec3>::default();
+    let torso_from_world = world_from_torso.transpose();
+    for side in Side::ALL {
+        let arm = &model.arms[side];
+        let a_u = torso_from_world * seg[side.upper_arm().index()];
+        let a_f = torso_from_world * seg[side.forearm().index()];
+        let sol = solve_arm_mat(
+            arm,
+            &a_u,
+            &a_f,
+            &initial.shoulder[side],
+            initial.elbow_rad[side],
+            config,
+        );
+        joints.shoulder[side] = sol.shoulder;
+        joints.elbow_rad[side] = sol.elbow_rad;
+        residual_deg[side.upper_arm()] = sol.residual_rad[0].to_degrees();
+        residual_deg[side.forearm()] = sol.residual_rad[1].to_degrees();
+        arms[side] = sol.status;
+        // §III.B: the wrist by forward kinematics from the measured torso and the solution.
+        let world_from_upper_arm = world_from_torso * so3::exp(&sol.shoulder).matrix();
+        let elbow_rot = so3::exp(&(arm.elbow_axis_in_upper_arm * sol.elbow_rad));
+        let shoulder = waist_in_world + world_from_torso * arm.shoulder_in_torso_m;
+        let elbow = shoulder + world_from_upper_arm * arm.elbow_in_upper_arm_m;
+        wrists[side] = elbow + world_from_upper_arm * (elbow_rot * arm.wrist_in_forearm_m);
+    }
+    Ok(IkSolution {
+        joints,
+        residual_deg,
+        arms,
+        iterations: arms.right.iterations + arms.left.iterations,
+        wrist_in_world_m: wrists,
+    })
+}
+
+/// The waist in closed form, eq. (12): `q_w = log(world_from_pelvisᵀ · world_from_torso)`
+/// (rad, `|q_w| ≤ π`).
+pub fn solve_waist(world_from_pelvis: &Quat, world_from_torso: &Quat) -> Vec3 {
+    so3::log_quat(&(world_from_pelvis.inverse() * world_from_torso))
+}
+
+fn solve_waist_mat(world_from_pelvis: &Mat3, world_from_torso: &Mat3) -> Vec3 {
+    so3::log_mat(&(world_from_pelvis.transpose() * world_from_torso))
+}
+
+/// Solves one arm, eq. (11), from the measured `torso_from_upper_arm` and
+/// `torso_from_forearm` (segment orientations relative to the measured torso), starting at
+/// `(q_s, q_e)`. Never NaN for rotation inputs; see the module docs for the step.
+pub fn solve_arm(
+    arm: &ArmModel,
+    torso_from_upper_arm: &RotMat,
+    torso_from_forearm: &RotMat,
+    initial_shoulder: &Vec3,
+    initial_elbow_rad: f64,
+    config: &IkConfig,
+) -> ArmSolution {
+    let (s0, e0) =
+        if initial_shoulder.iter().all(|v| v.is_finite()) && initial_elbow_rad.is_finite() {
+            (*initial_shoulder, initial_elbow_rad)
+        } else {
+            (Vec3::zeros(), 0.0)
+        };
+    solve_arm_mat(
+        arm,
+        torso_from_upper_arm.matrix(),
+        torso_from_forearm.matrix(),
+        &s0,
+        e0,
+        config,
+    )
+}
+
+/// The stacked body Jacobian `J` of eq. (11) for one arm (rows: upper-arm sensor, then
+/// forearm sensor, in vee order; columns: `q_s` then `q_e`):
+/// `J = [[J_r(q_s), 0], [exp(q_e a)ᵀ J_r(q_s), a]]`. The solver never forms it (it uses the
+/// closed-form step of the module docs); it is here for tests and analysis.
+pub fn arm_jacobian(elbow_axis: &Vec3, q_s: &Vec3, q_e: f64) -> nalgebra::Matrix6x4<f64> {
+    let jr = so3::right_jacobian(q_s);
+    let lower = exp_axis(elbow_axis, q_e).transpose() * jr;
+    let mut j = nalgebra::Matrix6x4::zeros();
+    j.fixed_view_mut::<3, 3>(0, 0).copy_from(&jr);
+    j.fixed_view_mut::<3, 3>(3, 0).copy_from(&lower);
+    j.fixed_view_mut::<3, 1>(3, 3).copy_from(elbow_axis);
+    j
+}
+
+/// `exp(ω)` and `J_r(ω)⁻¹` together, sharing one `sin_cos(θ/2)`.
+#[inline(always)]
+fn exp_and_jr_inv(w: &Vec3) -> (Mat3, Mat3) {
+    let theta_sq = w.norm_squared();
+    let (a, b, gamma) = if theta_sq < 1e-6 {
+        (
+            1.0 - theta_sq / 6.0,
+            0.5 - theta_sq / 24.0,
+            1.0 / 12.0 + theta_sq / 720.0,
+        )
+    } else {
+        let theta = math::sqrt(theta_sq);
+        let (s, c) = math::sin_cos(0.5 * theta);
+        (
+            2.0 * s * c / theta,
+            2.0 * s * s / theta_sq,
+            1.0 / theta_sq - c / (2.0 * theta * s),
+        )
+    };
+    let h = so3::hat(w);
+    let h2 = h * h;
+    let exp = Mat3::identity() + h * a + h2 * b;
+    let jr_inv = Mat3::identity() + h * 0.5 + h2 * gamma;
+    (exp, jr_inv)
+}
+
+/// `exp(θ a)` for a unit axis `a`.
+#[inline(always)]
+fn exp_axis(axis: &Vec3, theta: f64) -> Mat3 {
+    let (s, c) = math::sin_cos(theta);
+    let h = so3::hat(axis);
+    Mat3::identity() + h * s + h * h * (1.0 - c)
+}
+
+/// The residual of eq. (9)–(10) for `D = f⁻¹ A`: `lin` (in vee order) while the angle is below
+/// the threshold whose cosine is `cos_lin`, the exact log beyond.
+#[inline(always)]
+/// The second value is true for `lin` (norm = sin θ), false for the log (norm = θ).
+fn residual(d: &Mat3, cos_lin: f64) -> (Vec3, bool) {
+    let cos_theta = 0.5 * (d[(0, 0)] + d[(1, 1)] + d[(2, 2)] - 1.0);
+    if cos_theta >= cos_lin {
+        (so3::vee_skew(d), true)
+    } else {
+        (so3::log_mat(d), false)
+    }
+}
+
+/// The angle of a residual vector: `asin |r|` for `lin` residuals, `|r|` for logs.
+#[inline]
+fn residual_angle(r: &Vec3, is_lin: bool) -> f64 {
+    let n = r.norm();
+    if !is_lin {
+        n
+    } else if n < 1e-3 {
+        // asin(n) = n + n³/6 + 3n⁵/40 + …: the last term is below 1e-16 here.
+        n + n * n * n / 6.0
+    } else {
+        let n = if n > 1.0 { 1.0 } else { n };
+        math::atan2(n, math::sqrt(1.0 - n * n))
+    }
+}
+
+/// The least-squares step `J⁺ [r_u; r_f]` of eq. (11), in closed form (module docs), given
+/// `E = exp(q_e a)` and `J_r(q_s)⁻¹` (the solver inlines it; tests check it against an SVD).
+#[cfg(test)]
+fn least_squares_step(axis: &Vec3, e: &Mat3, jr_inv: &Mat3, r_u: &Vec3, r_f: &Vec3) -> (Vec3, f64) {
+    let (xi, d_e) = body_step(axis, e, r_u, r_f);
+    (jr_inv * xi, d_e)
+}
+
+/// The step in the shoulder's body coordinates `ξ = J_r(q_s) δq_s`, and `δq_e`.
+#[inline(always)]
+fn body_step(axis: &Vec3, e: &Mat3, r_u: &Vec3, r_f: &Vec3) -> (Vec3, f64) {
+    let b1 = r_u + e * r_f;
+    let b2 = axis.dot(r_f);
+    let ab1 = axis.dot(&b1);
+    let alpha = ab1 - b2;
+    let xi = (b1 - axis * ab1) * 0.5 + axis * alpha;
+    (xi, 2.0 * b2 - ab1)
+}
+
+/// The rotation angle of a near-rotation, stable everywhere.
+#[inline]
+fn angle_of(d: &Mat3) -> f64 {
+    let s = so3::vee_skew(d).norm();
+    let c = 0.5 * (d[(0, 0)] + d[(1, 1)] + d[(2, 2)] - 1.0);
+    if s < 1e-4 && c > 0.0 {
+        // θ = asin(s) = s + s³/6 + …: the atan2 is not needed (error < 2e-13 rad).
+        s
+    } else {
+        math::atan2(s, c)
+    }
+}
+
+/// Wraps a rotation vector into `|w| ≤ π` (same rotation).
+#[inline]
+fn wrap_rotvec(w: Vec3) -> Vec3 {
+    let n = w.norm();
+    if n > PI { w * (1.0 - 2.0 * PI / n) } else { w }
+}
+
+/// Wraps an angle into (−π, π].
+#[inline]
+fn wrap_angle(a: f64) -> f64 {
+    if a > -PI && a <= PI {
+        return a;
+    }
+    let two_pi = 2.0 * PI;
+    let k = ((a + PI) / two_pi) as i64 as f64;
+    let mut r = a - k * two_pi;
+    while r > PI {
+        r -= two_pi;
+    }
+    while r <= -PI {
+        r += two_pi;
+    }
+    r
+}
+
+fn solve_arm_mat(
+    arm: &ArmModel,
+    a_u: &Mat3,
+    a_f: &Mat3,
+    initial_shoulder: &Vec3,
+    initial_elbow_rad: f64,
+    config: &IkConfig,
+) -> ArmSolution {
+    let axis = arm.elbow_axis_in_upper_arm;
+    let cos_lin = math::cos(config.lin_below_rad);
+    let mut q_s = wrap_rotvec(*initial_shoulder);
+    let mut q_e = wrap_angle(initial_elbow_rad);
+    // The best evaluated iterate: (cost, q_s, q_e, D_u, D_f).
+    let mut best = (f64::INFINITY, q_s, q_e, Mat3::identity(), Mat3::identity());
+    let mut iterations: u16 = 0;
+    let mut converged = false;
+    let mut post_step_residual = None;
+    let tol_r = config.residual_tolerance_rad;
+    loop {
+        let (s, jr_inv) = exp_and_jr_inv(&q_s);
+        let e = exp_axis(&axis, q_e);
+        let st = s.transpose();
+        let d_u = st * a_u;
+        let d_f = e.transpose() * (st * a_f);
+        let (r_u, lin_u) = residual(&d_u, cos_lin);
+        let (r_f, lin_f) = residual(&d_f, cos_lin);
+        let cost = r_u.norm_squared() + r_f.norm_squared();
+        if cost < best.0 {
+            best = (cost, q_s, q_e, d_u, d_f);
+        }
+        if cost <= tol_r * tol_r {
+            converged = true;
+            break;
+        }
+        if iterations >= config.max_iterations {
+            break;
+        }
+        let (xi, mut d_e) = body_step(&axis, &e, &r_u, &r_f);
+        let mut d_s = jr_inv * xi;
+        let step = math::sqrt(d_s.norm_squared() + d_e * d_e);
+        if !step.is_finite() {
+            break;
+        }
+        if step > config.max_step_rad {
+            let k = config.max_step_rad / step;
+            d_s *= k;
+            d_e *= k;
+        }
+        let next_s = wrap_rotvec(q_s + d_s);
+        let next_e = wrap_angle(q_e + d_e);
+        iterations += 1;
+        if d_s.amax().max(math::abs(d_e)) <= config.step_tolerance_rad {
+            // Newton converges quadratically: after a step this short the remaining error is
+            // of the order of its square, so take it and stop without another evaluation.
+            // Its residual is the linear model's, r − J δq, to O(|δq|²).
+            let post_u = r_u - xi;
+            let post_f = r_f - (e.transpose() * xi + axis * d_e);
+            converged = true;
+            best = (cost, next_s, next_e, Mat3::identity(), Mat3::identity());
+            post_step_residual = Some([
+                residual_angle(&post_u, lin_u),
+                residual_angle(&post_f, lin_f),
+            ]);
+            break;
+        }
+        q_s = next_s;
+        q_e = next_e;
+    }
+    let (_, q_s, q_e, d_u, d_f) = best;
+    let [res_u, res_f] = post_step_residual.unwrap_or_else(|| [angle_of(&d_u), angle_of(&d_f)]);
+    ArmSolution {
+        shoulder: q_s,
+        elbow_rad: q_e,
+        residual_rad: [res_u, res_f],
+        status: ArmStatus {
+            iterations,
+            converged,
+            elbow_straight: math::abs(q_e) < config.elbow_straight_below_rad,
+            shoulder_near_pi: q_s.norm() > PI - config.near_pi_margin_rad,
+        },
+    }
+}
+
+#[cfg(test)]
+mod tests;

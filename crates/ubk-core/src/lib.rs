@@ -18,6 +18,7 @@ pub mod conventions;
 pub mod fusion;
 pub mod ik;
 pub mod kinematics;
+mod math;
 pub mod model;
 pub mod so3;
 pub mod types;
