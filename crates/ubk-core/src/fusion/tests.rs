@@ -1,0 +1,333 @@
+//! Unit and property tests of the filter on synthetic motions.
+
+use super::quat::{self, Q};
+use super::*;
+use proptest::prelude::*;
+
+const DT: f32 = 0.005;
+const G: f32 = 9.81;
+/// A field like central Europe's: 20 µT north, 44 µT down (dip about 65°).
+const FIELD_IN_WORLD: [f32; 3] = [0.0, 20.0, -44.0];
+
+fn new_filter() -> Fusion {
+    match Fusion::new(FusionConfig::default(), DT) {
+        Ok(f) => f,
+        Err(e) => panic!("default config rejected: {e}"),
+    }
+}
+
+/// Unit quaternion from an axis (any length) and an angle.
+fn axis_angle(axis: [f32; 3], angle: f32) -> Q {
+    let n = quat::norm(&axis);
+    let s = libm::sinf(0.5 * angle) / n;
+    [
+        libm::cosf(0.5 * angle),
+        axis[0] * s,
+        axis[1] * s,
+        axis[2] * s,
+    ]
+}
+
+/// Angle (deg) between two unit quaternions.
+fn angle_deg(a: &FusionQuat, b: &Q) -> f32 {
+    let d = a.w * b[0] + a.x * b[1] + a.y * b[2] + a.z * b[3];
+    let d = if d < 0.0 { -d } else { d };
+    let d = if d > 1.0 { 1.0 } else { d };
+    2.0 * libm::acosf(d) * 180.0 / core::f32::consts::PI
+}
+
+/// Inclination error (deg): angle between the estimated and true world up in the sensor
+/// frame.
+fn inclination_deg(est: &FusionQuat, truth: &Q) -> f32 {
+    let up = [0.0, 0.0, 1.0];
+    let e = quat::rotate_inv(&[est.w, est.x, est.y, est.z], &up);
+    let t = quat::rotate_inv(truth, &up);
+    let c = quat::dot(&e, &t).clamp(-1.0, 1.0);
+    libm::acosf(c) * 180.0 / core::f32::consts::PI
+}
+
+/// Sensor readings of a still or moving sensor with `world_from_sensor = q`.
+fn readings(q: &Q, field: &[f32; 3]) -> ([f32; 3], [f32; 3]) {
+    (
+        quat::rotate_inv(q, &[0.0, 0.0, G]),
+        quat::rotate_inv(q, field),
+    )
+}
+
+fn feed(f: &mut Fusion, gyro: [f32; 3], accel: [f32; 3], mag: [f32; 3]) {
+    assert_eq!(f.update_imu(gyro, accel), Ok(()));
+    assert_eq!(f.update_mag(mag), Ok(()));
+}
+
+#[test]
+fn default_config_is_valid_and_bad_configs_are_not() {
+    assert!(Fusion::new(FusionConfig::default(), DT).is_ok());
+    assert_eq!(
+        Fusion::new(FusionConfig::default(), 0.0).err(),
+        Some(FusionError::InvalidConfig)
+    );
+    assert_eq!(
+        Fusion::new(FusionConfig::default(), f32::NAN).err(),
+        Some(FusionError::InvalidConfig)
+    );
+    let bad = FusionConfig {
+        tau_accel_secs: -1.0,
+        ..FusionConfig::DEFAULT
+    };
+    assert_eq!(Fusion::new(bad, DT).err(), Some(FusionError::InvalidConfig));
+}
+
+/// Convention pin: a flat sensor whose x axis points north has `world_from_sensor` mapping
+/// sensor x to world +y (north, ENU) and sensor z to world +z.
+#[test]
+fn convention_pin_flat_sensor_facing_north() {
+    let mut f = new_filter();
+    // Sensor x = north: the field's north component is along sensor +x.
+    for _ in 0..20 {
+        feed(&mut f, [0.0; 3], [0.0, 0.0, G], [20.0, 0.0, -44.0]);
+    }
+    let q = f.world_from_sensor();
+    let x = q.rotate([1.0, 0.0, 0.0]);
+    let z = q.rotate([0.0, 0.0, 1.0]);
+    assert!((x[1] - 1.0).abs() < 1e-4 && x[0].abs() < 1e-3, "{x:?}");
+    assert!((z[2] - 1.0).abs() < 1e-4, "{z:?}");
+}
+
+proptest! {
+    /// A still sensor in any orientation settles on gravity and north within 10 samples
+    /// (50 ms at 200 Hz: the first accelerometer window sets the inclination, the first
+    /// magnetometer sample the heading), to within 0.1°.
+    #[test]
+    fn still_sensor_settles_within_10_samples(
+        ax in -1.0f32..1.0, ay in -1.0f32..1.0, az in -1.0f32..1.0, angle in 0.0f32..3.1,
+    ) {
+        prop_assume!(ax * ax + ay * ay + az * az > 0.01);
+        let truth = axis_angle([ax, ay, az], angle);
+        let (accel, mag) = readings(&truth, &FIELD_IN_WORLD);
+        let mut f = new_filter();
+        for _ in 0..10 {
+            feed(&mut f, [0.0; 3], accel, mag);
+        }
+        prop_assert!(f.flags().initialized && f.flags().heading_initialized);
+        let err = angle_deg(&f.world_from_sensor(), &truth);
+        prop_assert!(err < 0.1, "error {err}°");
+        prop_assert!(inclination_deg(&f.world_from_sensor_6d(), &truth) < 0.1);
+    }
+
+    /// Whatever finite readings arrive, the outputs stay finite unit quaternions.
+    #[test]
+    fn outputs_stay_unit_quaternions(
+        samples in proptest::collection::vec(
+            (proptest::array::uniform3(-30.0f32..30.0),
+             proptest::array::uniform3(-150.0f32..150.0),
+             proptest::array::uniform3(-100.0f32..100.0)), 1..200),
+    ) {
+        let mut f = new_filter();
+        for (g, a, m) in samples {
+            let _ = f.update_imu(g, a);
+            let _ = f.update_mag(m);
+            for q in [f.world_from_sensor(), f.world_from_sensor_6d()] {
+                let n = q.w * q.w + q.x * q.x + q.y * q.y + q.z * q.z;
+                prop_assert!(n.is_finite() && (n - 1.0).abs() < 1e-4, "{q:?}");
+            }
+            prop_assert!(f.gyro_bias_rad_s().iter().all(|b| b.is_finite()));
+        }
+    }
+}
+
+/// A constant rotation of 2 rad/s about a tilted axis for 10 s is tracked to within 0.5°
+/// (gyro exact, accelerometer and magnetometer consistent and simultaneous, hence
+/// `accel_lag_secs = mag_lag_secs = 0`; the defaults, measured on BROAD's sensor, would add
+/// 2 rad/s × 3.5 ms ≈ 0.4° of tilt and 2 rad/s × 7 ms ≈ 0.8° of heading).
+#[test]
+fn constant_rate_is_tracked() {
+    let axis = [0.3f32, -0.5, 0.8];
+    let n = quat::norm(&axis);
+    let rate = 2.0;
+    let omega = [axis[0] / n * rate, axis[1] / n * rate, axis[2] / n * rate];
+    let start = axis_angle([1.0, 0.0, 0.0], 0.4);
+    let config = FusionConfig {
+        accel_lag_secs: 0.0,
+        mag_lag_secs: 0.0,
+        ..FusionConfig::DEFAULT
+    };
+    let Ok(mut f) = Fusion::new(config, DT) else {
+        panic!("config rejected")
+    };
+    let mut worst = 0.0f32;
+    for i in 0..2000 {
+        // Body-frame rate: the truth is start ⊗ exp(ω t), evaluated in f64-free closed form.
+        let t = (i + 1) as f32 * DT;
+        let truth = quat::mul(&start, &axis_angle(omega, rate * t));
+        let (accel, mag) = readings(&truth, &FIELD_IN_WORLD);
+        if i == 0 {
+            // Initialise on the first sample's orientation.
+            for _ in 0..4 {
+                feed(&mut f, [0.0; 3], accel, mag);
+            }
+        }
+        feed(&mut f, omega, accel, mag);
+        if i > 100 {
+            worst = worst.max(angle_deg(&f.world_from_sensor(), &truth));
+        }
+    }
+    assert!(worst < 0.5, "worst error {worst}°");
+}
+
+/// A constant gyro bias of 1.55°/s (below the 2°/s rest threshold) is estimated to within 0.05°/s after 12 s
+/// of rest (with ±0.2°/s of deterministic noise on every sample).
+#[test]
+fn gyro_bias_is_estimated_at_rest() {
+    let bias = [0.01f32, -0.02, 0.015];
+    let truth = axis_angle([0.2, 1.0, 0.1], 0.7);
+    let (accel, mag) = readings(&truth, &FIELD_IN_WORLD);
+    let mut f = new_filter();
+    let mut seed = 12345u32;
+    let mut noise = || {
+        seed = seed.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+        (f32::from((seed >> 16) as u16) / 65535.0 - 0.5) * 0.007
+    };
+    for _ in 0..(12.0 / DT) as usize {
+        let g = [bias[0] + noise(), bias[1] + noise(), bias[2] + noise()];
+        feed(&mut f, g, accel, mag);
+    }
+    assert!(f.flags().rest && f.flags().bias_converged);
+    let est = f.gyro_bias_rad_s();
+    for i in 0..3 {
+        assert!(
+            (est[i] - bias[i]).abs() < 0.05 * core::f32::consts::PI / 180.0,
+            "axis {i}: {} vs {}",
+            est[i],
+            bias[i]
+        );
+    }
+    // The tilt the bias caused before it was known (about 3° in the first 2 s) has been
+    // corrected away (heading follows the magnetometer, more slowly).
+    assert!(inclination_deg(&f.world_from_sensor(), &truth) < 0.5);
+}
+
+/// A strong magnetic disturbance (a 30 µT field added along east for 20 s) moves the heading
+/// by less than 0.5°; without rejection it would turn it by about 56°.
+#[test]
+fn magnetic_disturbance_is_rejected() {
+    let truth = axis_angle([0.0, 0.0, 1.0], 0.5);
+    let (accel, mag) = readings(&truth, &FIELD_IN_WORLD);
+    let mut f = new_filter();
+    for _ in 0..(5.0 / DT) as usize {
+        feed(&mut f, [0.0; 3], accel, mag);
+    }
+    let before = f.world_from_sensor();
+    let disturbed_world = [
+        FIELD_IN_WORLD[0] + 30.0,
+        FIELD_IN_WORLD[1],
+        FIELD_IN_WORLD[2],
+    ];
+    let (_, mag_disturbed) = readings(&truth, &disturbed_world);
+    for _ in 0..(20.0 / DT) as usize {
+        feed(&mut f, [0.0; 3], accel, mag_disturbed);
+    }
+    assert!(f.flags().mag_disturbed);
+    let moved = angle_deg(
+        &f.world_from_sensor(),
+        &[before.w, before.x, before.y, before.z],
+    );
+    assert!(moved < 0.5, "heading moved {moved}°");
+}
+
+/// A tilted field (e.g. soft iron) can never tilt the estimate: heading only.
+#[test]
+fn magnetometer_corrects_heading_only() {
+    let truth = axis_angle([1.0, 0.2, 0.0], 0.3);
+    let (accel, _) = readings(&truth, &FIELD_IN_WORLD);
+    let mut f = new_filter();
+    let odd_field = [10.0, 15.0, 20.0];
+    let (_, mag) = readings(&truth, &odd_field);
+    for _ in 0..2000 {
+        feed(&mut f, [0.0; 3], accel, mag);
+    }
+    assert!(inclination_deg(&f.world_from_sensor(), &truth) < 0.05);
+}
+
+/// Bad samples return an error, raise the flag and leave the state bit-for-bit intact.
+#[test]
+fn bad_samples_leave_state_intact() {
+    let truth = axis_angle([0.3, 0.1, 1.0], 1.0);
+    let (accel, mag) = readings(&truth, &FIELD_IN_WORLD);
+    let mut f = new_filter();
+    for i in 0..500 {
+        feed(&mut f, [0.01 * (i % 7) as f32, 0.0, 0.0], accel, mag);
+    }
+    let sat = FusionConfig::DEFAULT.accel_saturation_m_s2;
+    let bad_imu: [([f32; 3], [f32; 3], FusionError); 6] = [
+        ([f32::NAN, 0.0, 0.0], accel, FusionError::NonFinite),
+        ([0.0; 3], [0.0, f32::INFINITY, 0.0], FusionError::NonFinite),
+        ([0.0; 3], [0.0; 3], FusionError::ZeroNorm),
+        ([0.0; 3], [sat, 0.0, 0.0], FusionError::Saturated),
+        ([100.0, 0.0, 0.0], accel, FusionError::Saturated),
+        ([0.0, f32::NEG_INFINITY, 0.0], accel, FusionError::NonFinite),
+    ];
+    for (g, a, e) in bad_imu {
+        let before = f;
+        assert_eq!(f.update_imu(g, a), Err(e));
+        assert!(f.flags().last_sample_rejected);
+        assert_same_state(&before, &f);
+    }
+    for (m, e) in [
+        ([0.0; 3], FusionError::ZeroNorm),
+        ([f32::NAN, 1.0, 1.0], FusionError::NonFinite),
+    ] {
+        let before = f;
+        assert_eq!(f.update_mag(m), Err(e));
+        assert_same_state(&before, &f);
+    }
+    assert_eq!(f.update_gyro([f32::NAN; 3]), Err(FusionError::NonFinite));
+    // A good sample clears the flag.
+    feed(&mut f, [0.0; 3], accel, mag);
+    assert!(!f.flags().last_sample_rejected);
+}
+
+/// Same state: the same outputs now and after the same further samples.
+fn assert_same_state(a: &Fusion, b: &Fusion) {
+    let (mut a, mut b) = (*a, *b);
+    for i in 0..50 {
+        let g = [0.1, -0.2 * i as f32 * 0.01, 0.05];
+        let acc = [0.5, 0.2, 9.7];
+        let m = [3.0, 18.0, -40.0];
+        assert_eq!(a.update_imu(g, acc), b.update_imu(g, acc));
+        assert_eq!(a.update_mag(m), b.update_mag(m));
+        assert_eq!(a.world_from_sensor(), b.world_from_sensor());
+        assert_eq!(a.world_from_sensor_6d(), b.world_from_sensor_6d());
+        assert_eq!(a.gyro_bias_rad_s(), b.gyro_bias_rad_s());
+    }
+}
+
+/// Strong zero-mean linear acceleration (±25 m/s², 2.5 g, at 2 Hz along a horizontal axis,
+/// starting after 5 s of rest) tilts the estimate by less than 1°. The motion is
+/// `x = A (1 − cos ωt)`: it starts and stays at zero mean velocity, as a body does.
+#[test]
+fn linear_acceleration_is_rejected() {
+    let truth = axis_angle([0.0, 1.0, 0.0], 0.2);
+    let mut f = new_filter();
+    let (accel0, mag) = readings(&truth, &FIELD_IN_WORLD);
+    for _ in 0..1000 {
+        feed(&mut f, [0.0; 3], accel0, mag);
+    }
+    let mut worst = 0.0f32;
+    for i in 0..4000 {
+        let t = i as f32 * DT;
+        let lin = 25.0 * libm::cosf(4.0 * core::f32::consts::PI * t);
+        let accel = quat::rotate_inv(&truth, &[lin, 0.0, G]);
+        feed(&mut f, [0.0; 3], accel, mag);
+        worst = worst.max(inclination_deg(&f.world_from_sensor_6d(), &truth));
+    }
+    assert!(worst < 1.0, "worst tilt {worst}°");
+}
+
+#[test]
+fn exp_series_matches_libm() {
+    for &a in &[1e-4f32, 0.01, 0.1, 0.39, 0.41, 1.0] {
+        let q = quat::exp_rotation(&[a, 0.0, 0.0]);
+        assert!((q[0] - libm::cosf(0.5 * a)).abs() < 2e-7, "{a}");
+        assert!((q[1] - libm::sinf(0.5 * a)).abs() < 2e-7, "{a}");
+    }
+}
