@@ -1,2 +1,72 @@
-//! ubk-tracker (being written).
-fn main() {}
+//! `ubk-tracker`: opens the tracker window (on the simulator unless told otherwise).
+
+use anyhow::Context as _;
+use clap::Parser;
+use ubk_tracker::SETTINGS_KEY;
+use ubk_tracker::app::{RunOptions, TrackerApp};
+use ubk_tracker::settings::{Settings, SourceKind};
+
+/// ubk's desktop tracker: live 3D body, sensors, calibration, plots, record and replay.
+#[derive(Parser, Debug)]
+#[command(version)]
+struct Args {
+    /// Run N frames on the simulator with continuous repaint, print frame times (last line
+    /// JSON: frame_ms_median, frame_ms_p99) and quit.
+    #[arg(long, value_name = "N")]
+    bench_frames: Option<u32>,
+    /// Start on the simulator with this motion script (a–e, or random-N).
+    #[arg(long)]
+    script: Option<String>,
+    /// Start replaying this recording.
+    #[arg(long, conflicts_with = "script")]
+    replay: Option<std::path::PathBuf>,
+    /// Ignore the saved settings (they are still saved on exit unless --bench-frames).
+    #[arg(long)]
+    fresh: bool,
+    /// Print the 3D view's rectangle to stdout once the body is drawn (screenshot check).
+    #[arg(long)]
+    print_view_rect: bool,
+}
+
+fn main() -> anyhow::Result<()> {
+    let args = Args::parse();
+    let options = RunOptions {
+        bench_frames: args.bench_frames,
+        print_view_rect: args.print_view_rect,
+    };
+    let native = eframe::NativeOptions {
+        viewport: egui::ViewportBuilder::default()
+            .with_title("ubk tracker")
+            .with_inner_size([1280.0, 800.0])
+            .with_position([0.0, 0.0]),
+        ..Default::default()
+    };
+    let fresh = args.fresh || args.bench_frames.is_some();
+    eframe::run_native(
+        "ubk-tracker",
+        native,
+        Box::new(move |cc| {
+            let mut settings: Settings = if fresh {
+                Settings::default()
+            } else {
+                cc.storage
+                    .and_then(|s| eframe::get_value(s, SETTINGS_KEY))
+                    .unwrap_or_default()
+            };
+            if args.bench_frames.is_some() {
+                settings.source = SourceKind::Simulator;
+            }
+            if let Some(script) = args.script {
+                settings.source = SourceKind::Simulator;
+                settings.script = script;
+            }
+            if let Some(path) = args.replay {
+                settings.source = SourceKind::Replay;
+                settings.replay_path = path.display().to_string();
+            }
+            Ok(Box::new(TrackerApp::new(&cc.egui_ctx, settings, options)?))
+        }),
+    )
+    .map_err(|e| anyhow::anyhow!("{e}"))
+    .context("running the tracker window")
+}

@@ -1,0 +1,60 @@
+#!/usr/bin/env bash
+# Runs the tracker on the simulator under Xvfb for a few seconds, takes a screenshot, and
+# checks that the 3D view shows the body (coloured pixels), not a blank or grey window.
+#
+#   host/ubk-tracker/scripts/screenshot.sh            # writes target/screenshots/tracker.png
+#
+# Environment: UBK_SCREENSHOT (output path), UBK_SCREENSHOT_SECS (wait, default 8),
+# UBK_TRACKER_BIN (a built binary; otherwise `cargo build -p ubk-tracker`),
+# UBK_MIN_BODY_FRACTION (default 0.02). Needs xvfb-run, xauth and ImageMagick.
+set -euo pipefail
+root="$(cd "$(dirname "$0")/../../.." && pwd)"
+cd "$root"
+out="${UBK_SCREENSHOT:-target/screenshots/tracker.png}"
+secs="${UBK_SCREENSHOT_SECS:-8}"
+min_fraction="${UBK_MIN_BODY_FRACTION:-0.02}"
+convert=/usr/bin/convert   # the `convert` first on PATH may be a stand-in
+for tool in xvfb-run import "$convert"; do
+  command -v "$tool" >/dev/null || { echo "screenshot.sh: $tool not found (apt-get install xvfb xauth imagemagick)" >&2; exit 2; }
+done
+bin="${UBK_TRACKER_BIN:-}"
+if [ -z "$bin" ]; then
+  cargo build -p ubk-tracker
+  bin="${CARGO_TARGET_DIR:-$root/target}/debug/ubk-tracker"
+fi
+mkdir -p "$(dirname "$out")"
+out="$(cd "$(dirname "$out")" && pwd)/$(basename "$out")"
+scratch="$(mktemp -d)"
+trap 'rm -rf "$scratch"' EXIT
+export XDG_RUNTIME_DIR="$scratch/run" XDG_DATA_HOME="$scratch/data" XDG_CONFIG_HOME="$scratch/config"
+mkdir -p "$XDG_RUNTIME_DIR" && chmod 700 "$XDG_RUNTIME_DIR"
+log="$scratch/tracker.log"
+rm -f "$out"
+xvfb-run -a -s "-screen 0 1280x800x24" bash -c '
+  "$1" --fresh --print-view-rect >"$2" 2>&1 &
+  pid=$!
+  sleep "$3"
+  import -window root "$4"
+  kill "$pid" 2>/dev/null || true
+  wait "$pid" 2>/dev/null || true
+' _ "$bin" "$log" "$secs" "$out"
+[ -s "$out" ] || { echo "screenshot.sh: no screenshot written" >&2; cat "$log" >&2; exit 1; }
+rect="$(grep '^UBK_VIEW3D_RECT ' "$log" | tail -n 1 || true)"
+if [ -z "$rect" ]; then
+  echo "screenshot.sh: the tracker never drew the body (no UBK_VIEW3D_RECT line); its log:" >&2
+  cat "$log" >&2
+  exit 1
+fi
+read -r _ x y w h <<<"$rect"
+# Fraction of the 3D view's pixels with real colour (chroma > 12%): the background and the
+# floor grid are grey, the body's capsules are coloured.
+fraction="$("$convert" "$out" -crop "${w%.*}x${h%.*}+${x%.*}+${y%.*}" +repage \
+  -fx 'max(max(r,g),b)-min(min(r,g),b) > 0.12 ? 1 : 0' -format '%[fx:mean]' info:)"
+echo "screenshot: $out"
+echo "3D view ${w}x${h} at ${x},${y}: body pixel fraction $fraction (minimum $min_fraction)"
+if awk -v f="$fraction" -v m="$min_fraction" 'BEGIN { exit !(f >= m) }'; then
+  echo "screenshot check: ok"
+else
+  echo "screenshot check: FAILED (the 3D view looks blank)" >&2
+  exit 1
+fi

@@ -1,0 +1,597 @@
+//! The tracker's state and the logic the panels call. Drawing lives in [`crate::ui`].
+
+use crate::export::ExportJob;
+use crate::history::{History, Sample};
+use crate::moveid::{MoveDetector, swap_assignments};
+use crate::session::{BodyFrame, Message, PortAssignment, SessionManager, SourceConfig, UiWaker};
+use crate::settings::{Settings, SourceKind};
+use crate::wizard::{CalibWizard, WizardAction};
+use std::path::PathBuf;
+use std::sync::{Arc, Mutex};
+use ubk_core::model::{BodyModel, Segment};
+use ubk_sim::motion::MotionScript;
+
+/// Options of one run (from the command line), not persisted.
+#[derive(Debug, Clone, Default)]
+pub struct RunOptions {
+    /// Run this many frames with continuous repaint, print the frame-time JSON, and quit.
+    pub bench_frames: Option<u32>,
+    /// Print the 3D view's rectangle (physical pixels) to stdout, for the screenshot check.
+    pub print_view_rect: bool,
+}
+
+/// The control panel's tabs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Tab {
+    /// Choose and control the source.
+    #[default]
+    Source,
+    /// Boards and their segments.
+    Sensors,
+    /// The calibration wizard.
+    Calibration,
+    /// Record and export.
+    Record,
+    /// Body dimensions.
+    Body,
+}
+
+impl Tab {
+    /// Every tab, in display order.
+    pub const ALL: [Tab; 5] = [
+        Tab::Source,
+        Tab::Sensors,
+        Tab::Calibration,
+        Tab::Record,
+        Tab::Body,
+    ];
+
+    /// The tab's title.
+    pub fn label(self) -> &'static str {
+        match self {
+            Tab::Source => "Source",
+            Tab::Sensors => "Sensors",
+            Tab::Calibration => "Calibration",
+            Tab::Record => "Record / export",
+            Tab::Body => "Body",
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::settings::PortChoice;
+
+    #[test]
+    fn the_default_source_is_the_simulator_and_bad_choices_are_errors() {
+        let mut s = Settings::default();
+        assert!(matches!(
+            source_config(&s),
+            Ok((SourceConfig::Simulator { .. }, _))
+        ));
+        s.script = "no-such-script".into();
+        assert!(source_config(&s).is_err());
+        s.source = SourceKind::Serial;
+        assert!(source_config(&s).is_err(), "no port chosen");
+        s.ports.push(PortChoice {
+            path: "/dev/ttyUSB0".into(),
+            segment: Some(Segment::Torso),
+        });
+        let Ok((SourceConfig::Serial { ports, baud }, _)) = source_config(&s) else {
+            panic!()
+        };
+        assert_eq!(
+            (ports.len(), baud, ports[0].segment),
+            (1, 115_200, Some(Segment::Torso))
+        );
+        s.source = SourceKind::Replay;
+        assert!(source_config(&s).is_err(), "no file chosen");
+        s.replay_path = "take.ubkcap".into();
+        assert!(matches!(
+            source_config(&s),
+            Ok((
+                SourceConfig::Replay {
+                    start_paused: true,
+                    ..
+                },
+                _
+            ))
+        ));
+    }
+
+    #[test]
+    fn bench_summary_takes_median_and_p99() {
+        let v: Vec<f64> = (1..=100).map(f64::from).collect();
+        let (m, p) = median_p99(&v);
+        assert!(
+            (m - 50.0).abs() <= 1.0 && (p - 99.0).abs() <= 1.0,
+            "{m} {p}"
+        );
+        assert!(median_p99(&[]).0.is_nan());
+    }
+}
+
+/// How long messages stay on screen, seconds.
+const MESSAGE_SECS: f64 = 12.0;
+
+/// Frame-time samples of a `--bench-frames` run.
+#[derive(Debug, Clone, Default)]
+pub struct Bench {
+    /// Frames wanted.
+    pub target: u32,
+    /// Frames that had data, skipped before measuring (warm-up).
+    pub warmup_left: u32,
+    /// Measured frame times, ms.
+    pub frame_ms: Vec<f64>,
+    /// Time spent in the tracker's own code per frame (poll, layout, scene), ms.
+    pub ui_ms: Vec<f64>,
+    /// Solved body frames received while measuring.
+    pub body_frames: u64,
+    /// UI clock when measuring began.
+    pub started_secs: Option<f64>,
+    /// The JSON has been printed.
+    pub done: bool,
+}
+
+impl Bench {
+    /// `(median, p99)` of the measured frame times, ms.
+    pub fn summary(&self) -> (f64, f64) {
+        median_p99(&self.frame_ms)
+    }
+}
+
+/// `(median, p99)` of `values` (NaN when empty).
+pub fn median_p99(values: &[f64]) -> (f64, f64) {
+    {
+        let mut v = values.to_vec();
+        v.sort_by(f64::total_cmp);
+        let pick = |q: f64| {
+            v.get(((v.len() as f64 - 1.0) * q).round() as usize)
+                .copied()
+                .unwrap_or(f64::NAN)
+        };
+        (pick(0.5), pick(0.99))
+    }
+}
+
+/// The tracker application.
+pub struct TrackerApp {
+    /// Persisted settings.
+    pub settings: Settings,
+    /// The live session and its background operations.
+    pub sessions: SessionManager,
+    /// The newest solved frame.
+    pub latest: Option<BodyFrame>,
+    /// The body model of the running session (with calibrated mounts once calibrated).
+    pub model: BodyModel,
+    /// The plots' data.
+    pub history: History,
+    /// The calibration wizard.
+    pub wizard: CalibWizard,
+    /// A running "move this sensor" identification.
+    pub move_detector: Option<MoveDetector>,
+    /// A running export.
+    pub export: Option<ExportJob>,
+    /// The last recording finished in this run (offered for replay and export).
+    pub last_recording: Option<PathBuf>,
+    /// Messages shown in the window, with the UI time they arrived.
+    pub messages: Vec<(f64, Message)>,
+    /// Serial ports found by the last listing (filled off the UI thread).
+    pub ports_found: Arc<Mutex<Option<Vec<String>>>>,
+    /// Solved frames received since the session started.
+    pub frames_received: u64,
+    /// Options of this run.
+    pub options: RunOptions,
+    /// Benchmark state, for `--bench-frames`.
+    pub bench: Option<Bench>,
+    /// The 3D view's rectangle in the last frame, points.
+    pub view_rect: Option<egui::Rect>,
+    /// The view rectangle has been printed (`--print-view-rect`).
+    pub view_rect_printed: bool,
+    /// UI clock of the current frame, seconds.
+    pub now_secs: f64,
+    /// The control panel's open tab.
+    pub tab: Tab,
+    /// A replay waits (paused) for its boards to be given segments: the segments by board
+    /// index, as they were when the last recording was made.
+    pending_replay: Option<Vec<Option<Segment>>>,
+    /// Board segments when the running recording started, by board index.
+    recorded_segments: Vec<Option<Segment>>,
+    io_results: Arc<Mutex<Vec<IoResult>>>,
+    waker: UiWaker,
+}
+
+/// The outcome of a small file operation done off the UI thread: a message, and body
+/// dimensions when a body-model file was loaded.
+type IoResult = (Message, Option<crate::body::BodyDims>);
+
+impl TrackerApp {
+    /// A tracker using `settings`, starting the configured source at once.
+    pub fn new(
+        ctx: &egui::Context,
+        settings: Settings,
+        options: RunOptions,
+    ) -> Result<Self, ubk_core::model::ModelError> {
+        let repaint_ctx = ctx.clone();
+        let waker: UiWaker = Arc::new(move || repaint_ctx.request_repaint());
+        let bench = options.bench_frames.map(|n| Bench {
+            target: n,
+            warmup_left: 30,
+            ..Default::default()
+        });
+        let mut app = Self {
+            model: match settings.body.to_model() {
+                Ok(m) => m,
+                Err(_) => BodyModel::from_height(1.75)?,
+            },
+            settings,
+            sessions: SessionManager::new(Arc::clone(&waker)),
+            latest: None,
+            history: History::default(),
+            wizard: CalibWizard::default(),
+            move_detector: None,
+            export: None,
+            last_recording: None,
+            messages: Vec::new(),
+            ports_found: Arc::new(Mutex::new(None)),
+            frames_received: 0,
+            options,
+            bench,
+            view_rect: None,
+            view_rect_printed: false,
+            now_secs: 0.0,
+            tab: Tab::Sensors,
+            pending_replay: None,
+            recorded_segments: Vec::new(),
+            io_results: Arc::new(Mutex::new(Vec::new())),
+            waker,
+        };
+        app.refresh_ports();
+        app.apply_source();
+        Ok(app)
+    }
+
+    /// Shows a message in the window.
+    pub fn push_message(&mut self, m: Message) {
+        self.messages.push((self.now_secs, m));
+        if self.messages.len() > 50 {
+            self.messages.remove(0);
+        }
+    }
+
+    /// The session configuration the settings describe, and a label for it.
+    pub fn source_config(&self) -> Result<(SourceConfig, String), String> {
+        source_config(&self.settings)
+    }
+
+    /// Stops the running source and starts the one the settings describe (in the
+    /// background: the window keeps running).
+    pub fn apply_source(&mut self) {
+        let model = match self.settings.body.to_model() {
+            Ok(m) => m,
+            Err(e) => {
+                self.push_message(Message::error(format!(
+                    "Body model: {e}; keeping the previous one"
+                )));
+                self.model
+            }
+        };
+        match self.source_config() {
+            Ok((config, label)) => {
+                self.model = model;
+                self.pending_replay = matches!(config, SourceConfig::Replay { .. })
+                    .then(|| self.recorded_segments.clone());
+                self.sessions.switch(config, model, label);
+            }
+            Err(e) => self.push_message(Message::error(e)),
+        }
+    }
+
+    /// Lists serial ports on a background thread.
+    pub fn refresh_ports(&self) {
+        let slot = Arc::clone(&self.ports_found);
+        let waker = Arc::clone(&self.waker);
+        std::thread::spawn(move || {
+            let ports = ubk_host::serial::available_ports();
+            *slot.lock().unwrap_or_else(|p| p.into_inner()) = Some(ports);
+            waker();
+        });
+    }
+
+    /// A function a background thread calls with its outcome (it wakes the UI).
+    pub fn io_result_slot(
+        &self,
+    ) -> impl Fn(Message, Option<crate::body::BodyDims>) + Send + 'static {
+        let slot = Arc::clone(&self.io_results);
+        let waker = Arc::clone(&self.waker);
+        move |m, dims| {
+            slot.lock()
+                .unwrap_or_else(|p| p.into_inner())
+                .push((m, dims));
+            waker();
+        }
+    }
+
+    /// Polls the session and advances everything that depends on new data. Called once per
+    /// frame before drawing.
+    pub fn tick(&mut self, now_secs: f64) {
+        self.now_secs = now_secs;
+        let polled = self.sessions.poll();
+        if polled.started {
+            self.history.clear();
+            self.latest = None;
+            self.frames_received = 0;
+            self.wizard = CalibWizard::default();
+            self.move_detector = None;
+        }
+        for m in polled.messages {
+            self.push_message(m);
+        }
+        let io: Vec<IoResult> =
+            std::mem::take(&mut *self.io_results.lock().unwrap_or_else(|p| p.into_inner()));
+        for (m, dims) in io {
+            if let Some(d) = dims {
+                self.settings.body = d;
+            }
+            self.push_message(m);
+        }
+        if let Some(done) = polled.recording_finished {
+            self.last_recording = Some(done.path);
+        }
+        self.frames_received += polled.frames.len() as u64;
+        if let Some(b) = self.bench.as_mut()
+            && b.started_secs.is_some()
+        {
+            b.body_frames += polled.frames.len() as u64;
+        }
+        for f in &polled.frames {
+            self.history.push(Sample::of(f));
+            if let Some(d) = self.move_detector.as_mut() {
+                d.push(f);
+            }
+        }
+        if let Some(f) = polled.frames.last() {
+            self.latest = Some(*f);
+        }
+        self.prepare_replay();
+        if let Some(session) = self.sessions.session() {
+            self.model = session.body_model();
+            let state = session.calibration();
+            if let Some(WizardAction::StartCalibration(pose)) = self.wizard.tick(now_secs, &state)
+                && let Err(e) = session.calibrate(pose, self.settings.calib_hold_secs)
+            {
+                self.wizard.step = crate::wizard::WizardStep::Failed(e.to_string());
+            }
+        }
+        self.finish_move_detection();
+        if let Some(job) = &self.export
+            && let Some(r) = job.try_finish()
+        {
+            self.export = None;
+            self.push_message(match r {
+                Ok(done) => Message::info(format!(
+                    "Exported {} frames to {}",
+                    done.frames,
+                    done.path.display()
+                )),
+                Err(e) => Message::error(format!("Export failed: {e}")),
+            });
+        }
+        let now = self.now_secs;
+        self.messages
+            .retain(|(t, m)| m.is_error || now - t < MESSAGE_SECS);
+    }
+
+    /// A recording replayed from its start carries no board hellos, so its boards come up
+    /// without segments: give each the segment it had when recorded (else index order),
+    /// then start playing.
+    fn prepare_replay(&mut self) {
+        let Some(wanted) = &self.pending_replay else {
+            return;
+        };
+        let Some(session) = self.sessions.session() else {
+            return;
+        };
+        if session.replay().is_none() {
+            return;
+        }
+        let boards = session.boards();
+        if boards.is_empty() {
+            return;
+        }
+        for (i, b) in boards.iter().enumerate() {
+            if b.segment.is_none() {
+                let segment = wanted.get(i).copied().flatten().or(Segment::from_index(i));
+                if let Some(segment) = segment {
+                    let _ = session.assign_segment(i, segment);
+                }
+            }
+        }
+        session.set_paused(false);
+        self.pending_replay = None;
+    }
+
+    /// Starts "move this sensor" for `target`.
+    pub fn identify_sensor(&mut self, target: Segment) {
+        self.move_detector = Some(MoveDetector::new(target));
+    }
+
+    fn finish_move_detection(&mut self) {
+        let Some(d) = &self.move_detector else { return };
+        let Some(moved) = d.moved_segment() else {
+            return;
+        };
+        let target = d.target;
+        self.move_detector = None;
+        let Some(session) = self.sessions.session() else {
+            return;
+        };
+        let boards: Vec<_> = session.boards().iter().map(|b| b.segment).collect();
+        let mut result = Ok(());
+        for (board, segment) in swap_assignments(&boards, moved, target) {
+            result = result.and(session.assign_segment(board, segment));
+        }
+        let msg = match result {
+            Ok(()) => Message::info(format!("The moved board is now on {target}")),
+            Err(e) => Message::error(format!("Could not reassign the board: {e}")),
+        };
+        self.push_message(msg);
+    }
+
+    /// Assigns a board to a segment.
+    pub fn assign(&mut self, board: usize, segment: Segment) {
+        if let Some(s) = self.sessions.session()
+            && let Err(e) = s.assign_segment(board, segment)
+        {
+            self.push_message(Message::error(format!("Could not assign the board: {e}")));
+        }
+    }
+
+    /// Starts recording to the configured file.
+    pub fn start_recording(&mut self) {
+        if let Some(s) = self.sessions.session() {
+            self.recorded_segments = s.boards().iter().map(|b| b.segment).collect();
+        }
+        self.sessions.start_recording(self.settings.record_path());
+    }
+
+    /// Stops the recording.
+    pub fn stop_recording(&mut self) {
+        self.sessions.stop_recording();
+    }
+
+    /// Switches to replaying `path`.
+    pub fn replay(&mut self, path: PathBuf) {
+        self.settings.replay_path = path.display().to_string();
+        self.settings.source = SourceKind::Replay;
+        self.apply_source();
+    }
+
+    /// Exports `recording` to the configured destination, off the UI thread.
+    pub fn start_export(&mut self, recording: PathBuf) {
+        if self.export.is_some() {
+            return;
+        }
+        let out = PathBuf::from(self.settings.export_path.trim());
+        let segments = self.recorded_segments.clone();
+        match ExportJob::spawn(
+            recording,
+            out,
+            self.model,
+            segments,
+            Arc::clone(&self.waker),
+        ) {
+            Ok(job) => self.export = Some(job),
+            Err(e) => self.push_message(Message::error(format!("Export: {e}"))),
+        }
+    }
+
+    /// Records one frame time for `--bench-frames`; true when the run is complete.
+    pub fn bench_frame(&mut self, cpu_secs: Option<f32>) -> bool {
+        let has_data = self.latest.is_some();
+        let now = self.now_secs;
+        let Some(b) = self.bench.as_mut() else {
+            return false;
+        };
+        if b.done {
+            return true;
+        }
+        if !has_data {
+            return false;
+        }
+        if b.warmup_left > 0 {
+            b.warmup_left -= 1;
+            return false;
+        }
+        if b.started_secs.is_none() {
+            b.started_secs = Some(now);
+            return false;
+        }
+        if let Some(s) = cpu_secs {
+            b.frame_ms.push(f64::from(s) * 1000.0);
+        }
+        if b.frame_ms.len() as u32 >= b.target {
+            b.done = true;
+            let (median, p99) = b.summary();
+            let (ui_median, ui_p99) = median_p99(&b.ui_ms);
+            let elapsed = now - b.started_secs.unwrap_or(now);
+            let fps = if elapsed > 0.0 {
+                b.frame_ms.len() as f64 / elapsed
+            } else {
+                0.0
+            };
+            let body_hz = if elapsed > 0.0 {
+                b.body_frames as f64 / elapsed
+            } else {
+                0.0
+            };
+            println!(
+                "frames measured: {}, display fps {fps:.1}, body frames/s {body_hz:.1}",
+                b.frame_ms.len()
+            );
+            println!("tracker code per frame: median {ui_median:.3} ms, p99 {ui_p99:.3} ms");
+            println!(
+                "{{\"frames\":{},\"frame_ms_median\":{median:.3},\"frame_ms_p99\":{p99:.3},\"ui_ms_median\":{ui_median:.3},\"fps\":{fps:.1},\"body_frames_per_s\":{body_hz:.1}}}",
+                b.frame_ms.len()
+            );
+            return true;
+        }
+        false
+    }
+}
+
+/// The session configuration the settings describe, and a label for it.
+pub fn source_config(s: &Settings) -> Result<(SourceConfig, String), String> {
+    match s.source {
+        SourceKind::Simulator => {
+            let script = MotionScript::parse(&s.script)
+                .ok_or_else(|| format!("unknown motion script `{}`", s.script))?;
+            Ok((
+                SourceConfig::Simulator {
+                    script,
+                    seed: s.sim_seed,
+                },
+                format!("simulator, script {}", script.name()),
+            ))
+        }
+        SourceKind::Serial => {
+            let ports: Vec<_> = s
+                .ports
+                .iter()
+                .filter(|p| !p.path.trim().is_empty())
+                .map(|p| PortAssignment {
+                    path: PathBuf::from(p.path.trim()),
+                    segment: p.segment,
+                })
+                .collect();
+            if ports.is_empty() {
+                return Err("choose at least one serial port".into());
+            }
+            let n = ports.len();
+            Ok((
+                SourceConfig::Serial {
+                    ports,
+                    baud: s.baud,
+                },
+                format!("{n} serial port(s) at {} Bd", s.baud),
+            ))
+        }
+        SourceKind::Replay => {
+            if s.replay_path.trim().is_empty() {
+                return Err("choose a recording to replay".into());
+            }
+            let path = PathBuf::from(s.replay_path.trim());
+            let label = format!("replay of {}", path.display());
+            // Paused until its boards have segments (see `TrackerApp::prepare_replay`).
+            Ok((
+                SourceConfig::Replay {
+                    path,
+                    speed: s.replay_speed,
+                    start_paused: true,
+                },
+                label,
+            ))
+        }
+    }
+}

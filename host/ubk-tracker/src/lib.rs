@@ -1,0 +1,57 @@
+//! ubk-tracker: the desktop tracker (eframe). Live 3D body, sensors, calibration, plots,
+//! record, replay and export, over `ubk_host::live`.
+//!
+//! [`app::TrackerApp`] holds the state and the logic; [`ui`] draws it. The pure parts (the
+//! camera, the scene geometry, the plot history, the calibration wizard, sensor
+//! identification, the body dimensions) are modules of their own with their own tests.
+
+pub mod app;
+pub mod body;
+pub mod camera;
+pub mod export;
+pub mod history;
+pub mod moveid;
+pub mod scene;
+pub mod session;
+pub mod settings;
+pub mod ui;
+pub mod wizard;
+
+use app::TrackerApp;
+
+impl TrackerApp {
+    /// One frame: poll the session, then draw. eframe calls this through [`eframe::App`];
+    /// tests call it directly.
+    pub fn show(&mut self, ui: &mut egui::Ui) {
+        let now = ui.input(|i| i.time);
+        self.tick(now);
+        ui::app_ui(self, ui);
+    }
+}
+
+/// The key the settings are stored under.
+pub const SETTINGS_KEY: &str = "ubk-tracker-settings";
+
+impl eframe::App for TrackerApp {
+    fn ui(&mut self, ui: &mut egui::Ui, frame: &mut eframe::Frame) {
+        let started = std::time::Instant::now();
+        self.show(ui);
+        if let Some(b) = self.bench.as_mut()
+            && b.started_secs.is_some()
+        {
+            b.ui_ms.push(started.elapsed().as_secs_f64() * 1000.0);
+        }
+        if self.bench.is_some() {
+            let cpu = frame.info().cpu_usage;
+            if self.bench_frame(cpu) {
+                ui.ctx().send_viewport_cmd(egui::ViewportCommand::Close);
+            } else {
+                ui.ctx().request_repaint();
+            }
+        }
+    }
+
+    fn save(&mut self, storage: &mut dyn eframe::Storage) {
+        eframe::set_value(storage, SETTINGS_KEY, &self.settings);
+    }
+}

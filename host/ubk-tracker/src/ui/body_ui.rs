@@ -1,0 +1,105 @@
+//! Body panel: height, editable segment lengths, save/load of the TOML body model.
+
+use crate::app::TrackerApp;
+use crate::body::BodyDims;
+use crate::session::Message;
+
+pub(super) fn body_ui(app: &mut TrackerApp, ui: &mut egui::Ui) {
+    let dims = &mut app.settings.body;
+    let mut changed = false;
+    ui.horizontal(|ui| {
+        let l = ui.label("Height");
+        changed |= ui
+            .add(
+                egui::DragValue::new(&mut dims.height_m)
+                    .range(0.5..=2.8)
+                    .speed(0.01)
+                    .suffix(" m"),
+            )
+            .labelled_by(l.id)
+            .changed();
+        if ui.button("Lengths from height").clicked() {
+            *dims = BodyDims::from_height(dims.height_m);
+            changed = true;
+        }
+    });
+    egui::Grid::new("lengths").num_columns(2).show(ui, |ui| {
+        for (label, v) in [
+            ("Shoulder width", &mut dims.shoulder_width_m),
+            ("Torso (waist → shoulders)", &mut dims.torso_len_m),
+            ("Pelvis (hips → waist)", &mut dims.pelvis_len_m),
+            ("Upper arm", &mut dims.upper_arm_len_m),
+            ("Forearm", &mut dims.forearm_len_m),
+            ("Hand", &mut dims.hand_len_m),
+        ] {
+            let l = ui.label(label);
+            changed |= ui
+                .add(
+                    egui::DragValue::new(v)
+                        .range(0.0..=1.5)
+                        .speed(0.002)
+                        .suffix(" m"),
+                )
+                .labelled_by(l.id)
+                .changed();
+            ui.end_row();
+        }
+    });
+    ui.horizontal(|ui| {
+        let label = ui.label("File");
+        ui.text_edit_singleline(&mut app.settings.body_file)
+            .labelled_by(label.id);
+    });
+    ui.horizontal(|ui| {
+        if ui.button("Save").clicked() {
+            save_body(app);
+        }
+        if ui.button("Load").clicked() {
+            load_body(app);
+        }
+        if ui.button("Apply (restarts the source)").clicked() {
+            app.apply_source();
+        }
+    });
+    if changed && let Err(e) = app.settings.body.to_model() {
+        ui.colored_label(egui::Color32::LIGHT_RED, e.to_string());
+    }
+}
+
+/// Writes the body-model TOML on a background thread.
+fn save_body(app: &mut TrackerApp) {
+    let path = std::path::PathBuf::from(app.settings.body_file.trim());
+    match app.settings.body.to_toml() {
+        Ok(text) => {
+            let result = app.io_result_slot();
+            std::thread::spawn(move || {
+                let r = std::fs::write(&path, text)
+                    .map(|()| Message::info(format!("Saved the body model to {}", path.display())))
+                    .unwrap_or_else(|e| Message::error(format!("Saving {}: {e}", path.display())));
+                result(r, None);
+            });
+        }
+        Err(e) => app.push_message(Message::error(e.to_string())),
+    }
+}
+
+/// Reads the body-model TOML on a background thread.
+fn load_body(app: &mut TrackerApp) {
+    let path = std::path::PathBuf::from(app.settings.body_file.trim());
+    let result = app.io_result_slot();
+    std::thread::spawn(move || {
+        match std::fs::read_to_string(&path)
+            .map_err(|e| e.to_string())
+            .and_then(|t| BodyDims::from_toml(&t).map_err(|e| e.to_string()))
+        {
+            Ok(dims) => result(
+                Message::info(format!("Loaded the body model from {}", path.display())),
+                Some(dims),
+            ),
+            Err(e) => result(
+                Message::error(format!("Loading {}: {e}", path.display())),
+                None,
+            ),
+        }
+    });
+}

@@ -1,0 +1,88 @@
+//! The window's panels. Each `*_ui` function draws one panel and calls [`TrackerApp`]'s
+//! methods for anything beyond drawing.
+
+mod body_ui;
+mod calib_ui;
+mod plots_ui;
+mod record_ui;
+mod sensors_ui;
+mod sources_ui;
+mod view_ui;
+
+use crate::app::{Tab, TrackerApp};
+use egui::{Color32, RichText};
+
+/// Draws the whole window.
+pub fn app_ui(app: &mut TrackerApp, ui: &mut egui::Ui) {
+    egui::Panel::top("top").show(ui, |ui| top_bar_ui(app, ui));
+    egui::Panel::bottom("messages").show(ui, |ui| messages_ui(app, ui));
+    egui::Panel::left("controls")
+        .resizable(true)
+        .default_size(360.0)
+        .show(ui, |ui| {
+            ui.horizontal_wrapped(|ui| {
+                for tab in Tab::ALL {
+                    ui.selectable_value(&mut app.tab, tab, tab.label());
+                }
+            });
+            ui.separator();
+            egui::ScrollArea::vertical().show(ui, |ui| match app.tab {
+                Tab::Source => sources_ui::sources_ui(app, ui),
+                Tab::Sensors => sensors_ui::sensors_ui(app, ui),
+                Tab::Calibration => calib_ui::calib_ui(app, ui),
+                Tab::Record => record_ui::record_ui(app, ui),
+                Tab::Body => body_ui::body_ui(app, ui),
+            });
+        });
+    egui::CentralPanel::default().show(ui, |ui| {
+        let plots_h = (ui.available_height() * 0.38).clamp(160.0, 360.0);
+        egui::Panel::bottom("plots")
+            .resizable(true)
+            .default_size(plots_h)
+            .show(ui, |ui| plots_ui::plots_ui(app, ui));
+        egui::CentralPanel::default().show(ui, |ui| view_ui::view_ui(app, ui));
+    });
+}
+
+fn top_bar_ui(app: &mut TrackerApp, ui: &mut egui::Ui) {
+    ui.horizontal(|ui| {
+        ui.heading("ubk tracker");
+        ui.separator();
+        if let Some(label) = app.sessions.starting() {
+            ui.spinner();
+            ui.label(format!("starting {label}…"));
+        } else if app.sessions.session().is_some() {
+            ui.label(format!("{} frames", app.frames_received));
+            if let Some(f) = &app.latest {
+                ui.label(format!("t = {:.1} s", f.t_secs));
+            }
+        } else {
+            ui.label(RichText::new("no source running").color(Color32::LIGHT_RED));
+        }
+        if let Some(r) = app.sessions.session().and_then(|s| s.recording()) {
+            ui.separator();
+            ui.label(
+                RichText::new(format!("REC {:.0} s", r.elapsed_secs))
+                    .color(Color32::from_rgb(230, 70, 70)),
+            );
+        }
+    });
+}
+
+fn messages_ui(app: &mut TrackerApp, ui: &mut egui::Ui) {
+    ui.horizontal(|ui| {
+        if app.messages.is_empty() {
+            ui.weak("No messages.");
+        } else if ui.small_button("Clear").clicked() {
+            app.messages.clear();
+        }
+    });
+    for (_, m) in app.messages.iter().rev().take(3) {
+        let colour = if m.is_error {
+            Color32::from_rgb(255, 110, 100)
+        } else {
+            ui.visuals().text_color()
+        };
+        ui.label(RichText::new(&m.text).color(colour));
+    }
+}

@@ -1,0 +1,107 @@
+//! Sensors panel: each board's segment, link figures, and "move this sensor".
+
+use crate::app::TrackerApp;
+use crate::session::LinkState;
+use egui::{Color32, RichText};
+use ubk_core::model::Segment;
+
+pub(super) fn sensors_ui(app: &mut TrackerApp, ui: &mut egui::Ui) {
+    let Some(session) = app.sessions.session() else {
+        ui.weak("no source running");
+        return;
+    };
+    let boards = session.boards();
+    if boards.is_empty() {
+        ui.weak("waiting for boards…");
+    }
+    let mut assign = None;
+    for (i, b) in boards.iter().enumerate() {
+        let (text, colour) = match b.link {
+            LinkState::Ok => ("ok", Color32::from_rgb(110, 210, 110)),
+            LinkState::Silent => ("silent", Color32::from_rgb(230, 190, 80)),
+            LinkState::Lost => ("LOST", Color32::from_rgb(255, 90, 80)),
+            LinkState::Connecting => ("connecting", Color32::GRAY),
+        };
+        ui.group(|ui| {
+            ui.horizontal(|ui| {
+                ui.label(
+                    RichText::new(b.name.clone().unwrap_or_else(|| format!("board {i}"))).strong(),
+                );
+                ui.label(RichText::new(text).color(colour));
+                let mut seg = b.segment;
+                egui::ComboBox::new(("board_seg", i), "segment")
+                    .selected_text(seg.map_or("unassigned".to_owned(), |s| s.name().to_owned()))
+                    .show_ui(ui, |ui| {
+                        for s in Segment::ALL {
+                            if ui.selectable_value(&mut seg, Some(s), s.name()).clicked() {
+                                assign = Some((i, s));
+                            }
+                        }
+                    });
+            });
+            ui.label(format!(
+                "{:.0} Hz · loss {:.1}% · CRC errors {}",
+                b.rate_hz,
+                b.packet_loss * 100.0,
+                b.crc_errors
+            ));
+            let seen = b
+                .last_seen_secs_ago
+                .map_or("never".into(), |s| format!("{s:.1} s ago"));
+            let battery = b.battery_mv.map_or("—".into(), |mv| {
+                format!("{:.2} V", f64::from(mv) / 1000.0)
+            });
+            let offset = b
+                .clock_offset_secs
+                .map_or("—".into(), |o| format!("{:+.1} ms", o * 1000.0));
+            ui.label(format!("last seen {seen} · battery {battery}"));
+            ui.label(format!(
+                "clock offset {offset} ({:+.0} ppm)",
+                b.clock_drift_ppm
+            ));
+            if b.mag_disturbed {
+                ui.label(
+                    RichText::new("magnetic disturbance").color(Color32::from_rgb(230, 190, 80)),
+                );
+            }
+            ui.weak(&b.port);
+        });
+    }
+    if let Some((board, segment)) = assign {
+        app.assign(board, segment);
+    }
+    ui.separator();
+    move_this_sensor_ui(app, ui);
+}
+
+fn move_this_sensor_ui(app: &mut TrackerApp, ui: &mut egui::Ui) {
+    if let Some(d) = &app.move_detector {
+        ui.label(format!("Wave the sensor that belongs on {} …", d.target));
+        let best = Segment::ALL
+            .iter()
+            .max_by(|a, b| d.motion_deg[**a].total_cmp(&d.motion_deg[**b]))
+            .copied();
+        if let Some(b) = best {
+            ui.weak(format!(
+                "most motion so far: board on {b} ({:.0}°)",
+                d.motion_deg[b]
+            ));
+        }
+        if ui.button("Cancel").clicked() {
+            app.move_detector = None;
+        }
+        return;
+    }
+    ui.horizontal_wrapped(|ui| {
+        ui.label("Move this sensor:");
+        for s in Segment::ALL {
+            if ui
+                .small_button(s.name())
+                .on_hover_text(format!("Find the board to use for {s}"))
+                .clicked()
+            {
+                app.identify_sensor(s);
+            }
+        }
+    });
+}

@@ -1,0 +1,168 @@
+//! Interaction tests with egui_kittest: the real simulator → protocol → pipeline path.
+#![allow(clippy::unwrap_used)] // test helpers: a failure should stop the test
+
+use egui_kittest::Harness;
+use egui_kittest::kittest::Queryable;
+use std::time::{Duration, Instant};
+use ubk_tracker::app::{RunOptions, TrackerApp};
+use ubk_tracker::settings::{Settings, SourceKind};
+use ubk_tracker::wizard::WizardStep;
+
+fn harness(settings: Settings) -> Harness<'static, TrackerApp> {
+    let ctx = egui::Context::default();
+    let app = TrackerApp::new(&ctx, settings, RunOptions::default()).unwrap();
+    Harness::builder()
+        .with_size(egui::vec2(1280.0, 800.0))
+        .build_ui_state(|ui, app: &mut TrackerApp| app.show(ui), app)
+}
+
+/// Steps the UI until `done` holds (or panics after `secs`), sleeping a little between
+/// frames so the session's threads make progress.
+fn step_until(
+    h: &mut Harness<'static, TrackerApp>,
+    secs: f64,
+    what: &str,
+    done: impl Fn(&TrackerApp) -> bool,
+) {
+    let start = Instant::now();
+    while !done(h.state()) {
+        assert!(
+            start.elapsed().as_secs_f64() < secs,
+            "timed out waiting for {what}; messages: {:?}; frames {}; replay {:?}; boards {:?}",
+            h.state().messages,
+            h.state().frames_received,
+            h.state().sessions.session().and_then(|s| s.replay()),
+            h.state().sessions.session().map(|s| s.boards())
+        );
+        h.step();
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    h.step();
+}
+
+fn temp_dir(name: &str) -> std::path::PathBuf {
+    let d = std::env::temp_dir().join(format!("ubk-tracker-test-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+#[test]
+fn starts_on_the_simulator_and_the_joints_move() {
+    let settings = Settings {
+        script: "random".into(),
+        ..Settings::default()
+    };
+    assert_eq!(settings.source, SourceKind::Simulator);
+    let mut h = harness(settings);
+    step_until(&mut h, 60.0, "frames", |a| a.history.len() > 100);
+    // The script holds still for its first seconds, then moves every joint.
+    let spread = |a: &TrackerApp, f: &dyn Fn(&ubk_tracker::history::Sample) -> f64| {
+        let v = a.history.series(1e9, usize::MAX, f);
+        v.iter().map(|p| p[1]).fold(f64::MIN, f64::max)
+            - v.iter().map(|p| p[1]).fold(f64::MAX, f64::min)
+    };
+    step_until(&mut h, 90.0, "the joints to move", |a| {
+        spread(a, &|s| s.angles_deg[4]) > 5.0 && spread(a, &|s| s.wrist_cm[0][2]) > 2.0
+    });
+    let shown = format!("{:.1}", h.state().history.latest().unwrap().angles_deg[4]);
+    assert!(!shown.is_empty());
+    // The window shows the sensors and the plots.
+    assert!(
+        h.query_all_by_label_contains("Hz").count() >= 6,
+        "a rate per board"
+    );
+    assert!(h.query_by_label("Pause plots").is_some());
+    assert!(
+        !h.state().messages.iter().any(|(_, m)| m.is_error),
+        "{:?}",
+        h.state().messages
+    );
+}
+
+#[test]
+fn the_calibration_wizard_runs_to_a_result() {
+    let settings = Settings {
+        script: "b-arm-still".into(),
+        calib_countdown_secs: 0.5,
+        calib_hold_secs: 1.0,
+        ..Settings::default()
+    };
+    let mut h = harness(settings);
+    step_until(&mut h, 60.0, "frames", |a| a.frames_received > 200);
+    h.get_by_label("Calibration").click();
+    h.step();
+    h.get_by_label("Calibrate").click();
+    h.step();
+    assert!(h.state().wizard.is_running());
+    step_until(&mut h, 60.0, "the calibration", |a| {
+        matches!(a.wizard.step, WizardStep::Done(_) | WizardStep::Failed(_))
+    });
+    assert!(
+        matches!(h.state().wizard.step, WizardStep::Done(_)),
+        "{:?}",
+        h.state().wizard.step
+    );
+    assert!(h.state().wizard.last_report.is_some());
+    assert!(h.query_by_label_contains("Calibrated").is_some());
+    assert_eq!(
+        h.query_all_by_label_contains("mount corrected by").count(),
+        6
+    );
+}
+
+#[test]
+fn record_then_replay_then_export_the_file() {
+    let dir = temp_dir("record");
+    let settings = Settings {
+        record_dir: dir.display().to_string(),
+        record_name: "take1.ubkcap".into(),
+        export_path: dir.join("take1.csv").display().to_string(),
+        ..Settings::default()
+    };
+    let mut h = harness(settings);
+    step_until(&mut h, 60.0, "frames", |a| a.frames_received > 100);
+    h.get_by_label("Record / export").click();
+    h.step();
+    h.get_by_label("Start recording").click();
+    step_until(&mut h, 30.0, "the recording to start", |a| {
+        a.sessions
+            .session()
+            .and_then(|s| s.recording())
+            .is_some_and(|r| r.elapsed_secs > 2.5)
+    });
+    h.get_by_label("Stop recording").click();
+    step_until(&mut h, 30.0, "the recording to finish", |a| {
+        a.last_recording.is_some()
+    });
+    let file = dir.join("take1.ubkcap");
+    assert_eq!(h.state().last_recording.as_deref(), Some(file.as_path()));
+    assert!(std::fs::metadata(&file).unwrap().len() > 10_000);
+
+    h.get_by_label("Replay it").click();
+    h.step();
+    assert_eq!(h.state().settings.source, SourceKind::Replay);
+    step_until(&mut h, 60.0, "replayed frames", |a| {
+        a.sessions.session().is_some_and(|s| s.replay().is_some()) && a.frames_received > 50
+    });
+    h.get_by_label("Source").click();
+    h.step();
+    assert!(
+        h.query_by_label("Pause").is_some(),
+        "replay controls are shown"
+    );
+    h.get_by_label("Record / export").click();
+    h.step();
+
+    h.get_by_label_contains("Export /").click();
+    h.step();
+    step_until(&mut h, 120.0, "the export", |a| a.export.is_none());
+    let csv = std::fs::read_to_string(dir.join("take1.csv")).unwrap();
+    assert!(csv.lines().count() > 10, "{csv:.200}");
+    assert!(
+        !h.state().messages.iter().any(|(_, m)| m.is_error),
+        "{:?}",
+        h.state().messages
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
