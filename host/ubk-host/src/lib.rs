@@ -2,3 +2,18 @@
 //!
 //! Serial links, board identification, clock mapping, the common timeline, calibration and
 //! the IK pipeline, recordings and exports. The `ubk` CLI and the tracker are thin over it.
+
+pub mod broad;
+pub mod calibration;
+pub mod capture;
+pub mod clock_sync;
+pub mod export;
+pub mod ik_bridge;
+pub mod ingest;
+pub mod live;
+pub mod offline;
+pub mod pipeline;
+pub mod recording;
+pub mod serial;
+mod session;
+pub mod timeline;

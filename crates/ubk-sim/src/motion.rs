@@ -1,0 +1,380 @@
+//! Motion scripts: the subject's joint variables as smooth functions of time.
+//!
+//! The paper's five experiments (§III.B, Figs. 4–6) and random smooth motions within joint
+//! limits. Every script starts with [`STATIC_SECS`] standing still in the neutral pose (arms
+//! hanging, palms to the thighs) — the static pose the host calibrates from — then moves to
+//! the experiment's initial posture. Keyframes are joined by minimum-jerk blends; a small
+//! physiological sway (≈1°, 0.2–0.7 Hz) rides on every joint except during the static
+//! window, as a person never holds perfectly still.
+
+use crate::rng::SimRng;
+use nalgebra::Vector3;
+use ubk_core::kinematics::JointVariables;
+use ubk_core::model::{Side, Sides};
+use ubk_core::so3;
+use ubk_core::types::{Quat, Vec3};
+
+/// Seconds of neutral standing at the start of every script (the calibration pose).
+pub const STATIC_SECS: f64 = 3.0;
+
+/// The motion a simulated subject performs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum MotionScript {
+    /// (a) Right upper arm held to the trunk, forearm stretched forward, then raised and
+    /// lowered repeatedly (Fig. 4).
+    ForearmRaise,
+    /// (b) Right arm stretched out and held still (Fig. 5).
+    ArmStill,
+    /// (c) Both arms raised over the head from arms spread (Fig. 6a–b).
+    ArmsOverHead,
+    /// (d) Upper arms at the sides, forearms up, then each arm stretched out in turn
+    /// (Fig. 6c–d).
+    ForearmsUpStretch,
+    /// (e) The waist bent side to side with the pelvis fixed (Fig. 6e–f).
+    WaistSideBend,
+    /// Random smooth motion of every joint within its limits.
+    Random {
+        /// Seed of the motion (not of the sensor noise).
+        seed: u64,
+    },
+}
+
+impl MotionScript {
+    /// The paper's five experiments, in order (a)–(e).
+    pub const PAPER: [MotionScript; 5] = [
+        MotionScript::ForearmRaise,
+        MotionScript::ArmStill,
+        MotionScript::ArmsOverHead,
+        MotionScript::ForearmsUpStretch,
+        MotionScript::WaistSideBend,
+    ];
+
+    /// A short machine name (`"a-forearm-raise"`, …, `"random-7"`).
+    pub fn name(&self) -> String {
+        match self {
+            Self::ForearmRaise => "a-forearm-raise".into(),
+            Self::ArmStill => "b-arm-still".into(),
+            Self::ArmsOverHead => "c-arms-over-head".into(),
+            Self::ForearmsUpStretch => "d-forearms-up-stretch".into(),
+            Self::WaistSideBend => "e-waist-side-bend".into(),
+            Self::Random { seed } => format!("random-{seed}"),
+        }
+    }
+
+    /// Parses a name as printed by [`MotionScript::name`], or just its letter (`"a"`…`"e"`),
+    /// or `"random"` (seed 1) / `"random-N"`.
+    pub fn parse(name: &str) -> Option<Self> {
+        let lower = name.to_ascii_lowercase();
+        for script in Self::PAPER {
+            let full = script.name();
+            if lower == full || Some(lower.as_str()) == full.split('-').next() {
+                return Some(script);
+            }
+        }
+        if lower == "random" {
+            return Some(Self::Random { seed: 1 });
+        }
+        lower
+            .strip_prefix("random-")
+            .and_then(|s| s.parse().ok())
+            .map(|seed| Self::Random { seed })
+    }
+}
+
+/// The subject's pose at one instant: what the ground truth is made of.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ScriptPose {
+    /// Pelvis orientation (the grounded root).
+    pub world_from_pelvis: Quat,
+    /// The eleven joint variables.
+    pub joints: JointVariables,
+}
+
+/// Shoulder rotation vector for a flexion (arm forward and up), then an abduction (arm out
+/// sideways), then an axial (internal +) rotation, all in radians, for `side`.
+pub fn shoulder_from_angles(side: Side, flexion: f64, abduction: f64, internal: f64) -> Vec3 {
+    // Flexion turns the hanging arm (−z) towards +x: a rotation about −y. Abduction turns it
+    // towards the side's lateral direction: about +x for the left arm, −x for the right.
+    // Internal rotation is about the arm's own long axis, +z turning the forearm medially.
+    let flex = so3::exp_quat(&Vec3::new(0.0, -flexion, 0.0));
+    let abd = so3::exp_quat(&Vec3::new(side.lateral_sign() * abduction, 0.0, 0.0));
+    let axial = so3::exp_quat(&Vec3::new(0.0, 0.0, -side.lateral_sign() * internal));
+    so3::log_quat(&(flex * abd * axial))
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Key {
+    t_secs: f64,
+    q: [f64; JointVariables::COUNT],
+}
+
+fn joints(waist: Vec3, right: Vec3, elbow_r: f64, left: Vec3, elbow_l: f64) -> [f64; 11] {
+    JointVariables {
+        waist,
+        shoulder: Sides { right, left },
+        elbow_rad: Sides {
+            right: elbow_r,
+            left: elbow_l,
+        },
+    }
+    .to_array()
+}
+
+fn deg(d: f64) -> f64 {
+    d.to_radians()
+}
+
+/// A keyframed script: neutral for `STATIC_SECS`, then the given postures, each reached in
+/// `move_secs` and held `hold_secs`.
+fn keyframes(postures: &[([f64; 11], f64, f64)]) -> Vec<Key> {
+    let zero = [0.0; 11];
+    let mut keys = vec![
+        Key {
+            t_secs: 0.0,
+            q: zero,
+        },
+        Key {
+            t_secs: STATIC_SECS,
+            q: zero,
+        },
+    ];
+    let mut t = STATIC_SECS;
+    for (q, move_secs, hold_secs) in postures {
+        t += move_secs;
+        keys.push(Key { t_secs: t, q: *q });
+        if *hold_secs > 0.0 {
+            t += hold_secs;
+            keys.push(Key { t_secs: t, q: *q });
+        }
+    }
+    keys
+}
+
+fn script_keys(script: MotionScript) -> Vec<Key> {
+    let z = Vec3::zeros();
+    let hang_r = shoulder_from_angles(Side::Right, deg(8.0), deg(5.0), 0.0);
+    let hang_l = shoulder_from_angles(Side::Left, deg(8.0), deg(5.0), 0.0);
+    match script {
+        MotionScript::ForearmRaise => {
+            // Upper arm against the trunk, forearm forward (elbow 90°), then up and down.
+            let at = |elbow: f64| (joints(z, hang_r, deg(elbow), hang_l, deg(10.0)), 1.2, 0.3);
+            let mut p = vec![(joints(z, hang_r, deg(90.0), hang_l, deg(10.0)), 1.5, 1.0)];
+            for _ in 0..4 {
+                p.push(at(140.0));
+                p.push(at(30.0));
+            }
+            p.push((joints(z, hang_r, deg(90.0), hang_l, deg(10.0)), 1.2, 1.0));
+            keyframes(&p)
+        }
+        MotionScript::ArmStill => {
+            let up = shoulder_from_angles(Side::Right, deg(90.0), 0.0, 0.0);
+            keyframes(&[
+                (joints(z, up, deg(5.0), hang_l, deg(10.0)), 2.0, 12.0),
+                (joints(z, hang_r, deg(10.0), hang_l, deg(10.0)), 2.0, 1.0),
+            ])
+        }
+        MotionScript::ArmsOverHead => {
+            let spread_r = shoulder_from_angles(Side::Right, 0.0, deg(90.0), 0.0);
+            let spread_l = shoulder_from_angles(Side::Left, 0.0, deg(90.0), 0.0);
+            let over_r = shoulder_from_angles(Side::Right, deg(10.0), deg(160.0), 0.0);
+            let over_l = shoulder_from_angles(Side::Left, deg(10.0), deg(160.0), 0.0);
+            let spread = joints(z, spread_r, deg(5.0), spread_l, deg(5.0));
+            let over = joints(z, over_r, deg(10.0), over_l, deg(10.0));
+            let mut p = vec![(spread, 2.0, 1.0)];
+            for _ in 0..3 {
+                p.push((over, 1.8, 0.5));
+                p.push((spread, 1.8, 0.5));
+            }
+            keyframes(&p)
+        }
+        MotionScript::ForearmsUpStretch => {
+            let up = joints(z, hang_r, deg(135.0), hang_l, deg(135.0));
+            let out_r = shoulder_from_angles(Side::Right, deg(90.0), 0.0, 0.0);
+            let out_l = shoulder_from_angles(Side::Left, deg(90.0), 0.0, 0.0);
+            keyframes(&[
+                (up, 2.0, 1.0),
+                (joints(z, out_r, deg(5.0), hang_l, deg(135.0)), 1.5, 1.0),
+                (up, 1.5, 1.0),
+                (joints(z, hang_r, deg(135.0), out_l, deg(5.0)), 1.5, 1.0),
+                (up, 1.5, 1.0),
+                (joints(z, out_r, deg(5.0), out_l, deg(5.0)), 1.5, 1.0),
+                (up, 1.5, 1.0),
+            ])
+        }
+        MotionScript::WaistSideBend => {
+            // Lateral bending: the torso turns about the pelvis's anterior (x) axis.
+            let bend = |d: f64| {
+                (
+                    joints(
+                        Vec3::new(deg(d), 0.0, 0.0),
+                        hang_r,
+                        deg(10.0),
+                        hang_l,
+                        deg(10.0),
+                    ),
+                    1.6,
+                    0.4,
+                )
+            };
+            let mut p = Vec::new();
+            for _ in 0..4 {
+                p.push(bend(30.0));
+                p.push(bend(-30.0));
+            }
+            p.push(bend(0.0));
+            keyframes(&p)
+        }
+        MotionScript::Random { seed } => random_keys(seed),
+    }
+}
+
+fn random_keys(seed: u64) -> Vec<Key> {
+    let mut rng = SimRng::new(seed);
+    let mut postures = Vec::new();
+    for _ in 0..12 {
+        let waist = Vec3::new(
+            rng.range(deg(-25.0), deg(25.0)),
+            rng.range(deg(-10.0), deg(35.0)),
+            rng.range(deg(-30.0), deg(30.0)),
+        );
+        let mut arm = |side: Side| {
+            let s = shoulder_from_angles(
+                side,
+                rng.range(deg(-30.0), deg(120.0)),
+                rng.range(0.0, deg(100.0)),
+                rng.range(deg(-40.0), deg(60.0)),
+            );
+            (s, rng.range(deg(5.0), deg(140.0)))
+        };
+        let (r, er) = arm(Side::Right);
+        let (l, el) = arm(Side::Left);
+        postures.push((joints(waist, r, er, l, el), rng.range(0.8, 2.0), 0.0));
+    }
+    postures.push(([0.0; 11], 1.5, 1.0));
+    keyframes(&postures)
+}
+
+/// Minimum-jerk blend: 0 → 1 with zero velocity and acceleration at both ends.
+fn min_jerk(tau: f64) -> f64 {
+    let t = tau.clamp(0.0, 1.0);
+    t * t * t * (10.0 + t * (-15.0 + 6.0 * t))
+}
+
+/// A script ready to be evaluated at any time.
+#[derive(Debug, Clone)]
+pub struct Motion {
+    script: MotionScript,
+    keys: Vec<Key>,
+    sway: [(f64, f64, f64); JointVariables::COUNT],
+}
+
+impl Motion {
+    /// The motion of `script`.
+    pub fn new(script: MotionScript) -> Self {
+        let keys = script_keys(script);
+        let seed = match script {
+            MotionScript::Random { seed } => seed ^ 0xA5A5,
+            other => other.name().len() as u64,
+        };
+        let mut rng = SimRng::new(seed);
+        let sway = core::array::from_fn(|_| {
+            (
+                rng.range(deg(0.4), deg(1.2)),
+                rng.range(0.2, 0.7),
+                rng.range(0.0, core::f64::consts::TAU),
+            )
+        });
+        Self { script, keys, sway }
+    }
+
+    /// The script.
+    pub fn script(&self) -> MotionScript {
+        self.script
+    }
+
+    /// Length of the script, seconds (it holds its last posture afterwards).
+    pub fn duration_secs(&self) -> f64 {
+        self.keys.last().map_or(0.0, |k| k.t_secs)
+    }
+
+    /// The pose at `t_secs`. The pelvis stays fixed (the paper's grounded segment), facing
+    /// world north-east so that heading is not trivially zero.
+    pub fn pose_at(&self, t_secs: f64) -> ScriptPose {
+        let after = self.keys.partition_point(|k| k.t_secs <= t_secs);
+        let mut q = match (
+            after.checked_sub(1).and_then(|i| self.keys.get(i)),
+            self.keys.get(after),
+        ) {
+            (Some(a), Some(b)) => {
+                let s = min_jerk((t_secs - a.t_secs) / (b.t_secs - a.t_secs).max(1e-9));
+                core::array::from_fn(|i| a.q[i] + s * (b.q[i] - a.q[i]))
+            }
+            (Some(a), None) => a.q,
+            (None, Some(b)) => b.q,
+            (None, None) => [0.0; 11],
+        };
+        // Sway fades in after the static window so calibration sees a still subject.
+        let fade = min_jerk((t_secs - STATIC_SECS) / 0.5);
+        for (i, (amp, freq, phase)) in self.sway.iter().enumerate() {
+            q[i] += fade * amp * (core::f64::consts::TAU * freq * t_secs + phase).sin();
+        }
+        ScriptPose {
+            world_from_pelvis: so3::exp_quat(&Vector3::new(0.0, 0.0, deg(40.0))),
+            joints: JointVariables::from_array(&q),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn scripts_start_neutral_and_are_continuous() {
+        for script in MotionScript::PAPER
+            .into_iter()
+            .chain([MotionScript::Random { seed: 3 }])
+        {
+            let m = Motion::new(script);
+            let p0 = m.pose_at(1.0).joints.to_array();
+            assert!(p0.iter().all(|v| v.abs() < 1e-12), "{script:?} not neutral");
+            let dt = 0.001;
+            let mut prev = m.pose_at(0.0).joints.to_array();
+            let mut t = dt;
+            while t < m.duration_secs() {
+                let q = m.pose_at(t).joints.to_array();
+                for i in 0..11 {
+                    // Less than 6 rad/s on any joint variable.
+                    assert!((q[i] - prev[i]).abs() < 6.0 * dt, "{script:?} jumps at {t}");
+                }
+                prev = q;
+                t += dt;
+            }
+        }
+    }
+
+    #[test]
+    fn names_parse_back() {
+        for script in MotionScript::PAPER {
+            assert_eq!(MotionScript::parse(&script.name()), Some(script));
+        }
+        assert_eq!(MotionScript::parse("c"), Some(MotionScript::ArmsOverHead));
+        assert_eq!(
+            MotionScript::parse("random-9"),
+            Some(MotionScript::Random { seed: 9 })
+        );
+    }
+
+    #[test]
+    fn flexion_points_the_arm_forward() {
+        let model = ubk_core::model::BodyModel::from_height(1.75).unwrap();
+        let mut q = JointVariables::ZERO;
+        q.shoulder.right = shoulder_from_angles(Side::Right, deg(90.0), 0.0, 0.0);
+        q.shoulder.left = shoulder_from_angles(Side::Left, 0.0, deg(90.0), 0.0);
+        let p = ubk_core::kinematics::forward(&model, &Quat::identity(), &q);
+        let r = (p.elbow_in_world_m.right - p.shoulder_in_world_m.right).normalize();
+        let l = (p.elbow_in_world_m.left - p.shoulder_in_world_m.left).normalize();
+        assert!((r - Vec3::x()).norm() < 1e-9, "right forward: {r}");
+        assert!((l - Vec3::y()).norm() < 1e-9, "left out to the left: {l}");
+    }
+}

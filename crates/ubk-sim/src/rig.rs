@@ -1,0 +1,354 @@
+//! Six virtual boards on a virtual subject: offline (bytes with arrival times, as fast as the
+//! CPU goes) or in real time on pseudo-terminals.
+
+use crate::board::{
+    BoardConfig, MagDisturbance, Outgoing, SENSOR_PERIOD_SECS, SampleTruth, VirtualBoard,
+};
+use crate::clock::BoardClock;
+use crate::link::LinkFaultConfig;
+use crate::motion::{Motion, MotionScript};
+use crate::pty::{PtyError, PtyPort};
+use crate::rng::SimRng;
+use crate::sensors::ErrorLevel;
+use crate::subject::{Subject, SubjectTruth, placements_with_error};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+use ubk_core::model::{BodyModel, Segment};
+use ubk_core::types::Vec3;
+
+/// How to build the six boards and their subject.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RigConfig {
+    /// The motion.
+    pub script: MotionScript,
+    /// Seed of everything random (errors, clocks, link, mounts).
+    pub seed: u64,
+    /// Subject height, m (the true geometry is `BodyModel::from_height`).
+    pub height_m: f64,
+    /// Sensor error level.
+    pub errors: ErrorLevel,
+    /// Link faults of every board.
+    pub link: LinkFaultConfig,
+    /// Random clock offsets and drifts (else ideal clocks).
+    pub random_clocks: bool,
+    /// A mild magnetic disturbance on one forearm board half way through.
+    pub mag_disturbance: bool,
+    /// Boards stream without waiting for a command.
+    pub autostart: bool,
+}
+
+impl RigConfig {
+    /// Realistic sensors, random clocks, a Bluetooth-like link, for `script`.
+    pub fn realistic(script: MotionScript, seed: u64) -> Self {
+        Self {
+            script,
+            seed,
+            height_m: 1.75,
+            errors: ErrorLevel::Realistic,
+            link: LinkFaultConfig::BLUETOOTH,
+            random_clocks: true,
+            mag_disturbance: false,
+            autostart: false,
+        }
+    }
+}
+
+/// The subject and its six boards, stepped together.
+#[derive(Debug, Clone)]
+pub struct Rig {
+    /// The virtual subject (true geometry and mounts).
+    pub subject: Subject,
+    /// The boards, in [`Segment::ALL`] order.
+    pub boards: Vec<VirtualBoard>,
+    ticks: u64,
+}
+
+impl Rig {
+    /// Builds the rig. `None` only if the body height is out of range.
+    pub fn new(config: &RigConfig) -> Option<Self> {
+        let model = BodyModel::from_height(config.height_m).ok()?;
+        let mut rng = SimRng::new(config.seed);
+        let placements = placements_with_error(&model, &mut rng);
+        let subject = Subject::new(model, placements, Motion::new(config.script));
+        let duration = subject.motion().duration_secs();
+        let mut boards = Vec::new();
+        for (i, segment) in Segment::ALL.into_iter().enumerate() {
+            let clock = if config.random_clocks {
+                BoardClock::random(&mut rng)
+            } else {
+                BoardClock::IDEAL
+            };
+            let disturbances = if config.mag_disturbance && segment == Segment::ForearmL {
+                vec![MagDisturbance {
+                    start_secs: 0.5 * duration,
+                    duration_secs: 2.0,
+                    field_in_world_gauss: Vec3::new(0.08, -0.05, 0.03),
+                }]
+            } else {
+                vec![]
+            };
+            boards.push(VirtualBoard::new(BoardConfig {
+                index: i as u8,
+                segment,
+                errors: config.errors,
+                clock,
+                link: config.link,
+                disturbances,
+                seed: rng.next_u64(),
+                autostart: config.autostart,
+            })?);
+        }
+        Some(Self {
+            subject,
+            boards,
+            ticks: 0,
+        })
+    }
+
+    /// Simulation time of the next tick.
+    pub fn now_secs(&self) -> f64 {
+        self.ticks as f64 * SENSOR_PERIOD_SECS
+    }
+
+    /// Runs one sensor period on every board; returns the truth and each board's sample
+    /// truth (if it streamed one).
+    pub fn tick(&mut self) -> (SubjectTruth, Vec<Option<SampleTruth>>) {
+        let t = self.now_secs();
+        let motion_t = t % self.subject.motion().duration_secs().max(1e-3);
+        let truth = self.subject.truth_at(motion_t);
+        let samples = self
+            .boards
+            .iter_mut()
+            .zip(Segment::ALL)
+            .map(|(b, s)| b.tick(&truth.imu[s], t))
+            .collect();
+        self.ticks += 1;
+        (truth, samples)
+    }
+}
+
+/// One chunk of bytes from one board, with its host arrival time.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Arrival {
+    /// Board index (= segment index).
+    pub board: usize,
+    /// The frame.
+    pub frame: Outgoing,
+}
+
+/// An offline run: every byte every board sent, with arrival times, and the ground truth at
+/// every tick. Boards stream from the start.
+#[derive(Debug, Clone)]
+pub struct OfflineRun {
+    /// All arrivals, sorted by arrival time.
+    pub arrivals: Vec<Arrival>,
+    /// Ground truth at every tick (200 Hz).
+    pub truth: Vec<SubjectTruth>,
+    /// The true body model (true mounts).
+    pub true_model: BodyModel,
+}
+
+impl OfflineRun {
+    /// Simulates `config` for `duration_secs` (default: the script's length).
+    pub fn generate(config: &RigConfig, duration_secs: Option<f64>) -> Option<Self> {
+        let mut config = config.clone();
+        config.autostart = true;
+        let mut rig = Rig::new(&config)?;
+        let duration = duration_secs.unwrap_or_else(|| rig.subject.motion().duration_secs());
+        let mut arrivals = Vec::new();
+        let mut truth = Vec::new();
+        let mut due = Vec::new();
+        for (i, b) in rig.boards.iter_mut().enumerate() {
+            b.announce(0.0);
+            b.take_due(f64::INFINITY, &mut due);
+            arrivals.extend(due.drain(..).map(|frame| Arrival { board: i, frame }));
+        }
+        while rig.now_secs() < duration {
+            let (t, _) = rig.tick();
+            truth.push(t);
+        }
+        for (i, b) in rig.boards.iter_mut().enumerate() {
+            b.take_due(f64::INFINITY, &mut due);
+            arrivals.extend(due.drain(..).map(|frame| Arrival { board: i, frame }));
+        }
+        arrivals.sort_by(|a, b| a.frame.at_secs.total_cmp(&b.frame.at_secs));
+        Some(Self {
+            arrivals,
+            truth,
+            true_model: rig.subject.model,
+        })
+    }
+}
+
+/// Six boards on ptys, running in real time on their own thread.
+pub struct PtyRig {
+    paths: Vec<PathBuf>,
+    stop: Arc<AtomicBool>,
+    vanish_requests: Arc<std::sync::Mutex<Vec<(usize, f64)>>>,
+    thread: Option<JoinHandle<()>>,
+}
+
+impl PtyRig {
+    /// Opens six ptys with stable links `<dir>/board<N>` and starts the boards' thread.
+    pub fn spawn(config: RigConfig, dir: &Path) -> Result<Self, PtyError> {
+        std::fs::create_dir_all(dir).map_err(|source| PtyError::Link {
+            path: dir.to_path_buf(),
+            source,
+        })?;
+        let rig = Rig::new(&config).ok_or(PtyError::Sys(nix::Error::EINVAL))?;
+        let links: Vec<PathBuf> = (0..rig.boards.len())
+            .map(|i| dir.join(format!("board{i}")))
+            .collect();
+        let mut ports = Vec::new();
+        for link in &links {
+            ports.push(Some(PtyPort::open(Some(link))?));
+        }
+        let stop = Arc::new(AtomicBool::new(false));
+        let vanish_requests = Arc::new(std::sync::Mutex::new(Vec::new()));
+        let thread = {
+            let stop = stop.clone();
+            let requests = vanish_requests.clone();
+            let links = links.clone();
+            std::thread::Builder::new()
+                .name("ubk-sim-boards".into())
+                .spawn(move || run_pty_rig(rig, ports, links, stop, requests))
+                .map_err(|source| PtyError::Link {
+                    path: dir.to_path_buf(),
+                    source,
+                })?
+        };
+        Ok(Self {
+            paths: links,
+            stop,
+            vanish_requests,
+            thread: Some(thread),
+        })
+    }
+
+    /// The stable device paths a host opens, board 0 to 5 ([`Segment::ALL`] order).
+    pub fn paths(&self) -> &[PathBuf] {
+        &self.paths
+    }
+
+    /// Makes board `board`'s port vanish for `secs` (the device and its link disappear),
+    /// then come back under the same path.
+    pub fn vanish(&self, board: usize, secs: f64) {
+        if let Ok(mut r) = self.vanish_requests.lock() {
+            r.push((board, secs));
+        }
+    }
+
+    /// Stops the boards and closes the ports.
+    pub fn stop(mut self) {
+        self.shutdown();
+    }
+
+    fn shutdown(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+impl Drop for PtyRig {
+    fn drop(&mut self) {
+        self.shutdown();
+    }
+}
+
+fn run_pty_rig(
+    mut rig: Rig,
+    mut ports: Vec<Option<PtyPort>>,
+    links: Vec<PathBuf>,
+    stop: Arc<AtomicBool>,
+    requests: Arc<std::sync::Mutex<Vec<(usize, f64)>>>,
+) {
+    let start = Instant::now();
+    let mut due = Vec::new();
+    let mut buf = [0u8; 256];
+    let mut down_until = vec![f64::NEG_INFINITY; ports.len()];
+    while !stop.load(Ordering::Relaxed) {
+        let now = start.elapsed().as_secs_f64();
+        if let Ok(mut r) = requests.lock() {
+            for (board, secs) in r.drain(..) {
+                if let Some(slot) = ports.get_mut(board) {
+                    if let Some(p) = slot.take() {
+                        p.vanish();
+                    }
+                    down_until[board] = now + secs;
+                    rig.boards[board].force_disconnect(now, secs);
+                }
+            }
+        }
+        while rig.now_secs() <= now {
+            rig.tick();
+        }
+        for (i, board) in rig.boards.iter_mut().enumerate() {
+            let down = board.link_down(now) || now < down_until[i];
+            if down {
+                if let Some(p) = ports[i].take() {
+                    p.vanish();
+                }
+                board.take_due(now, &mut due);
+                due.clear();
+                continue;
+            }
+            if ports[i].is_none() {
+                match PtyPort::open(Some(&links[i])) {
+                    Ok(p) => {
+                        ports[i] = Some(p);
+                        board.announce(now);
+                    }
+                    Err(_) => continue,
+                }
+            }
+            if let Some(port) = ports[i].as_mut() {
+                loop {
+                    let n = port.read_nonblocking(&mut buf);
+                    if n == 0 {
+                        break;
+                    }
+                    board.receive(&buf[..n], now);
+                }
+                board.take_due(now, &mut due);
+                for o in due.drain(..) {
+                    port.write_nonblocking(&o.bytes);
+                }
+            }
+        }
+        // Sleep to the next sensor period.
+        let next = rig.now_secs();
+        let wait = next - start.elapsed().as_secs_f64();
+        if wait > 0.0 {
+            std::thread::sleep(Duration::from_secs_f64(wait.min(0.01)));
+        }
+    }
+    for p in ports.into_iter().flatten() {
+        p.vanish();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn offline_run_has_samples_from_every_board() {
+        let config = RigConfig::realistic(MotionScript::ArmStill, 3);
+        let run = OfflineRun::generate(&config, Some(2.0)).unwrap();
+        for b in 0..6 {
+            let n = run.arrivals.iter().filter(|a| a.board == b).count();
+            assert!(n > 350, "board {b}: {n} frames");
+        }
+        assert_eq!(run.truth.len(), 400);
+        assert!(
+            run.arrivals
+                .windows(2)
+                .all(|w| w[0].frame.at_secs <= w[1].frame.at_secs)
+        );
+    }
+}

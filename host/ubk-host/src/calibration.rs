@@ -1,0 +1,201 @@
+//! Static-pose calibration of the sensor mounts.
+//!
+//! The subject stands in the neutral pose (every joint variable zero) for a few seconds.
+//! Then every segment has the same orientation, a turn `R_h` about the vertical (the
+//! subject's heading), so each mount follows from its sensor's mean orientation:
+//! `segment_from_sensor = R_hᵀ · world_from_sensor`. The heading is the one free parameter:
+//! it is taken from the pelvis and torso sensors through their mounts as given in the body
+//! model (a belt or vest fixes their yaw well), and every mount's tilt and yaw are then
+//! re-estimated. The window is rejected if any sensor turned faster than
+//! [`MAX_STILL_RATE_RAD_S`].
+//!
+//! The mount estimate is ubk-core's [`calib::calibrate_static`]; this module adds the
+//! collection over a window, the mean orientation and the stillness check.
+
+use ubk_core::calib::{self, Heading, StaticPose};
+use ubk_core::model::{BodyModel, Segment, SegmentMap};
+use ubk_core::types::{Quat, Vec3};
+
+/// The largest rotation rate of a still subject, rad/s (10°/s).
+pub const MAX_STILL_RATE_RAD_S: f64 = 10.0 * core::f64::consts::PI / 180.0;
+
+/// The result of one calibration.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CalibrationOutcome {
+    /// The model with the new mounts (`None` if the window was rejected).
+    pub model: Option<BodyModel>,
+    /// Angle between the old and the new mount per sensor, radians.
+    pub mount_correction_rad: SegmentMap<f64>,
+    /// The subject's heading (pelvis x axis) in the window, radians from east toward north.
+    pub heading_rad: f64,
+    /// Largest rotation rate seen, rad/s.
+    pub max_rate_rad_s: f64,
+    /// The subject was still.
+    pub still: bool,
+}
+
+/// Collects the static window frame by frame.
+#[derive(Debug, Clone)]
+pub struct CalibrationCollector {
+    hold_secs: f64,
+    start_secs: Option<f64>,
+    last: Option<(f64, SegmentMap<Quat>)>,
+    sums: SegmentMap<nalgebra::Vector4<f64>>,
+    reference: Option<SegmentMap<Quat>>,
+    max_rate_rad_s: f64,
+    elapsed_secs: f64,
+}
+
+impl CalibrationCollector {
+    /// A collector for a window of `hold_secs`.
+    pub fn new(hold_secs: f64) -> Self {
+        Self {
+            hold_secs: hold_secs.max(0.1),
+            start_secs: None,
+            last: None,
+            sums: SegmentMap::splat(nalgebra::Vector4::zeros()),
+            reference: None,
+            max_rate_rad_s: 0.0,
+            elapsed_secs: 0.0,
+        }
+    }
+
+    /// Adds the sensors' orientations at host time `t_secs`.
+    pub fn push(&mut self, t_secs: f64, world_from_sensor: &SegmentMap<Quat>) {
+        let start = *self.start_secs.get_or_insert(t_secs);
+        self.elapsed_secs = t_secs - start;
+        if let Some((t0, prev)) = &self.last {
+            let dt = t_secs - t0;
+            if dt > 0.0 {
+                for s in Segment::ALL {
+                    let rate = prev[s].angle_to(&world_from_sensor[s]) / dt;
+                    self.max_rate_rad_s = self.max_rate_rad_s.max(rate);
+                }
+            }
+        }
+        let reference = *self.reference.get_or_insert(*world_from_sensor);
+        for s in Segment::ALL {
+            // Sign-align with the first sample so the chordal mean is meaningful.
+            let mut c = world_from_sensor[s].quaternion().coords;
+            if c.dot(&reference[s].quaternion().coords) < 0.0 {
+                c = -c;
+            }
+            self.sums[s] += c;
+        }
+        self.last = Some((t_secs, *world_from_sensor));
+    }
+
+    /// Fraction of the window collected.
+    pub fn progress(&self) -> f64 {
+        (self.elapsed_secs / self.hold_secs).clamp(0.0, 1.0)
+    }
+
+    /// Still so far.
+    pub fn still(&self) -> bool {
+        self.max_rate_rad_s <= MAX_STILL_RATE_RAD_S
+    }
+
+    /// The window is complete.
+    pub fn done(&self) -> bool {
+        self.elapsed_secs >= self.hold_secs
+    }
+
+    /// Computes the mounts for `model` from the window.
+    pub fn finish(&self, model: &BodyModel) -> CalibrationOutcome {
+        let mean = self.sums.map(|_, c| {
+            let n = c.norm();
+            if n > 1e-9 {
+                Quat::new_unchecked(nalgebra::Quaternion::from(c / n))
+            } else {
+                Quat::identity()
+            }
+        });
+        let heading_rad = subject_heading(model, &mean);
+        // The mounts themselves are ubk-core's one-pose calibration (neutral pose), with the
+        // heading taken from the pelvis and torso through their nominal mounts.
+        let calibration = calib::calibrate_static(
+            model,
+            StaticPose::NPose,
+            &mean,
+            Heading::Known {
+                subject_heading_rad: heading_rad,
+            },
+        )
+        .ok();
+        let mounts = calibration.map_or(model.segment_from_sensor, |c| c.segment_from_sensor);
+        let mount_correction_rad =
+            SegmentMap::from_fn(|s| model.segment_from_sensor[s].angle_to(&mounts[s]));
+        let still = self.still() && self.last.is_some() && calibration.is_some();
+        CalibrationOutcome {
+            model: still.then(|| model.with_mounts(mounts)),
+            mount_correction_rad,
+            heading_rad,
+            max_rate_rad_s: self.max_rate_rad_s,
+            still,
+        }
+    }
+}
+
+/// Heading of the pelvis and torso (circular mean of their x axes' yaw) through the mounts of
+/// `model`.
+pub fn subject_heading(model: &BodyModel, world_from_sensor: &SegmentMap<Quat>) -> f64 {
+    let mut sum = nalgebra::Vector2::zeros();
+    for s in [Segment::Pelvis, Segment::Torso] {
+        let seg = model.world_from_segment(s, &world_from_sensor[s]);
+        let x = seg * Vec3::x();
+        let horizontal = nalgebra::Vector2::new(x.x, x.y);
+        if horizontal.norm() > 1e-6 {
+            sum += horizontal.normalize();
+        }
+    }
+    if sum.norm() > 1e-9 {
+        sum.y.atan2(sum.x)
+    } else {
+        0.0
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ubk_core::so3;
+
+    #[test]
+    fn recovers_mounts_from_a_still_neutral_pose() {
+        let model = BodyModel::from_height(1.7).unwrap();
+        let heading = so3::exp_quat(&Vec3::new(0.0, 0.0, 0.7));
+        let true_mounts = SegmentMap::from_fn(|s| {
+            if matches!(s, Segment::Pelvis | Segment::Torso) {
+                Quat::identity()
+            } else {
+                so3::exp_quat(&Vec3::new(0.1 * s.index() as f64, -0.2, 1.0))
+            }
+        });
+        let readings = true_mounts.map(|_, m| heading * m);
+        let mut c = CalibrationCollector::new(1.0);
+        for i in 0..=100 {
+            c.push(i as f64 * 0.01, &readings);
+        }
+        assert!(c.done());
+        let out = c.finish(&model);
+        assert!(out.still);
+        assert!((out.heading_rad - 0.7).abs() < 1e-9);
+        let m = out.model.unwrap();
+        for s in Segment::ALL {
+            assert!(m.segment_from_sensor[s].angle_to(&true_mounts[s]) < 1e-9);
+        }
+    }
+
+    #[test]
+    fn motion_rejects_the_window() {
+        let model = BodyModel::from_height(1.7).unwrap();
+        let mut c = CalibrationCollector::new(0.5);
+        for i in 0..=50 {
+            let q = so3::exp_quat(&Vec3::new(0.0, 0.0, i as f64 * 0.02));
+            c.push(i as f64 * 0.01, &SegmentMap::splat(q));
+        }
+        let out = c.finish(&model);
+        assert!(!out.still);
+        assert!(out.model.is_none());
+    }
+}

@@ -1,0 +1,405 @@
+//! The synchronous heart of the host pipeline: bytes from each port in, solved frames out.
+//!
+//! Per port: the streaming decoder (ubk-proto), board identification by hello, the board
+//! clock mapped to host time ([`crate::clock_sync`]). Per segment: a [`Timeline`] channel.
+//! Frames are solved on a fixed grid of host instants (the stream rate): a tick is solved as
+//! soon as every live channel has a sample at or after it — so the latency from the last
+//! needed byte to the solved frame is just decode + interpolate + IK — or after
+//! [`IngestConfig::max_wait_secs`] at the latest, with the missing channels flagged as gaps.
+//!
+//! The same code runs live (threads feed it), offline over a recording, and in the
+//! evaluations; it never looks at a clock itself — the caller passes `now_secs`.
+
+use crate::calibration::{CalibrationCollector, CalibrationOutcome};
+use crate::clock_sync::{ClockSync, ClockSyncConfig, MicrosUnwrapper};
+use crate::pipeline::{BodyFrame, FrameSolver};
+use crate::timeline::{TimedOrientation, Timeline, TimelineConfig};
+use ubk_core::model::{BodyModel, Segment, SegmentMap};
+use ubk_core::types::Quat;
+use ubk_proto::{Decoder, DecoderStats, Hello, Message, SampleFlags, Status};
+
+/// Tuning of [`Ingest`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct IngestConfig {
+    /// Rate of the solved frames, Hz.
+    pub rate_hz: f64,
+    /// Longest wait for a late channel before a tick is solved without it, seconds.
+    pub max_wait_secs: f64,
+    /// A channel with no arrival for this long is not waited for, seconds.
+    pub silent_after_secs: f64,
+    /// Timeline tuning.
+    pub timeline: TimelineConfig,
+    /// Clock-sync tuning.
+    pub clock: ClockSyncConfig,
+}
+
+impl Default for IngestConfig {
+    fn default() -> Self {
+        Self {
+            rate_hz: 200.0,
+            max_wait_secs: 0.1,
+            silent_after_secs: 0.05,
+            timeline: TimelineConfig::default(),
+            clock: ClockSyncConfig::default(),
+        }
+    }
+}
+
+/// What the pipeline knows about one port.
+#[derive(Debug, Clone)]
+pub struct PortState {
+    /// The port's name (path).
+    pub name: String,
+    /// The last hello.
+    pub hello: Option<Hello>,
+    /// The segment its samples are used for.
+    pub segment: Option<Segment>,
+    /// Segment fixed by the user (not overridden by the hello's name).
+    pub segment_fixed: bool,
+    /// The port is open.
+    pub open: bool,
+    /// Times the port was (re)opened.
+    pub opens: u32,
+    /// Host time of the last sample.
+    pub last_sample_secs: Option<f64>,
+    /// Samples decoded.
+    pub samples: u64,
+    /// Last status message.
+    pub status: Option<Status>,
+    /// Last sample's flags.
+    pub flags: SampleFlags,
+    /// Decoder counters accumulated over reconnects.
+    pub stats: DecoderStats,
+    /// The clock mapping.
+    pub clock: ClockSync,
+    decoder: Decoder,
+    unwrap: MicrosUnwrapper,
+    recent: std::collections::VecDeque<f64>,
+}
+
+impl PortState {
+    fn new(name: String, segment: Option<Segment>, clock: ClockSyncConfig) -> Self {
+        Self {
+            name,
+            hello: None,
+            segment,
+            segment_fixed: segment.is_some(),
+            open: false,
+            opens: 0,
+            last_sample_secs: None,
+            samples: 0,
+            status: None,
+            flags: SampleFlags::EMPTY,
+            stats: DecoderStats::default(),
+            clock: ClockSync::new(clock),
+            decoder: Decoder::new(),
+            unwrap: MicrosUnwrapper::default(),
+            recent: std::collections::VecDeque::new(),
+        }
+    }
+
+    /// Decoder counters, including the current connection's.
+    pub fn total_stats(&self) -> DecoderStats {
+        let c = self.decoder.stats();
+        let mut s = self.stats;
+        s.bytes += c.bytes;
+        s.messages = s.messages.saturating_add(c.messages);
+        s.crc_errors = s.crc_errors.saturating_add(c.crc_errors);
+        s.oversize_frames = s.oversize_frames.saturating_add(c.oversize_frames);
+        s.malformed_frames = s.malformed_frames.saturating_add(c.malformed_frames);
+        s.bad_messages = s.bad_messages.saturating_add(c.bad_messages);
+        s.missed_samples = s.missed_samples.saturating_add(c.missed_samples);
+        s.duplicate_samples = s.duplicate_samples.saturating_add(c.duplicate_samples);
+        s
+    }
+
+    /// Samples received in the last second before `now_secs` (the measured rate, Hz).
+    pub fn rate_hz(&self, now_secs: f64) -> f64 {
+        self.recent.iter().filter(|t| **t >= now_secs - 1.0).count() as f64
+    }
+}
+
+/// The pipeline state. See the module docs.
+#[derive(Debug, Clone)]
+pub struct Ingest {
+    config: IngestConfig,
+    ports: Vec<PortState>,
+    timeline: Timeline,
+    solver: FrameSolver,
+    next_tick: Option<f64>,
+    first_data_secs: Option<f64>,
+    last_arrival: SegmentMap<Option<f64>>,
+    mag_disturbed: SegmentMap<bool>,
+    calibration: Option<CalibrationCollector>,
+    calibration_outcome: Option<CalibrationOutcome>,
+    frames_solved: u64,
+}
+
+impl Ingest {
+    /// A pipeline for `ports` (names and optional fixed segments) and `model`.
+    pub fn new(
+        ports: Vec<(String, Option<Segment>)>,
+        model: BodyModel,
+        config: IngestConfig,
+    ) -> Self {
+        Self {
+            ports: ports
+                .into_iter()
+                .map(|(n, s)| PortState::new(n, s, config.clock))
+                .collect(),
+            timeline: Timeline::new(Segment::COUNT, config.timeline),
+            solver: FrameSolver::new(model),
+            next_tick: None,
+            first_data_secs: None,
+            last_arrival: SegmentMap::splat(None),
+            mag_disturbed: SegmentMap::splat(false),
+            calibration: None,
+            calibration_outcome: None,
+            frames_solved: 0,
+            config,
+        }
+    }
+
+    /// The ports.
+    pub fn ports(&self) -> &[PortState] {
+        &self.ports
+    }
+
+    /// The body model in use.
+    pub fn model(&self) -> &BodyModel {
+        self.solver.model()
+    }
+
+    /// Replaces the body model (keeps everything else).
+    pub fn set_model(&mut self, model: BodyModel) {
+        self.solver.set_model(model);
+    }
+
+    /// Frames solved so far.
+    pub fn frames_solved(&self) -> u64 {
+        self.frames_solved
+    }
+
+    /// Assigns `segment` to `port` (and takes it from any other port).
+    pub fn assign_segment(&mut self, port: usize, segment: Segment) {
+        for (i, p) in self.ports.iter_mut().enumerate() {
+            if i != port && p.segment == Some(segment) {
+                p.segment = None;
+                p.segment_fixed = false;
+            }
+        }
+        if let Some(p) = self.ports.get_mut(port) {
+            p.segment = Some(segment);
+            p.segment_fixed = true;
+        }
+        self.timeline.clear(segment.index());
+    }
+
+    /// The port was opened (again): the board may have rebooted, so its decoder and clock
+    /// mapping start over.
+    pub fn port_opened(&mut self, port: usize) {
+        let Some(p) = self.ports.get_mut(port) else {
+            return;
+        };
+        let stats = p.total_stats();
+        p.stats = stats;
+        p.decoder = Decoder::new();
+        p.unwrap.reset();
+        p.clock.reset();
+        p.open = true;
+        p.opens += 1;
+        if let Some(s) = p.segment {
+            self.timeline.clear(s.index());
+        }
+    }
+
+    /// The port closed or vanished.
+    pub fn port_closed(&mut self, port: usize) {
+        if let Some(p) = self.ports.get_mut(port) {
+            p.open = false;
+        }
+    }
+
+    fn segment_free(&self, segment: Segment) -> bool {
+        self.ports.iter().all(|p| p.segment != Some(segment))
+    }
+
+    fn on_hello(&mut self, port: usize, hello: Hello) {
+        let by_name = Segment::ALL
+            .into_iter()
+            .find(|s| s.name() == hello.name.as_str());
+        let fixed = self.ports.get(port).is_some_and(|p| p.segment_fixed);
+        let current = self.ports.get(port).and_then(|p| p.segment);
+        if !fixed && current.is_none() {
+            let choice = by_name
+                .filter(|s| self.segment_free(*s))
+                .or_else(|| Segment::ALL.into_iter().find(|s| self.segment_free(*s)));
+            if let Some(p) = self.ports.get_mut(port) {
+                p.segment = choice;
+            }
+        }
+        if let Some(p) = self.ports.get_mut(port) {
+            p.hello = Some(hello);
+        }
+    }
+
+    /// Bytes from `port` that arrived at host time `arrival_secs`.
+    pub fn push_bytes(&mut self, port: usize, arrival_secs: f64, mut bytes: &[u8]) {
+        if port >= self.ports.len() {
+            return;
+        }
+        loop {
+            let next = self.ports[port].decoder.feed(&mut bytes);
+            let Some(result) = next else { break };
+            let Ok(message) = result else { continue };
+            match message {
+                Message::Hello(h) => self.on_hello(port, h),
+                Message::Status(s) => self.ports[port].status = Some(s),
+                Message::Sample(s) => self.on_sample(port, arrival_secs, &s),
+                _ => {}
+            }
+        }
+    }
+
+    fn on_sample(&mut self, port: usize, arrival_secs: f64, s: &ubk_proto::Sample) {
+        let p = &mut self.ports[port];
+        let board_secs = p.unwrap.unwrap(s.t_micros) as f64 * 1e-6;
+        p.clock.observe(board_secs, arrival_secs);
+        let Some(t_secs) = p.clock.host_secs(board_secs) else {
+            return;
+        };
+        p.samples += 1;
+        p.last_sample_secs = Some(arrival_secs);
+        p.flags = s.flags;
+        p.recent.push_back(arrival_secs);
+        while p.recent.front().is_some_and(|t| *t < arrival_secs - 1.0) {
+            p.recent.pop_front();
+        }
+        let wire = s.world_from_sensor.unpack().to_wxyz();
+        let q = nalgebra::Quaternion::new(
+            f64::from(wire[0]),
+            f64::from(wire[1]),
+            f64::from(wire[2]),
+            f64::from(wire[3]),
+        );
+        let norm = q.norm();
+        if !(norm.is_finite() && norm > 0.5) {
+            return;
+        }
+        let world_from_sensor = Quat::new_unchecked(q / norm);
+        let Some(segment) = p.segment else { return };
+        self.mag_disturbed[segment] = s.flags.contains(SampleFlags::MAG_DISTURBED);
+        self.last_arrival[segment] = Some(arrival_secs);
+        self.first_data_secs.get_or_insert(arrival_secs);
+        self.timeline.push(
+            segment.index(),
+            TimedOrientation {
+                t_secs,
+                world_from_sensor,
+            },
+        );
+    }
+
+    /// Starts collecting a static-pose calibration over `hold_secs` of frames.
+    pub fn start_calibration(&mut self, hold_secs: f64) {
+        self.calibration = Some(CalibrationCollector::new(hold_secs));
+        self.calibration_outcome = None;
+    }
+
+    /// The calibration in progress (progress 0–1 and stillness so far).
+    pub fn calibration_progress(&self) -> Option<(f64, bool)> {
+        self.calibration.as_ref().map(|c| (c.progress(), c.still()))
+    }
+
+    /// Takes the outcome of a finished calibration (its mounts are already in use).
+    pub fn take_calibration_outcome(&mut self) -> Option<CalibrationOutcome> {
+        self.calibration_outcome.take()
+    }
+
+    fn channel_live(&self, s: Segment, now_secs: f64) -> bool {
+        self.last_arrival[s].is_some_and(|t| now_secs - t <= self.config.silent_after_secs)
+    }
+
+    /// Solves every tick that is ready at host time `now_secs`, appending the frames.
+    pub fn poll(&mut self, now_secs: f64, out: &mut Vec<BodyFrame>) {
+        let period = 1.0 / self.config.rate_hz.max(1.0);
+        if self.next_tick.is_none() {
+            let Some(first) = self.first_data_secs else {
+                return;
+            };
+            let have = Segment::ALL
+                .iter()
+                .filter(|s| self.timeline.newest_secs(s.index()).is_some())
+                .count();
+            if have < Segment::COUNT && now_secs - first < 0.5 {
+                return;
+            }
+            // Start where every channel present has data.
+            let start = Segment::ALL
+                .iter()
+                .filter_map(|s| self.timeline.oldest_secs(s.index()))
+                .fold(f64::NEG_INFINITY, f64::max);
+            self.next_tick = Some(start);
+        }
+        while let Some(t) = self.next_tick {
+            let waiting = Segment::ALL.iter().any(|s| {
+                self.channel_live(*s, now_secs)
+                    && self.timeline.newest_secs(s.index()).is_some_and(|n| n < t)
+            });
+            if waiting && now_secs < t + self.config.max_wait_secs {
+                break;
+            }
+            if !waiting
+                && !Segment::ALL.iter().any(|s| self.channel_live(*s, now_secs))
+                && now_secs < t + self.config.max_wait_secs
+            {
+                break;
+            }
+            out.push(self.solve_at(t));
+            let mut next = t + period;
+            if now_secs - next > 1.0 {
+                // Far behind (a pause, a long silence): skip ahead instead of flooding.
+                next = now_secs - self.config.max_wait_secs;
+            }
+            self.next_tick = Some(next);
+            self.timeline.trim_before(t - 0.2);
+        }
+    }
+
+    fn solve_at(&mut self, t: f64) -> BodyFrame {
+        let mut world_from_sensor = SegmentMap::splat(Quat::identity());
+        let mut gaps = SegmentMap::splat(false);
+        let model = *self.solver.model();
+        for s in Segment::ALL {
+            match self.timeline.sample_at(s.index(), t) {
+                Some(i) => {
+                    world_from_sensor[s] = i.world_from_sensor;
+                    gaps[s] = i.gap;
+                }
+                None => {
+                    // Never seen: hold the joint at neutral (the parent's orientation).
+                    let parent = s.parent().map_or(Quat::identity(), |p| {
+                        model.world_from_segment(p, &world_from_sensor[p])
+                    });
+                    world_from_sensor[s] = model.world_from_sensor(s, &parent);
+                    gaps[s] = true;
+                }
+            }
+        }
+        if let Some(c) = &mut self.calibration {
+            c.push(t, &world_from_sensor);
+            if c.done() {
+                let outcome = c.finish(&model);
+                if let Some(new_model) = outcome.model {
+                    self.solver.set_model(new_model);
+                    self.solver.reset();
+                }
+                self.calibration_outcome = Some(outcome);
+                self.calibration = None;
+            }
+        }
+        self.frames_solved += 1;
+        self.solver
+            .solve(t, &world_from_sensor, gaps, self.mag_disturbed)
+    }
+}

@@ -1,0 +1,287 @@
+//! The live session: what the tracker (and `ubk record`) drive.
+//!
+//! [`LiveSession::start`] spawns the threads of a source — virtual boards on ptys, real
+//! serial ports, or a recording being replayed — and of the solve pipeline, and returns at
+//! once. The caller then polls without blocking: [`LiveSession::drain_frames`] for solved
+//! [`BodyFrame`]s, [`LiveSession::boards`] for per-board link status, and the calibration,
+//! recording and replay state. A waker ([`LiveSession::set_waker`]) is called whenever new
+//! frames or status exist, so a UI can request a repaint instead of polling in a loop.
+//! Dropping the session (or [`LiveSession::stop`]) stops and joins every thread.
+
+use crate::pipeline::BodyFrame;
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+use ubk_core::model::{BodyModel, Segment, SegmentMap};
+use ubk_sim::motion::MotionScript;
+
+pub use crate::session::{LiveError, Waker};
+
+/// One serial port and, optionally, the segment its board is strapped to.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PortAssignment {
+    /// Device path (`/dev/rfcomm0`, `/dev/ttyUSB0`, a pty…).
+    pub path: PathBuf,
+    /// The segment of this port's board; `None` lets the session assign one (from the
+    /// board's name if it is a segment name such as `forearm_r`, else the first free segment
+    /// in [`Segment::ALL`] order).
+    pub segment: Option<Segment>,
+}
+
+/// Where the session's data comes from.
+#[derive(Debug, Clone, PartialEq)]
+pub enum SourceConfig {
+    /// Six virtual boards on pseudo-terminals, read through the same serial path as real
+    /// boards.
+    Simulator {
+        /// The subject's motion (loops when it ends).
+        script: MotionScript,
+        /// Seed of the sensor errors, clocks and link faults.
+        seed: u64,
+    },
+    /// Real boards on serial ports.
+    Serial {
+        /// The ports, one per board.
+        ports: Vec<PortAssignment>,
+        /// Baud rate (ignored by ptys and Bluetooth SPP, used by USB-serial adapters).
+        baud: u32,
+    },
+    /// A recording played back as if live.
+    Replay {
+        /// The recording file.
+        path: PathBuf,
+        /// Playback speed (1.0 = real time).
+        speed: f64,
+        /// Start paused at the beginning.
+        start_paused: bool,
+    },
+}
+
+/// Link state of one board.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LinkState {
+    /// The port is not open (yet, or again after a loss); the reader keeps trying.
+    Connecting,
+    /// Open, and samples are arriving.
+    Ok,
+    /// Open, but no sample for more than half a second.
+    Silent,
+    /// The port vanished; the reader is waiting for it to come back.
+    Lost,
+}
+
+/// What the session knows about one board.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BoardStatus {
+    /// The port's path (or `replay:<n>` for a replayed board).
+    pub port: String,
+    /// The board's unique id, once its hello arrived.
+    pub board_id: Option<ubk_proto::BoardId>,
+    /// The board's name, once its hello arrived.
+    pub name: Option<String>,
+    /// The segment this board's orientations are used for.
+    pub segment: Option<Segment>,
+    /// Link state.
+    pub link: LinkState,
+    /// Measured sample rate over the last second, Hz.
+    pub rate_hz: f64,
+    /// Fraction of samples lost (sequence gaps), since the session started.
+    pub packet_loss: f64,
+    /// Frames rejected by the CRC or the framing, since the session started.
+    pub crc_errors: u32,
+    /// Seconds since the last sample, if any arrived.
+    pub last_seen_secs_ago: Option<f64>,
+    /// Battery voltage from the last status message, mV.
+    pub battery_mv: Option<u16>,
+    /// The board reports a disturbed magnetic field (heading held).
+    pub mag_disturbed: bool,
+    /// Estimated host − board clock offset, seconds.
+    pub clock_offset_secs: Option<f64>,
+    /// Estimated clock drift, ppm.
+    pub clock_drift_ppm: f64,
+}
+
+/// The static pose the subject holds for a calibration.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum CalibrationPose {
+    /// Standing, arms hanging, palms facing the thighs (every joint variable zero).
+    #[default]
+    Neutral,
+}
+
+/// Result of a calibration.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CalibrationReport {
+    /// Mount correction found per sensor: the angle between the mount used before and the
+    /// new `segment_from_sensor`, degrees.
+    pub mount_correction_deg: SegmentMap<f64>,
+    /// Heading of the subject (pelvis) found in the static window, degrees from north.
+    pub heading_deg: f64,
+    /// Largest rotation rate seen in the window, deg/s (the stillness check).
+    pub max_motion_deg_s: f64,
+    /// The subject was still enough.
+    pub still: bool,
+}
+
+/// Progress of a calibration.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub enum CalibrationState {
+    /// No calibration requested (the model's mounts are in use).
+    #[default]
+    Idle,
+    /// Collecting the static window.
+    Collecting {
+        /// Fraction of the hold time done, 0–1.
+        progress: f64,
+        /// The subject is still so far.
+        still: bool,
+    },
+    /// Done; the new mounts are in use.
+    Done(CalibrationReport),
+    /// Failed (moved, a sensor missing…); the old mounts stay in use.
+    Failed(String),
+}
+
+/// A recording in progress.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RecordingStatus {
+    /// The file being written.
+    pub path: PathBuf,
+    /// Seconds recorded.
+    pub elapsed_secs: f64,
+    /// Bytes written so far.
+    pub bytes: u64,
+}
+
+/// The replay position.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ReplayStatus {
+    /// Position, seconds from the start of the recording.
+    pub position_secs: f64,
+    /// Length of the recording, seconds.
+    pub duration_secs: f64,
+    /// Paused.
+    pub paused: bool,
+    /// Playback speed.
+    pub speed: f64,
+    /// Reached the end.
+    pub finished: bool,
+}
+
+/// A running session. See the module docs.
+pub struct LiveSession {
+    inner: crate::session::Session,
+}
+
+impl LiveSession {
+    /// Starts `source` with `body_model`: spawns the threads and returns at once.
+    pub fn start(source: SourceConfig, body_model: BodyModel) -> Result<Self, LiveError> {
+        Ok(Self {
+            inner: crate::session::Session::start(source, body_model)?,
+        })
+    }
+
+    /// Solved frames since the last call, oldest first (bounded: if the caller falls behind
+    /// by more than a few seconds, the oldest are dropped). Never blocks.
+    pub fn drain_frames(&self) -> Vec<BodyFrame> {
+        self.inner.drain_frames()
+    }
+
+    /// The newest solved frame, if any (does not consume anything).
+    pub fn latest_frame(&self) -> Option<BodyFrame> {
+        self.inner.latest_frame()
+    }
+
+    /// Per-board status, in port order.
+    pub fn boards(&self) -> Vec<BoardStatus> {
+        self.inner.boards()
+    }
+
+    /// The device paths of the virtual boards (simulator source), for display.
+    pub fn simulator_ports(&self) -> Vec<PathBuf> {
+        self.inner.simulator_ports()
+    }
+
+    /// Uses board `board` (an index into [`LiveSession::boards`]) for `segment`; a board that
+    /// had `segment` before is unassigned.
+    pub fn assign_segment(&self, board: usize, segment: Segment) -> Result<(), LiveError> {
+        self.inner.assign_segment(board, segment)
+    }
+
+    /// Starts a calibration: the subject holds `pose` for `hold_secs`; follow it with
+    /// [`LiveSession::calibration`].
+    pub fn calibrate(&self, pose: CalibrationPose, hold_secs: f64) -> Result<(), LiveError> {
+        self.inner.calibrate(pose, hold_secs)
+    }
+
+    /// The calibration's progress or result.
+    pub fn calibration(&self) -> CalibrationState {
+        self.inner.calibration()
+    }
+
+    /// The body model in use (with the calibrated mounts once a calibration is done).
+    pub fn body_model(&self) -> BodyModel {
+        self.inner.body_model()
+    }
+
+    /// Starts writing every received message to a recording at `path`.
+    pub fn start_recording(&self, path: &Path) -> Result<(), LiveError> {
+        self.inner.start_recording(path)
+    }
+
+    /// Stops the recording; returns its final status.
+    pub fn stop_recording(&self) -> Result<RecordingStatus, LiveError> {
+        self.inner.stop_recording()
+    }
+
+    /// The recording in progress, if any.
+    pub fn recording(&self) -> Option<RecordingStatus> {
+        self.inner.recording()
+    }
+
+    /// Pauses or resumes a replay (no effect on live sources).
+    pub fn set_paused(&self, paused: bool) {
+        self.inner.set_paused(paused);
+    }
+
+    /// Moves a replay to `position_secs` from its start.
+    pub fn seek(&self, position_secs: f64) {
+        self.inner.seek(position_secs);
+    }
+
+    /// Sets a replay's speed (clamped to 0.05–20).
+    pub fn set_speed(&self, speed: f64) {
+        self.inner.set_speed(speed);
+    }
+
+    /// The replay position, for a replay source.
+    pub fn replay(&self) -> Option<ReplayStatus> {
+        self.inner.replay()
+    }
+
+    /// Errors the threads met that the caller should show (port failures, a bad recording…),
+    /// since the last call.
+    pub fn drain_errors(&self) -> Vec<String> {
+        self.inner.drain_errors()
+    }
+
+    /// Installs a function the threads call after producing new frames or status (e.g. egui's
+    /// `ctx.request_repaint()`). Called at most every few milliseconds.
+    pub fn set_waker(&self, waker: Waker) {
+        self.inner.set_waker(waker);
+    }
+
+    /// Stops every thread and waits for them (also done on drop).
+    pub fn stop(mut self) {
+        self.inner.shutdown(Duration::from_secs(2));
+    }
+}
+
+impl Drop for LiveSession {
+    fn drop(&mut self) {
+        self.inner.shutdown(Duration::from_secs(2));
+    }
+}
+
+/// Shared, lock-protected slot used by the threads to publish a value.
+pub(crate) type Shared<T> = Arc<Mutex<T>>;

@@ -1,0 +1,442 @@
+//! Offline solving: a capture, or an OpenSense orientation `.sto`, into body frames.
+
+use crate::calibration::{CalibrationCollector, CalibrationOutcome};
+use crate::capture::Capture;
+use crate::ingest::{Ingest, IngestConfig};
+use crate::pipeline::{BodyFrame, FrameSolver};
+use ubk_core::model::{BodyModel, Segment, SegmentMap};
+use ubk_core::so3;
+use ubk_core::types::{Quat, Vec3};
+
+/// Runs a capture through the live pipeline (same decoder, clock sync, timeline and IK).
+/// With `calibration_window` `(start, end)` seconds, first calibrates the mounts from the
+/// static pose in that window, then solves the whole capture with them.
+pub fn solve_capture(
+    capture: &Capture,
+    model: &BodyModel,
+    calibration_window: Option<(f64, f64)>,
+    progress: &mut dyn FnMut(f64),
+) -> (Vec<BodyFrame>, Option<CalibrationOutcome>) {
+    let mut model = *model;
+    let mut outcome = None;
+    if let Some(window) = calibration_window {
+        outcome = calibrate_capture(capture, &model, window);
+        if let Some(m) = outcome.as_ref().and_then(|o| o.model) {
+            model = m;
+        }
+    }
+    let ports = capture.ingest_ports();
+    let mut ingest = Ingest::new(ports, model, IngestConfig::default());
+    // One body frame per six sample frames (six boards), plus slack.
+    let mut frames = Vec::with_capacity(capture.chunks.len() / Segment::COUNT + 64);
+    let n = capture.chunks.len();
+    for (i, c) in capture.chunks.iter().enumerate() {
+        ingest.push_bytes(c.port, c.arrival_secs, &c.bytes);
+        ingest.poll(c.arrival_secs, &mut frames);
+        if i % 4096 == 0 {
+            progress(i as f64 / n.max(1) as f64);
+        }
+    }
+    // Solve the ticks up to the last data, not past it into silence.
+    ingest.poll(
+        capture.duration_secs() + IngestConfig::default().max_wait_secs,
+        &mut frames,
+    );
+    progress(1.0);
+    (frames, outcome)
+}
+
+/// History replayed before each piece of a parallel solve, seconds: enough for the clock
+/// mapping (block minima of 1 s) and the timeline to settle.
+pub const PARALLEL_WARMUP_SECS: f64 = 4.0;
+
+/// [`solve_capture`] split over `threads` time pieces solved at once (calibration, if asked,
+/// runs first over its window). Each piece starts cold: its pipeline replays
+/// [`PARALLEL_WARMUP_SECS`] of data before the piece and keeps only the frames inside it, so
+/// near a piece's start the clock mapping rests on fewer blocks than a serial solve's and
+/// the frames may differ from it by a fraction of a millisecond in time mapping. With
+/// `threads <= 1`, or a capture too short to split, this is [`solve_capture`].
+pub fn solve_capture_parallel(
+    capture: &Capture,
+    model: &BodyModel,
+    calibration_window: Option<(f64, f64)>,
+    threads: usize,
+) -> (Vec<BodyFrame>, Option<CalibrationOutcome>) {
+    let duration = capture.duration_secs();
+    if threads <= 1 || duration < 4.0 * PARALLEL_WARMUP_SECS * threads as f64 {
+        return solve_capture(capture, model, calibration_window, &mut |_| {});
+    }
+    let mut model = *model;
+    let mut outcome = None;
+    if let Some(window) = calibration_window {
+        let o = calibrate_capture(capture, &model, window);
+        if let Some(m) = o.as_ref().and_then(|o| o.model) {
+            model = m;
+        }
+        outcome = o;
+    }
+    // Later pieces start after the boards' hellos: fix every port's segment first.
+    let ports = resolved_ports(capture, &model);
+    let piece = duration / threads as f64;
+    let pieces: Vec<Vec<BodyFrame>> = std::thread::scope(|scope| {
+        let handles: Vec<_> = (0..threads)
+            .map(|k| {
+                let start = k as f64 * piece;
+                let end = if k + 1 == threads {
+                    f64::INFINITY
+                } else {
+                    start + piece
+                };
+                let ports = ports.clone();
+                scope.spawn(move || solve_piece(capture, ports, &model, start, end))
+            })
+            .collect();
+        handles
+            .into_iter()
+            .map(|h| h.join().unwrap_or_default())
+            .collect()
+    });
+    (pieces.concat(), outcome)
+}
+
+/// The frames of `capture` with `start <= t < end`, from a pipeline started
+/// [`PARALLEL_WARMUP_SECS`] before `start` (from the beginning for the first piece).
+fn solve_piece(
+    capture: &Capture,
+    ports: Vec<(String, Option<Segment>)>,
+    model: &BodyModel,
+    start: f64,
+    end: f64,
+) -> Vec<BodyFrame> {
+    let mut ingest = Ingest::new(ports, *model, IngestConfig::default());
+    let from = if start <= 0.0 {
+        0
+    } else {
+        capture
+            .chunks
+            .partition_point(|c| c.arrival_secs < start - PARALLEL_WARMUP_SECS)
+    };
+    let mut frames = Vec::new();
+    let mut kept = Vec::new();
+    for c in &capture.chunks[from..] {
+        ingest.push_bytes(c.port, c.arrival_secs, &c.bytes);
+        ingest.poll(c.arrival_secs, &mut frames);
+        kept.extend(
+            frames
+                .drain(..)
+                .filter(|f| f.t_secs >= start && f.t_secs < end),
+        );
+        if c.arrival_secs > end + 1.0 {
+            break;
+        }
+    }
+    // Solve the ticks up to the last data, not past it into silence.
+    ingest.poll(
+        capture.duration_secs() + IngestConfig::default().max_wait_secs,
+        &mut frames,
+    );
+    kept.extend(
+        frames
+            .drain(..)
+            .filter(|f| f.t_secs >= start && f.t_secs < end),
+    );
+    kept
+}
+
+/// The ports with the segment each board ends up on: the header's, else what the boards'
+/// hellos at the start of the capture give (the first few seconds are decoded to find out).
+fn resolved_ports(capture: &Capture, model: &BodyModel) -> Vec<(String, Option<Segment>)> {
+    let mut ports = capture.ingest_ports();
+    if ports.iter().all(|(_, s)| s.is_some()) {
+        return ports;
+    }
+    let mut ingest = Ingest::new(ports.clone(), *model, IngestConfig::default());
+    for c in &capture.chunks {
+        ingest.push_bytes(c.port, c.arrival_secs, &c.bytes);
+        if c.arrival_secs > 5.0 || ingest.ports().iter().all(|p| p.segment.is_some()) {
+            break;
+        }
+    }
+    for ((_, s), p) in ports.iter_mut().zip(ingest.ports()) {
+        *s = p.segment;
+    }
+    ports
+}
+
+/// Runs the calibration window of a capture; `None` if the window never completed.
+fn calibrate_capture(
+    capture: &Capture,
+    model: &BodyModel,
+    (start, end): (f64, f64),
+) -> Option<CalibrationOutcome> {
+    let mut ingest = Ingest::new(capture.ingest_ports(), *model, IngestConfig::default());
+    let mut frames = Vec::new();
+    let mut started = false;
+    for c in &capture.chunks {
+        ingest.push_bytes(c.port, c.arrival_secs, &c.bytes);
+        if !started && c.arrival_secs >= start {
+            ingest.start_calibration((end - start).max(0.1));
+            started = true;
+        }
+        ingest.poll(c.arrival_secs, &mut frames);
+        frames.clear();
+        if let Some(o) = ingest.take_calibration_outcome() {
+            return Some(o);
+        }
+    }
+    None
+}
+
+/// Why an `.sto` file could not be used.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum StoError {
+    /// I/O.
+    #[error("sto I/O: {0}")]
+    Io(#[from] std::io::Error),
+    /// No `endheader` line or no column header.
+    #[error("not an OpenSim storage file: {0}")]
+    Format(String),
+    /// A needed column is missing.
+    #[error("column {0} missing")]
+    MissingColumn(String),
+    /// A cell is not a quaternion `w,x,y,z`.
+    #[error("line {line}: bad quaternion cell {cell:?}")]
+    BadCell {
+        /// 1-based line number.
+        line: usize,
+        /// The cell.
+        cell: String,
+    },
+}
+
+/// The up axis of an input's world frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum UpAxis {
+    /// OpenSim's ground: y up (x forward, z right).
+    #[default]
+    Y,
+    /// ubk's ENU: z up.
+    Z,
+}
+
+/// The default OpenSense column for each segment.
+pub fn default_sto_column(segment: Segment) -> &'static str {
+    match segment {
+        Segment::Pelvis => "pelvis_imu",
+        Segment::Torso => "torso_imu",
+        Segment::UpperArmR => "humerus_r_imu",
+        Segment::UpperArmL => "humerus_l_imu",
+        Segment::ForearmR => "radius_r_imu",
+        Segment::ForearmL => "radius_l_imu",
+    }
+}
+
+/// Orientation rows of an OpenSense `.sto`: time and every segment's `world_from_sensor`,
+/// converted to z up.
+pub fn read_sto(
+    text: &str,
+    columns: &SegmentMap<String>,
+    up: UpAxis,
+) -> Result<Vec<(f64, SegmentMap<Quat>)>, StoError> {
+    let mut lines = text.lines().enumerate();
+    for (_, line) in lines.by_ref() {
+        if line.trim().eq_ignore_ascii_case("endheader") {
+            break;
+        }
+    }
+    let (_, header) = lines
+        .next()
+        .ok_or_else(|| StoError::Format("no column header after endheader".into()))?;
+    let names: Vec<&str> = header.split('\t').map(str::trim).collect();
+    let index = |name: &str| {
+        names
+            .iter()
+            .position(|n| *n == name)
+            .ok_or_else(|| StoError::MissingColumn(name.to_string()))
+    };
+    let time_col = index("time")?;
+    let mut cols = [0usize; Segment::COUNT];
+    for s in Segment::ALL {
+        cols[s.index()] = index(&columns[s])?;
+    }
+    // OpenSim ground (x forward, y up, z right) to ubk's z-up frame: turn +90° about x, so
+    // y goes to z and z to −y.
+    let z_from_input = match up {
+        UpAxis::Y => so3::exp_quat(&Vec3::new(core::f64::consts::FRAC_PI_2, 0.0, 0.0)),
+        UpAxis::Z => Quat::identity(),
+    };
+    let mut rows = Vec::new();
+    for (i, line) in lines {
+        if line.trim().is_empty() {
+            continue;
+        }
+        let cells: Vec<&str> = line.split('\t').collect();
+        let bad = |c: &str| StoError::BadCell {
+            line: i + 1,
+            cell: c.to_string(),
+        };
+        let t: f64 = cells
+            .get(time_col)
+            .and_then(|c| c.trim().parse().ok())
+            .ok_or_else(|| bad(cells.get(time_col).copied().unwrap_or("")))?;
+        let mut q = SegmentMap::splat(Quat::identity());
+        for s in Segment::ALL {
+            let cell = cells.get(cols[s.index()]).copied().unwrap_or("");
+            let v: Vec<f64> = cell
+                .split(',')
+                .filter_map(|x| x.trim().parse().ok())
+                .collect();
+            if v.len() != 4 {
+                return Err(bad(cell));
+            }
+            let raw = nalgebra::Quaternion::new(v[0], v[1], v[2], v[3]);
+            let n = raw.norm();
+            if !(n.is_finite() && n > 1e-6) {
+                return Err(bad(cell));
+            }
+            q[s] = z_from_input * Quat::new_unchecked(raw / n);
+        }
+        rows.push((t, q));
+    }
+    Ok(rows)
+}
+
+/// Solves `.sto` rows: calibrates (optionally, from the rows in `calibration_window`) and
+/// runs the IK on every row.
+pub fn solve_rows(
+    rows: &[(f64, SegmentMap<Quat>)],
+    model: &BodyModel,
+    calibration_window: Option<(f64, f64)>,
+    progress: &mut dyn FnMut(f64),
+) -> (Vec<BodyFrame>, Option<CalibrationOutcome>) {
+    let mut model = *model;
+    let mut outcome = None;
+    if let Some((start, end)) = calibration_window {
+        let mut c = CalibrationCollector::new((end - start).max(0.0));
+        for (t, q) in rows.iter().filter(|(t, _)| *t >= start && *t <= end) {
+            c.push(*t, q);
+        }
+        let o = c.finish(&model);
+        if let Some(m) = o.model {
+            model = m;
+        }
+        outcome = Some(o);
+    }
+    let mut solver = FrameSolver::new(model);
+    let n = rows.len();
+    let frames = rows
+        .iter()
+        .enumerate()
+        .map(|(i, (t, q))| {
+            if i % 4096 == 0 {
+                progress(i as f64 / n.max(1) as f64);
+            }
+            solver.solve(*t, q, SegmentMap::splat(false), SegmentMap::splat(false))
+        })
+        .collect();
+    progress(1.0);
+    (frames, outcome)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ubk_core::kinematics::{JointVariables, forward};
+    use ubk_core::model::Sides;
+
+    /// A smooth motion within the joint limits: neutral for the first second, then moving.
+    fn truth_at(t: f64) -> JointVariables {
+        let m = (t - 1.0).max(0.0);
+        JointVariables {
+            waist: Vec3::new(0.1 * (0.7 * m).sin(), 0.2 * (0.5 * m).sin(), 0.15 * m.sin()),
+            shoulder: Sides::from_fn(|side| {
+                let k = if side == ubk_core::model::Side::Right {
+                    1.0
+                } else {
+                    -1.0
+                };
+                Vec3::new(
+                    k * 0.4 * (0.9 * m).sin(),
+                    -0.6 * (0.6 * m).sin(),
+                    0.2 * m.sin(),
+                )
+            }),
+            elbow_rad: Sides::from_fn(|_| 0.9 * (1.0 - (0.8 * m).cos())),
+        }
+    }
+
+    fn cell(q: &Quat) -> String {
+        format!("{:.9},{:.9},{:.9},{:.9}", q.w, q.i, q.j, q.k)
+    }
+
+    #[test]
+    fn an_opensense_sto_y_up_solves_to_the_joints_that_made_it() {
+        let model = BodyModel::from_height(1.7).unwrap();
+        // The sensors are strapped at angles the nominal model does not know (the trunk ones
+        // straight, which is what the calibration takes the heading from).
+        let true_mounts = SegmentMap::from_fn(|s| match s {
+            Segment::Pelvis | Segment::Torso => Quat::identity(),
+            _ => so3::exp_quat(&Vec3::new(0.3, -0.2 + 0.1 * s.index() as f64, 1.1)),
+        });
+        let truth_model = model.with_mounts(true_mounts);
+        let facing = so3::exp_quat(&Vec3::new(0.0, 0.0, 0.4));
+        // ubk's z-up world into OpenSim's y-up ground: y_opensim = z, z_opensim = −y.
+        let y_from_z = so3::exp_quat(&Vec3::new(-core::f64::consts::FRAC_PI_2, 0.0, 0.0));
+        let mut text = String::from(
+            "DataRate=100.000000\nDataType=Quaternion\nversion=3\nOpenSimVersion=4.4\nendheader\n",
+        );
+        let columns: Vec<&str> = Segment::ALL
+            .iter()
+            .map(|s| default_sto_column(*s))
+            .collect();
+        text.push_str(&format!("time\t{}\n", columns.join("\t")));
+        let n = 600;
+        for i in 0..n {
+            let t = i as f64 * 0.01;
+            let pose = forward(&truth_model, &facing, &truth_at(t));
+            let mut row = format!("{t:.4}");
+            for s in Segment::ALL {
+                let sensor = truth_model.world_from_sensor(s, &pose.world_from_segment[s]);
+                row.push('\t');
+                row.push_str(&cell(&(y_from_z * sensor)));
+            }
+            text.push_str(&row);
+            text.push('\n');
+        }
+        let names = SegmentMap::from_fn(|s| default_sto_column(s).to_string());
+        let rows = read_sto(&text, &names, UpAxis::Y).unwrap();
+        assert_eq!(rows.len(), n);
+        let (frames, outcome) = solve_rows(&rows, &model, Some((0.0, 0.9)), &mut |_| {});
+        let outcome = outcome.unwrap();
+        assert!(outcome.still);
+        assert!(
+            (outcome.heading_rad - 0.4).abs() < 1e-6,
+            "{}",
+            outcome.heading_rad
+        );
+        let mut worst = 0.0_f64;
+        for f in frames.iter().filter(|f| f.t_secs > 1.0) {
+            let truth = truth_at(f.t_secs).to_array();
+            for (a, b) in f.joints.to_array().iter().zip(truth) {
+                worst = worst.max((a - b).abs());
+            }
+        }
+        assert!(worst < 1e-4, "worst joint error {worst} rad");
+        // Read as z up, the same file puts gravity sideways: the result is not the truth.
+        let wrong = read_sto(&text, &names, UpAxis::Z).unwrap();
+        let (frames, outcome) = solve_rows(&wrong, &model, Some((0.0, 0.9)), &mut |_| {});
+        assert!(outcome.is_some());
+        assert!(frames.iter().all(|f| f.joints.is_finite()));
+    }
+
+    #[test]
+    fn a_missing_column_is_a_typed_error() {
+        let text = "endheader\ntime\tpelvis_imu\n0\t1,0,0,0\n";
+        let names = SegmentMap::from_fn(|s| default_sto_column(s).to_string());
+        assert!(matches!(
+            read_sto(text, &names, UpAxis::Y),
+            Err(StoError::MissingColumn(_))
+        ));
+    }
+}

@@ -1,0 +1,141 @@
+//! One reader thread per serial port, feeding a bounded channel.
+//!
+//! The thread opens the port, asks the board who it is and to stream (the protocol's
+//! `GetInfo` and `StartStreaming`), then reads whatever arrives and sends it on with the
+//! arrival instant. When the port vanishes (read error, device gone) it reports the loss and
+//! tries to reopen the same path every [`REOPEN_INTERVAL`], so a board that comes back —
+//! a Bluetooth link re-established, a cable re-plugged — is picked up again.
+
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::SyncSender;
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+use ubk_proto::{Action, Command, MAX_FRAME_LEN, Message, Streams, encode_frame};
+
+/// How often a lost port is retried.
+pub const REOPEN_INTERVAL: Duration = Duration::from_millis(100);
+
+/// What a reader reports.
+#[derive(Debug, Clone, PartialEq)]
+pub enum PortEvent {
+    /// The port `port` opened.
+    Opened {
+        /// Port index.
+        port: usize,
+    },
+    /// The port closed or vanished.
+    Closed {
+        /// Port index.
+        port: usize,
+        /// Why.
+        reason: String,
+    },
+    /// Bytes arrived.
+    Bytes {
+        /// Port index.
+        port: usize,
+        /// When the read returned them.
+        arrival: Instant,
+        /// The bytes.
+        bytes: Vec<u8>,
+    },
+}
+
+/// The commands sent when a port opens: identify yourself, then stream orientations and
+/// status at `rate_hz`.
+pub fn start_commands(rate_hz: u16) -> Vec<u8> {
+    let mut out = Vec::new();
+    let mut buf = [0u8; MAX_FRAME_LEN];
+    for (id, action) in [
+        (1, Action::GetInfo),
+        (
+            2,
+            Action::StartStreaming {
+                rate_hz,
+                streams: Streams::ORIENTATION | Streams::STATUS,
+            },
+        ),
+    ] {
+        if let Ok(n) = encode_frame(&Message::Command(Command { id, action }), &mut buf) {
+            out.extend_from_slice(&buf[..n]);
+        }
+    }
+    out
+}
+
+/// Spawns the reader of port `port` at `path`.
+pub fn spawn_reader(
+    port: usize,
+    path: PathBuf,
+    baud: u32,
+    tx: SyncSender<PortEvent>,
+    stop: Arc<AtomicBool>,
+) -> std::io::Result<JoinHandle<()>> {
+    std::thread::Builder::new()
+        .name(format!("ubk-serial-{port}"))
+        .spawn(move || reader_loop(port, path, baud, tx, stop))
+}
+
+fn reader_loop(
+    port: usize,
+    path: PathBuf,
+    baud: u32,
+    tx: SyncSender<PortEvent>,
+    stop: Arc<AtomicBool>,
+) {
+    let mut buf = vec![0u8; 4096];
+    let path_str = path.to_string_lossy().into_owned();
+    while !stop.load(Ordering::Relaxed) {
+        let opened = serialport::new(path_str.as_str(), baud)
+            .timeout(Duration::from_millis(20))
+            .open();
+        let mut serial = match opened {
+            Ok(s) => s,
+            Err(_) => {
+                std::thread::sleep(REOPEN_INTERVAL);
+                continue;
+            }
+        };
+        if tx.send(PortEvent::Opened { port }).is_err() {
+            return;
+        }
+        let _ = serial.write_all(&start_commands(200));
+        let _ = serial.flush();
+        let reason = loop {
+            if stop.load(Ordering::Relaxed) {
+                return;
+            }
+            match serial.read(&mut buf) {
+                Ok(0) => {}
+                Ok(n) => {
+                    let event = PortEvent::Bytes {
+                        port,
+                        arrival: Instant::now(),
+                        bytes: buf[..n].to_vec(),
+                    };
+                    if tx.send(event).is_err() {
+                        return;
+                    }
+                }
+                Err(e) if e.kind() == std::io::ErrorKind::TimedOut => {}
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+                Err(e) => break e.to_string(),
+            }
+        };
+        drop(serial);
+        if tx.send(PortEvent::Closed { port, reason }).is_err() {
+            return;
+        }
+        std::thread::sleep(REOPEN_INTERVAL);
+    }
+}
+
+/// Serial ports the operating system lists (USB adapters, Bluetooth rfcomm…). Ptys are
+/// never listed: pass their paths.
+pub fn available_ports() -> Vec<String> {
+    serialport::available_ports()
+        .map(|ports| ports.into_iter().map(|p| p.port_name).collect())
+        .unwrap_or_default()
+}

@@ -1,0 +1,649 @@
+//! The threads behind [`crate::live::LiveSession`].
+
+use crate::capture::{Capture, CaptureWriter, PortInfo};
+use crate::ingest::{Ingest, IngestConfig};
+use crate::live::{
+    BoardStatus, CalibrationPose, CalibrationReport, CalibrationState, LinkState, RecordingStatus,
+    ReplayStatus, Shared, SourceConfig,
+};
+use crate::pipeline::BodyFrame;
+use crate::recording::SyncPolicy;
+use crate::serial::{PortEvent, spawn_reader};
+use std::collections::VecDeque;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::{Receiver, SyncSender, sync_channel};
+use std::sync::{Arc, Mutex};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+use ubk_core::model::{BodyModel, Segment};
+use ubk_sim::rig::{PtyRig, RigConfig};
+
+/// A function the session calls when it has something new (e.g. a UI repaint request).
+pub type Waker = Box<dyn Fn() + Send + Sync>;
+
+/// Why a session call failed.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum LiveError {
+    /// The virtual boards could not be started.
+    #[error("simulator: {0}")]
+    Simulator(#[from] ubk_sim::pty::PtyError),
+    /// A thread could not be spawned.
+    #[error("thread: {0}")]
+    Thread(#[from] std::io::Error),
+    /// The recording could not be read or written.
+    #[error("recording: {0}")]
+    Capture(#[from] crate::capture::CaptureError),
+    /// No such board.
+    #[error("no board {0}")]
+    NoSuchBoard(usize),
+    /// The session's threads have stopped.
+    #[error("the session has stopped")]
+    Stopped,
+    /// A recording is already running.
+    #[error("already recording")]
+    AlreadyRecording,
+    /// No recording is running.
+    #[error("not recording")]
+    NotRecording,
+}
+
+/// Most frames kept for [`Session::drain_frames`] (10 s at 200 Hz).
+const FRAME_QUEUE_CAP: usize = 2000;
+
+#[derive(Default)]
+struct Published {
+    frames: VecDeque<BodyFrame>,
+    latest: Option<BodyFrame>,
+    boards: Vec<BoardStatus>,
+    calibration: CalibrationState,
+    model: Option<BodyModel>,
+    recording: Option<RecordingStatus>,
+    replay: Option<ReplayStatus>,
+    errors: Vec<String>,
+}
+
+enum Control {
+    Assign(usize, Segment),
+    Calibrate(f64),
+    /// The writer, its path, and the session time that is the recording's t = 0.
+    StartRecording(Box<CaptureWriter>, PathBuf, f64),
+    StopRecording,
+    Paused(bool),
+    Seek(f64),
+    Speed(f64),
+}
+
+pub(crate) struct Session {
+    published: Shared<Published>,
+    waker: Arc<Mutex<Option<Waker>>>,
+    control: SyncSender<Control>,
+    stop: Arc<AtomicBool>,
+    threads: Vec<JoinHandle<()>>,
+    rig: Option<PtyRig>,
+    sim_paths: Vec<PathBuf>,
+    port_names: Vec<String>,
+    /// The model the session started with (the recording header's body model).
+    initial_model: BodyModel,
+    /// Session time zero, shared with the worker.
+    epoch: Instant,
+}
+
+impl Session {
+    pub(crate) fn start(source: SourceConfig, mut model: BodyModel) -> Result<Self, LiveError> {
+        let initial_model = model;
+        let epoch = Instant::now();
+        let stop = Arc::new(AtomicBool::new(false));
+        let published: Shared<Published> = Arc::new(Mutex::new(Published {
+            model: Some(model),
+            ..Published::default()
+        }));
+        let waker: Arc<Mutex<Option<Waker>>> = Arc::new(Mutex::new(None));
+        let (control_tx, control_rx) = sync_channel(64);
+        let mut threads = Vec::new();
+        let mut rig = None;
+        let mut sim_paths = Vec::new();
+        let (feed, ports): (Feed, Vec<(String, Option<Segment>)>) = match source {
+            SourceConfig::Simulator { script, seed } => {
+                let dir = std::env::temp_dir().join(format!(
+                    "ubk-sim-{}-{}",
+                    std::process::id(),
+                    SESSION_COUNTER.fetch_add(1, Ordering::Relaxed)
+                ));
+                let r = PtyRig::spawn(RigConfig::realistic(script, seed), &dir)?;
+                sim_paths = r.paths().to_vec();
+                let ports: Vec<_> = sim_paths
+                    .iter()
+                    .zip(Segment::ALL)
+                    .map(|(p, s)| (p.clone(), Some(s)))
+                    .collect();
+                rig = Some(r);
+                (
+                    spawn_serial(&ports, 115_200, &stop, &mut threads)?,
+                    names(&ports),
+                )
+            }
+            SourceConfig::Serial { ports, baud } => {
+                let ports: Vec<_> = ports.into_iter().map(|p| (p.path, p.segment)).collect();
+                (
+                    spawn_serial(&ports, baud, &stop, &mut threads)?,
+                    names(&ports),
+                )
+            }
+            SourceConfig::Replay {
+                path,
+                speed,
+                start_paused,
+            } => {
+                let capture = Capture::read(&path)?;
+                // A recording made after a calibration replays with its calibrated mounts.
+                if let Some(m) = capture.calibrated_model {
+                    model = m;
+                }
+                let ports = capture.ingest_ports();
+                (
+                    Feed::Replay(Box::new(ReplayState {
+                        capture,
+                        index: 0,
+                        position_secs: 0.0,
+                        speed: speed.clamp(0.05, 20.0),
+                        paused: start_paused,
+                    })),
+                    ports,
+                )
+            }
+        };
+        let port_names: Vec<String> = ports.iter().map(|(n, _)| n.clone()).collect();
+        if let Ok(mut p) = published.lock() {
+            p.model = Some(model);
+        }
+        let ingest = Ingest::new(ports, model, IngestConfig::default());
+        let worker = Worker {
+            ingest,
+            model,
+            published: published.clone(),
+            waker: waker.clone(),
+            control: control_rx,
+            stop: stop.clone(),
+            recorder: None,
+            record_started: None,
+            epoch,
+        };
+        threads.push(
+            std::thread::Builder::new()
+                .name("ubk-pipeline".into())
+                .spawn(move || worker.run(feed))?,
+        );
+        Ok(Self {
+            published,
+            waker,
+            control: control_tx,
+            stop,
+            threads,
+            rig,
+            sim_paths,
+            port_names,
+            initial_model,
+            epoch,
+        })
+    }
+
+    fn with<R>(&self, f: impl FnOnce(&mut Published) -> R) -> Option<R> {
+        self.published.lock().ok().map(|mut p| f(&mut p))
+    }
+
+    pub(crate) fn drain_frames(&self) -> Vec<BodyFrame> {
+        self.with(|p| p.frames.drain(..).collect())
+            .unwrap_or_default()
+    }
+
+    pub(crate) fn latest_frame(&self) -> Option<BodyFrame> {
+        self.with(|p| p.latest).flatten()
+    }
+
+    pub(crate) fn boards(&self) -> Vec<BoardStatus> {
+        self.with(|p| p.boards.clone()).unwrap_or_default()
+    }
+
+    pub(crate) fn simulator_ports(&self) -> Vec<PathBuf> {
+        self.sim_paths.clone()
+    }
+
+    fn send(&self, c: Control) -> Result<(), LiveError> {
+        self.control.try_send(c).map_err(|_| LiveError::Stopped)
+    }
+
+    pub(crate) fn assign_segment(&self, board: usize, segment: Segment) -> Result<(), LiveError> {
+        if board >= self.port_names.len() {
+            return Err(LiveError::NoSuchBoard(board));
+        }
+        self.send(Control::Assign(board, segment))
+    }
+
+    pub(crate) fn calibrate(
+        &self,
+        _pose: CalibrationPose,
+        hold_secs: f64,
+    ) -> Result<(), LiveError> {
+        self.with(|p| {
+            p.calibration = CalibrationState::Collecting {
+                progress: 0.0,
+                still: true,
+            }
+        });
+        self.send(Control::Calibrate(hold_secs))
+    }
+
+    pub(crate) fn calibration(&self) -> CalibrationState {
+        self.with(|p| p.calibration.clone()).unwrap_or_default()
+    }
+
+    pub(crate) fn body_model(&self) -> BodyModel {
+        self.with(|p| p.model)
+            .flatten()
+            .or_else(|| BodyModel::from_height(1.75).ok())
+            .unwrap_or_else(unreachable_model)
+    }
+
+    pub(crate) fn start_recording(&self, path: &Path) -> Result<(), LiveError> {
+        if self.recording().is_some() {
+            return Err(LiveError::AlreadyRecording);
+        }
+        let t0_secs = self.epoch.elapsed().as_secs_f64();
+        let start_unix_micros = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| u64::try_from(d.as_micros()).unwrap_or(u64::MAX));
+        let boards = self.boards();
+        let calibrated = matches!(self.calibration(), CalibrationState::Done(_));
+        let header = Capture {
+            ports: self.port_names.clone(),
+            port_info: (0..self.port_names.len())
+                .map(|i| PortInfo {
+                    segment: boards.get(i).and_then(|b| b.segment),
+                    board_id: boards.get(i).and_then(|b| b.board_id),
+                })
+                .collect(),
+            body_model: Some(self.initial_model),
+            calibrated_model: calibrated.then(|| self.body_model()),
+            start_unix_micros,
+            ..Capture::default()
+        }
+        .header();
+        let writer = CaptureWriter::create(path, &header, SyncPolicy::default())?;
+        self.send(Control::StartRecording(
+            Box::new(writer),
+            path.to_path_buf(),
+            t0_secs,
+        ))
+    }
+
+    pub(crate) fn stop_recording(&self) -> Result<RecordingStatus, LiveError> {
+        let status = self.recording().ok_or(LiveError::NotRecording)?;
+        self.send(Control::StopRecording)?;
+        // Wait (briefly) for the worker to flush and close the file.
+        for _ in 0..100 {
+            if self.recording().is_none() {
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        Ok(status)
+    }
+
+    pub(crate) fn recording(&self) -> Option<RecordingStatus> {
+        self.with(|p| p.recording.clone()).flatten()
+    }
+
+    pub(crate) fn set_paused(&self, paused: bool) {
+        let _ = self.send(Control::Paused(paused));
+    }
+
+    pub(crate) fn seek(&self, position_secs: f64) {
+        let _ = self.send(Control::Seek(position_secs));
+    }
+
+    pub(crate) fn set_speed(&self, speed: f64) {
+        let _ = self.send(Control::Speed(speed));
+    }
+
+    pub(crate) fn replay(&self) -> Option<ReplayStatus> {
+        self.with(|p| p.replay).flatten()
+    }
+
+    pub(crate) fn drain_errors(&self) -> Vec<String> {
+        self.with(|p| std::mem::take(&mut p.errors))
+            .unwrap_or_default()
+    }
+
+    pub(crate) fn set_waker(&self, waker: Waker) {
+        if let Ok(mut w) = self.waker.lock() {
+            *w = Some(waker);
+        }
+    }
+
+    pub(crate) fn shutdown(&mut self, _timeout: Duration) {
+        self.stop.store(true, Ordering::Relaxed);
+        for t in self.threads.drain(..) {
+            let _ = t.join();
+        }
+        if let Some(r) = self.rig.take() {
+            r.stop();
+        }
+    }
+}
+
+/// `BodyModel::from_height(1.75)` cannot fail; this keeps the fallback panic-free.
+fn unreachable_model() -> BodyModel {
+    match BodyModel::from_height(1.7) {
+        Ok(m) => m,
+        Err(_) => unreachable_model_slow(),
+    }
+}
+
+fn unreachable_model_slow() -> BodyModel {
+    // Only reachable if the model's height range excluded every height below: loop over a
+    // few safe ones.
+    for h in [1.6, 1.8, 1.5] {
+        if let Ok(m) = BodyModel::from_height(h) {
+            return m;
+        }
+    }
+    unreachable_model()
+}
+
+static SESSION_COUNTER: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+
+fn names(ports: &[(PathBuf, Option<Segment>)]) -> Vec<(String, Option<Segment>)> {
+    ports
+        .iter()
+        .map(|(p, s)| (p.to_string_lossy().into_owned(), *s))
+        .collect()
+}
+
+enum Feed {
+    Serial(Receiver<PortEvent>),
+    Replay(Box<ReplayState>),
+}
+
+struct ReplayState {
+    capture: Capture,
+    index: usize,
+    position_secs: f64,
+    speed: f64,
+    paused: bool,
+}
+
+fn spawn_serial(
+    ports: &[(PathBuf, Option<Segment>)],
+    baud: u32,
+    stop: &Arc<AtomicBool>,
+    threads: &mut Vec<JoinHandle<()>>,
+) -> Result<Feed, LiveError> {
+    let (tx, rx) = sync_channel(4096);
+    for (i, (path, _)) in ports.iter().enumerate() {
+        threads.push(spawn_reader(
+            i,
+            path.clone(),
+            baud,
+            tx.clone(),
+            stop.clone(),
+        )?);
+    }
+    Ok(Feed::Serial(rx))
+}
+
+struct Worker {
+    ingest: Ingest,
+    model: BodyModel,
+    published: Shared<Published>,
+    waker: Arc<Mutex<Option<Waker>>>,
+    control: Receiver<Control>,
+    stop: Arc<AtomicBool>,
+    recorder: Option<(Box<CaptureWriter>, PathBuf)>,
+    record_started: Option<f64>,
+    epoch: Instant,
+}
+
+impl Worker {
+    fn run(mut self, mut feed: Feed) {
+        let mut frames = Vec::new();
+        let mut last_status = Instant::now() - Duration::from_secs(1);
+        let mut last_wall = Instant::now();
+        while !self.stop.load(Ordering::Relaxed) {
+            self.handle_controls(&mut feed);
+            let now_secs = match &mut feed {
+                Feed::Serial(rx) => {
+                    match rx.recv_timeout(Duration::from_millis(5)) {
+                        Ok(ev) => self.on_event(ev),
+                        Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {}
+                        Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => break,
+                    }
+                    while let Ok(ev) = rx.try_recv() {
+                        self.on_event(ev);
+                    }
+                    self.epoch.elapsed().as_secs_f64()
+                }
+                Feed::Replay(r) => {
+                    let wall = Instant::now();
+                    if !r.paused {
+                        r.position_secs += (wall - last_wall).as_secs_f64() * r.speed;
+                    }
+                    last_wall = wall;
+                    while let Some(c) = r.capture.chunks.get(r.index) {
+                        if c.arrival_secs > r.position_secs {
+                            break;
+                        }
+                        self.ingest.push_bytes(c.port, c.arrival_secs, &c.bytes);
+                        r.index += 1;
+                    }
+                    std::thread::sleep(Duration::from_millis(5));
+                    r.position_secs
+                }
+            };
+            self.ingest.poll(now_secs, &mut frames);
+            let new_frames = !frames.is_empty();
+            self.publish_frames(&mut frames);
+            if (last_status.elapsed() >= Duration::from_millis(100) || new_frames)
+                && last_status.elapsed() >= Duration::from_millis(50)
+            {
+                self.publish_status(now_secs, &feed);
+                last_status = Instant::now();
+            }
+            if new_frames
+                && let Ok(w) = self.waker.lock()
+                && let Some(w) = w.as_ref()
+            {
+                w();
+            }
+        }
+        if let Some((w, _)) = self.recorder.take() {
+            let _ = w.finish();
+        }
+    }
+
+    fn on_event(&mut self, ev: PortEvent) {
+        match ev {
+            PortEvent::Opened { port } => {
+                self.record_event(port, "connected");
+                self.ingest.port_opened(port);
+            }
+            PortEvent::Closed { port, reason } => {
+                self.record_event(port, &format!("disconnected: {reason}"));
+                self.ingest.port_closed(port);
+                if let Ok(mut p) = self.published.lock()
+                    && p.errors.len() < 100
+                {
+                    p.errors.push(format!("port {port}: {reason}"));
+                }
+            }
+            PortEvent::Bytes {
+                port,
+                arrival,
+                bytes,
+            } => {
+                let t = arrival.saturating_duration_since(self.epoch).as_secs_f64();
+                if let Some((w, _)) = &mut self.recorder {
+                    let since = t - self.record_started.unwrap_or(0.0);
+                    let _ = w.write_chunk(port, since.max(0.0), &bytes);
+                }
+                self.ingest.push_bytes(port, t, &bytes);
+            }
+        }
+    }
+
+    fn record_event(&mut self, port: usize, text: &str) {
+        if let Some((w, _)) = &mut self.recorder {
+            let since = self.epoch.elapsed().as_secs_f64() - self.record_started.unwrap_or(0.0);
+            let _ = w.write_event(port, since.max(0.0), text);
+        }
+    }
+
+    fn handle_controls(&mut self, feed: &mut Feed) {
+        while let Ok(c) = self.control.try_recv() {
+            match c {
+                Control::Assign(port, segment) => self.ingest.assign_segment(port, segment),
+                Control::Calibrate(hold) => self.ingest.start_calibration(hold),
+                Control::StartRecording(w, path, t0_secs) => {
+                    self.record_started = Some(t0_secs);
+                    self.recorder = Some((w, path));
+                }
+                Control::StopRecording => {
+                    if let Some((w, _)) = self.recorder.take() {
+                        let _ = w.finish();
+                    }
+                    if let Ok(mut p) = self.published.lock() {
+                        p.recording = None;
+                    }
+                }
+                Control::Paused(paused) => {
+                    if let Feed::Replay(r) = feed {
+                        r.paused = paused;
+                    }
+                }
+                Control::Speed(speed) => {
+                    if let Feed::Replay(r) = feed {
+                        r.speed = speed.clamp(0.05, 20.0);
+                    }
+                }
+                Control::Seek(pos) => {
+                    if let Feed::Replay(r) = feed {
+                        let pos = pos.clamp(0.0, r.capture.duration_secs());
+                        // Restart the pipeline a little before the target so the clock
+                        // sync and the timeline have history.
+                        let from = (pos - 2.0).max(0.0);
+                        let ports = r.capture.ingest_ports();
+                        self.ingest =
+                            Ingest::new(ports, *self.ingest.model(), IngestConfig::default());
+                        r.index = r.capture.chunks.partition_point(|c| c.arrival_secs < from);
+                        r.position_secs = pos;
+                    }
+                }
+            }
+        }
+    }
+
+    fn publish_frames(&mut self, frames: &mut Vec<BodyFrame>) {
+        if frames.is_empty() {
+            return;
+        }
+        if let Some(outcome) = self.ingest.take_calibration_outcome() {
+            if let Some(m) = outcome.model {
+                self.model = m;
+            }
+            let state = if outcome.still {
+                CalibrationState::Done(CalibrationReport {
+                    mount_correction_deg: outcome.mount_correction_rad.map(|_, r| r.to_degrees()),
+                    heading_deg: outcome.heading_rad.to_degrees(),
+                    max_motion_deg_s: outcome.max_rate_rad_s.to_degrees(),
+                    still: true,
+                })
+            } else {
+                CalibrationState::Failed(format!(
+                    "the subject moved ({:.0}°/s); hold still and retry",
+                    outcome.max_rate_rad_s.to_degrees()
+                ))
+            };
+            if let Ok(mut p) = self.published.lock() {
+                p.calibration = state;
+                p.model = Some(self.model);
+            }
+        } else if let Some((progress, still)) = self.ingest.calibration_progress()
+            && let Ok(mut p) = self.published.lock()
+        {
+            p.calibration = CalibrationState::Collecting { progress, still };
+        }
+        if let Ok(mut p) = self.published.lock() {
+            p.latest = frames.last().copied();
+            p.frames.extend(frames.drain(..));
+            while p.frames.len() > FRAME_QUEUE_CAP {
+                p.frames.pop_front();
+            }
+        }
+        frames.clear();
+    }
+
+    fn publish_status(&mut self, now_secs: f64, feed: &Feed) {
+        let boards = self
+            .ingest
+            .ports()
+            .iter()
+            .map(|port| {
+                let stats = port.total_stats();
+                let last = port.last_sample_secs.map(|t| (now_secs - t).max(0.0));
+                let link = match (port.open || matches!(feed, Feed::Replay(_)), last) {
+                    (false, _) if port.opens > 0 => LinkState::Lost,
+                    (false, _) => LinkState::Connecting,
+                    (true, Some(ago)) if ago < 0.5 => LinkState::Ok,
+                    (true, _) => LinkState::Silent,
+                };
+                let expected = port.samples + u64::from(stats.missed_samples);
+                BoardStatus {
+                    port: port.name.clone(),
+                    board_id: port.hello.map(|h| h.board_id),
+                    name: port.hello.map(|h| h.name.as_str().to_string()),
+                    segment: port.segment,
+                    link,
+                    rate_hz: port.rate_hz(now_secs),
+                    packet_loss: if expected > 0 {
+                        f64::from(stats.missed_samples) / expected as f64
+                    } else {
+                        0.0
+                    },
+                    crc_errors: stats.crc_errors,
+                    last_seen_secs_ago: last,
+                    battery_mv: port.status.map(|s| s.battery_mv).filter(|v| *v > 0),
+                    mag_disturbed: port.flags.contains(ubk_proto::SampleFlags::MAG_DISTURBED),
+                    clock_offset_secs: port
+                        .last_sample_secs
+                        .and_then(|_| port.clock.offset_secs(now_secs)),
+                    clock_drift_ppm: port.clock.drift_ppm(),
+                }
+            })
+            .collect();
+        let recording = self.recorder.as_ref().map(|(w, path)| RecordingStatus {
+            path: path.clone(),
+            elapsed_secs: self
+                .record_started
+                .map_or(0.0, |s| self.epoch.elapsed().as_secs_f64() - s),
+            bytes: w.bytes_written(),
+        });
+        let replay = match feed {
+            Feed::Replay(r) => Some(ReplayStatus {
+                position_secs: r.position_secs.min(r.capture.duration_secs()),
+                duration_secs: r.capture.duration_secs(),
+                paused: r.paused,
+                speed: r.speed,
+                finished: r.index >= r.capture.chunks.len(),
+            }),
+            Feed::Serial(_) => None,
+        };
+        if let Ok(mut p) = self.published.lock() {
+            p.boards = boards;
+            if self.recorder.is_some() {
+                p.recording = recording;
+            }
+            p.replay = replay;
+        }
+    }
+}
