@@ -8,6 +8,8 @@ need_apt=()
 command -v qemu-system-arm >/dev/null || need_apt+=(qemu-system-arm)
 command -v xvfb-run >/dev/null || need_apt+=(xvfb xauth)
 command -v gcc >/dev/null || need_apt+=(gcc)
+# The tracker's screenshot check uses ImageMagick's `import` and the real /usr/bin/convert.
+{ [ -x /usr/bin/convert ] && command -v import >/dev/null; } || need_apt+=(imagemagick)
 if [ ${#need_apt[@]} -gt 0 ]; then
   sudo=""
   [ "$(id -u)" -eq 0 ] || sudo="sudo"
@@ -23,4 +25,9 @@ fi
 rustup component add --toolchain "$toolchain" rustfmt clippy >/dev/null
 if ! rustup target list --installed --toolchain "$toolchain" | grep -qx thumbv7m-none-eabi; then
   rustup target add --toolchain "$toolchain" thumbv7m-none-eabi
+fi
+
+# cargo-fuzz needs a nightly toolchain beside the pinned one (only for scripts/fuzz-proto.sh).
+if ! rustup toolchain list | grep -q '^nightly'; then
+  rustup toolchain install nightly --profile minimal
 fi

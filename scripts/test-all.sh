@@ -20,9 +20,18 @@ RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps --locked
 step "tests (host workspace)"
 cargo test --workspace --locked
 
+step "tracker: screenshot under Xvfb, checked to show the body"
+bash host/ubk-tracker/scripts/screenshot.sh
+
 step "no_std gate: the shared crates for the Cortex-M3"
 cargo build --locked -p ubk-core --no-default-features --features libm --target thumbv7m-none-eabi
 cargo build --locked -p ubk-proto -p ubk-drivers --target thumbv7m-none-eabi
+
+step "firmware: node tests, both boards with the size budget, QEMU vs host fusion, M3 cost"
+bash firmware/scripts/ci.sh
+
+step "fuzz: the ubk-proto decoder for 60 s (cargo-fuzz on nightly)"
+bash scripts/fuzz-proto.sh 60
 
 echo
 echo "all tests passed"
