@@ -11,6 +11,15 @@ use ubk_sim::motion::{MotionScript, STATIC_SECS};
 use ubk_sim::rig::{OfflineRun, PtyRig, RigConfig};
 use ubk_sim::subject::nominal_placements;
 
+/// The tests here run six virtual boards in real time, or simulate and solve long takes: run
+/// them one at a time, so that a busy machine cannot starve a real-time test of its CPU and
+/// make it see gaps that are not in the stream.
+static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn one_at_a_time() -> std::sync::MutexGuard<'static, ()> {
+    ONE_AT_A_TIME.lock().unwrap_or_else(|poisoned| poisoned.into_inner())
+}
+
 fn temp_dir(tag: &str) -> std::path::PathBuf {
     std::env::temp_dir().join(format!("ubk-e2e-{tag}-{}", std::process::id()))
 }
@@ -47,6 +56,7 @@ fn collect(session: &LiveSession, secs: f64) -> Vec<ubk_host::pipeline::BodyFram
 
 #[test]
 fn six_boards_on_ptys_give_solved_frames_at_the_stream_rate() {
+    let _serial = one_at_a_time();
     let rig = PtyRig::spawn(
         RigConfig::realistic(MotionScript::ArmsOverHead, 1),
         &temp_dir("rate"),
@@ -71,6 +81,7 @@ fn six_boards_on_ptys_give_solved_frames_at_the_stream_rate() {
 
 #[test]
 fn a_port_that_vanishes_mid_stream_is_picked_up_again() {
+    let _serial = one_at_a_time();
     let rig = PtyRig::spawn(
         RigConfig::realistic(MotionScript::ArmStill, 2),
         &temp_dir("vanish"),
@@ -104,6 +115,7 @@ fn a_port_that_vanishes_mid_stream_is_picked_up_again() {
 
 #[test]
 fn a_corrupted_stream_costs_only_the_damaged_frames() {
+    let _serial = one_at_a_time();
     let mut config = RigConfig::realistic(MotionScript::WaistSideBend, 3);
     config.link = LinkFaultConfig {
         byte_corrupt_prob: 2e-3,
@@ -191,6 +203,7 @@ fn solve_calibrated(capture: &Capture) -> Vec<ubk_host::pipeline::BodyFrame> {
 
 #[test]
 fn joint_angles_and_wrists_match_the_ground_truth() {
+    let _serial = one_at_a_time();
     let (run, capture, config) = simulated_capture(MotionScript::ForearmsUpStretch, 5);
     // Through a recording file (the project's format) and back, as `ubk record` + `ubk solve`.
     let path = temp_dir("truth").with_extension("ubkrec");
@@ -207,6 +220,7 @@ fn joint_angles_and_wrists_match_the_ground_truth() {
 
 #[test]
 fn a_magnetic_disturbance_keeps_the_pose_sane() {
+    let _serial = one_at_a_time();
     let solve = |disturbed: bool| {
         let mut config = RigConfig::realistic(MotionScript::ForearmsUpStretch, 5);
         config.mag_disturbance = disturbed;
@@ -234,6 +248,7 @@ fn a_magnetic_disturbance_keeps_the_pose_sane() {
 
 #[test]
 fn bvh_export_reads_back_with_an_independent_parser() {
+    let _serial = one_at_a_time();
     let (_, capture, _) = simulated_capture(MotionScript::ArmStill, 6);
     let model = BodyModel::from_height(1.75).unwrap();
     let (frames, _) = solve_capture(&capture, &model, None, &mut |_| {});
@@ -251,6 +266,7 @@ fn bvh_export_reads_back_with_an_independent_parser() {
 
 #[test]
 fn mot_export_reads_back_with_an_independent_parser() {
+    let _serial = one_at_a_time();
     let (_, capture, _) = simulated_capture(MotionScript::ArmsOverHead, 7);
     let model = BodyModel::from_height(1.75).unwrap();
     let (frames, _) = solve_capture(&capture, &model, None, &mut |_| {});
@@ -299,6 +315,7 @@ fn mot_export_reads_back_with_an_independent_parser() {
 
 #[test]
 fn a_live_recording_carries_its_header_and_replays_and_solves() {
+    let _serial = one_at_a_time();
     let session = LiveSession::start(
         SourceConfig::Simulator {
             script: MotionScript::ArmsOverHead,
@@ -363,6 +380,7 @@ fn a_live_recording_carries_its_header_and_replays_and_solves() {
 
 #[test]
 fn a_parallel_offline_solve_matches_the_serial_one() {
+    let _serial = one_at_a_time();
     let config = RigConfig::realistic(MotionScript::Random { seed: 4 }, 4);
     let run = OfflineRun::generate(&config, Some(40.0)).unwrap();
     let capture = capture_of(&run);

@@ -92,6 +92,14 @@ pub(crate) struct Session {
 
 impl Session {
     pub(crate) fn start(source: SourceConfig, mut model: BodyModel) -> Result<Self, LiveError> {
+        if matches!(source, SourceConfig::Simulator { .. }) {
+            // The virtual subject wears its boards in the simulator's nominal placement (the
+            // pelvis board on the sacrum facing backward, the arm boards on the lateral side).
+            // Start from that placement, as a user who strapped real boards by the instructions
+            // starts from theirs; the static-pose calibration then measures the mounting errors.
+            let nominal = ubk_sim::subject::nominal_placements(&model);
+            model = model.with_mounts(nominal.map(|_, p| p.segment_from_sensor));
+        }
         let initial_model = model;
         let epoch = Instant::now();
         let stop = Arc::new(AtomicBool::new(false));
