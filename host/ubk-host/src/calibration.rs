@@ -38,6 +38,7 @@ pub struct CalibrationOutcome {
 #[derive(Debug, Clone)]
 pub struct CalibrationCollector {
     hold_secs: f64,
+    pose: StaticPose,
     start_secs: Option<f64>,
     last: Option<(f64, SegmentMap<Quat>)>,
     sums: SegmentMap<nalgebra::Vector4<f64>>,
@@ -47,10 +48,11 @@ pub struct CalibrationCollector {
 }
 
 impl CalibrationCollector {
-    /// A collector for a window of `hold_secs`.
-    pub fn new(hold_secs: f64) -> Self {
+    /// A collector for a window of `hold_secs` while the subject holds `pose`.
+    pub fn new(hold_secs: f64, pose: StaticPose) -> Self {
         Self {
             hold_secs: hold_secs.max(0.1),
+            pose,
             start_secs: None,
             last: None,
             sums: SegmentMap::splat(nalgebra::Vector4::zeros()),
@@ -111,11 +113,12 @@ impl CalibrationCollector {
             }
         });
         let heading_rad = subject_heading(model, &mean);
-        // The mounts themselves are ubk-core's one-pose calibration (neutral pose), with the
-        // heading taken from the pelvis and torso through their nominal mounts.
+        // The mounts themselves are ubk-core's one-pose calibration (N-pose or T-pose), with
+        // the heading taken from the pelvis and torso through their nominal mounts (the
+        // arms' pose does not change the trunk's heading).
         let calibration = calib::calibrate_static(
             model,
-            StaticPose::NPose,
+            self.pose,
             &mean,
             Heading::Known {
                 subject_heading_rad: heading_rad,
@@ -172,7 +175,7 @@ mod tests {
             }
         });
         let readings = true_mounts.map(|_, m| heading * m);
-        let mut c = CalibrationCollector::new(1.0);
+        let mut c = CalibrationCollector::new(1.0, StaticPose::NPose);
         for i in 0..=100 {
             c.push(i as f64 * 0.01, &readings);
         }
@@ -187,9 +190,46 @@ mod tests {
     }
 
     #[test]
+    fn recovers_mounts_from_a_still_t_pose() {
+        let model = BodyModel::from_height(1.7).unwrap();
+        let heading = so3::exp_quat(&Vec3::new(0.0, 0.0, -1.2));
+        let true_mounts = SegmentMap::from_fn(|s| {
+            if matches!(s, Segment::Pelvis | Segment::Torso) {
+                Quat::identity()
+            } else {
+                so3::exp_quat(&Vec3::new(-0.3, 0.05 * s.index() as f64, 0.8))
+            }
+        });
+        let subject_from_segment = StaticPose::TPose.subject_from_segment(&model);
+        let readings = SegmentMap::from_fn(|s| heading * subject_from_segment[s] * true_mounts[s]);
+        let mut c = CalibrationCollector::new(1.0, StaticPose::TPose);
+        for i in 0..=100 {
+            c.push(i as f64 * 0.01, &readings);
+        }
+        let out = c.finish(&model);
+        assert!(out.still);
+        assert!((out.heading_rad + 1.2).abs() < 1e-9);
+        let m = out.model.unwrap();
+        for s in Segment::ALL {
+            assert!(
+                m.segment_from_sensor[s].angle_to(&true_mounts[s]) < 1e-9,
+                "{s:?}"
+            );
+        }
+        // The same readings taken as an N-pose put the arms' mounts 90° off.
+        let mut wrong = CalibrationCollector::new(1.0, StaticPose::NPose);
+        for i in 0..=100 {
+            wrong.push(i as f64 * 0.01, &readings);
+        }
+        let m = wrong.finish(&model).model.unwrap();
+        let upper = Segment::UpperArmR;
+        assert!(m.segment_from_sensor[upper].angle_to(&true_mounts[upper]) > 1.0);
+    }
+
+    #[test]
     fn motion_rejects_the_window() {
         let model = BodyModel::from_height(1.7).unwrap();
-        let mut c = CalibrationCollector::new(0.5);
+        let mut c = CalibrationCollector::new(0.5, StaticPose::NPose);
         for i in 0..=50 {
             let q = so3::exp_quat(&Vec3::new(0.0, 0.0, i as f64 * 0.02));
             c.push(i as f64 * 0.01, &SegmentMap::splat(q));

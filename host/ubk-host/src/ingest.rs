@@ -14,6 +14,7 @@ use crate::calibration::{CalibrationCollector, CalibrationOutcome};
 use crate::clock_sync::{ClockSync, ClockSyncConfig, MicrosUnwrapper};
 use crate::pipeline::{BodyFrame, FrameSolver};
 use crate::timeline::{TimedOrientation, Timeline, TimelineConfig};
+use ubk_core::calib::StaticPose;
 use ubk_core::model::{BodyModel, Segment, SegmentMap};
 use ubk_core::types::Quat;
 use ubk_proto::{Decoder, DecoderStats, Hello, Message, SampleFlags, Status};
@@ -300,9 +301,10 @@ impl Ingest {
         );
     }
 
-    /// Starts collecting a static-pose calibration over `hold_secs` of frames.
-    pub fn start_calibration(&mut self, hold_secs: f64) {
-        self.calibration = Some(CalibrationCollector::new(hold_secs));
+    /// Starts collecting a static-pose calibration over `hold_secs` of frames, with the
+    /// subject holding `pose`.
+    pub fn start_calibration(&mut self, hold_secs: f64, pose: StaticPose) {
+        self.calibration = Some(CalibrationCollector::new(hold_secs, pose));
         self.calibration_outcome = None;
     }
 

@@ -107,6 +107,18 @@ pub enum CalibrationPose {
     /// Standing, arms hanging, palms facing the thighs (every joint variable zero).
     #[default]
     Neutral,
+    /// Standing, both arms abducted 90° to horizontal, elbows straight, palms down.
+    TPose,
+}
+
+impl CalibrationPose {
+    /// The static pose ubk-core calibrates from.
+    pub fn static_pose(self) -> ubk_core::calib::StaticPose {
+        match self {
+            Self::Neutral => ubk_core::calib::StaticPose::NPose,
+            Self::TPose => ubk_core::calib::StaticPose::TPose,
+        }
+    }
 }
 
 /// Result of a calibration.

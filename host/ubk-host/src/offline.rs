@@ -4,6 +4,7 @@ use crate::calibration::{CalibrationCollector, CalibrationOutcome};
 use crate::capture::Capture;
 use crate::ingest::{Ingest, IngestConfig};
 use crate::pipeline::{BodyFrame, FrameSolver};
+use ubk_core::calib::StaticPose;
 use ubk_core::model::{BodyModel, Segment, SegmentMap};
 use ubk_core::so3;
 use ubk_core::types::{Quat, Vec3};
@@ -175,7 +176,7 @@ fn calibrate_capture(
     for c in &capture.chunks {
         ingest.push_bytes(c.port, c.arrival_secs, &c.bytes);
         if !started && c.arrival_secs >= start {
-            ingest.start_calibration((end - start).max(0.1));
+            ingest.start_calibration((end - start).max(0.1), StaticPose::NPose);
             started = true;
         }
         ingest.poll(c.arrival_secs, &mut frames);
@@ -313,7 +314,8 @@ pub fn solve_rows(
     let mut model = *model;
     let mut outcome = None;
     if let Some((start, end)) = calibration_window {
-        let mut c = CalibrationCollector::new((end - start).max(0.0));
+        // Offline calibration windows are neutral-pose (N-pose) windows.
+        let mut c = CalibrationCollector::new((end - start).max(0.0), StaticPose::NPose);
         for (t, q) in rows.iter().filter(|(t, _)| *t >= start && *t <= end) {
             c.push(*t, q);
         }

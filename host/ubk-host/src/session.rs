@@ -66,7 +66,7 @@ struct Published {
 
 enum Control {
     Assign(usize, Segment),
-    Calibrate(f64),
+    Calibrate(f64, ubk_core::calib::StaticPose),
     /// The writer, its path, and the session time that is the recording's t = 0.
     StartRecording(Box<CaptureWriter>, PathBuf, f64),
     StopRecording,
@@ -229,18 +229,14 @@ impl Session {
         self.send(Control::Assign(board, segment))
     }
 
-    pub(crate) fn calibrate(
-        &self,
-        _pose: CalibrationPose,
-        hold_secs: f64,
-    ) -> Result<(), LiveError> {
+    pub(crate) fn calibrate(&self, pose: CalibrationPose, hold_secs: f64) -> Result<(), LiveError> {
         self.with(|p| {
             p.calibration = CalibrationState::Collecting {
                 progress: 0.0,
                 still: true,
             }
         });
-        self.send(Control::Calibrate(hold_secs))
+        self.send(Control::Calibrate(hold_secs, pose.static_pose()))
     }
 
     pub(crate) fn calibration(&self) -> CalibrationState {
@@ -511,7 +507,7 @@ impl Worker {
         while let Ok(c) = self.control.try_recv() {
             match c {
                 Control::Assign(port, segment) => self.ingest.assign_segment(port, segment),
-                Control::Calibrate(hold) => self.ingest.start_calibration(hold),
+                Control::Calibrate(hold, pose) => self.ingest.start_calibration(hold, pose),
                 Control::StartRecording(w, path, t0_secs) => {
                     self.record_started = Some(t0_secs);
                     self.recorder = Some((w, path));
