@@ -17,11 +17,15 @@ pub fn slerp(a: &Quat, b: &Quat, t: f64) -> Quat {
         qb = -qb;
         dot = -dot;
     }
-    let coords = if dot > 0.9995 {
+    // The half-angle θ between the two on the unit sphere of R⁴, from atan2 of the part of
+    // `qb` orthogonal to `qa` (its norm is sin θ): accurate for small angles, where acos of
+    // the dot product loses half the digits.
+    let sin_theta = (qb.coords - qa.coords * dot).norm();
+    let theta = sin_theta.atan2(dot);
+    let coords = if theta < 1e-6 {
+        // Linear interpolation differs from the arc by O(θ³) here: below rounding.
         qa.coords * (1.0 - t) + qb.coords * t
     } else {
-        let theta = dot.clamp(-1.0, 1.0).acos();
-        let sin_theta = theta.sin();
         let wa = ((1.0 - t) * theta).sin() / sin_theta;
         let wb = (t * theta).sin() / sin_theta;
         qa.coords * wa + qb.coords * wb
