@@ -112,6 +112,11 @@ mod tests {
     }
 }
 
+/// The longest a frame waits after new data arrived (about one 60 Hz refresh). Without
+/// vsync (Xvfb, some drivers) repainting at every arrival would spin as fast as the
+/// rasteriser allows; with it, this changes nothing.
+const DATA_REPAINT_AFTER: std::time::Duration = std::time::Duration::from_millis(16);
+
 /// How long messages stay on screen, seconds.
 const MESSAGE_SECS: f64 = 12.0;
 
@@ -126,6 +131,11 @@ pub struct Bench {
     pub frame_ms: Vec<f64>,
     /// Time spent in the tracker's own code per frame (poll, layout, scene), ms.
     pub ui_ms: Vec<f64>,
+    /// Wall-clock time from one frame's start to the next one's, ms: the whole frame,
+    /// including the buffer swap (where a software rasteriser does its pixel work).
+    pub interval_ms: Vec<f64>,
+    /// When the previous frame started.
+    pub last_frame_start: Option<std::time::Instant>,
     /// Solved body frames received while measuring.
     pub body_frames: u64,
     /// UI clock when measuring began.
@@ -193,8 +203,10 @@ pub struct TrackerApp {
     pub now_secs: f64,
     /// The control panel's open tab.
     pub tab: Tab,
-    /// A replay waits (paused) for its boards to be given segments: the segments by board
-    /// index, as they were when the last recording was made.
+    /// The 3D view's last scene, reused while nothing moved.
+    pub scene_cache: crate::scene::SceneCache,
+    /// A replay waits (paused) for its boards to be listed: the fallback segments by board
+    /// index, as they were when the last recording was made (see `prepare_replay`).
     pending_replay: Option<Vec<Option<Segment>>>,
     /// Board segments when the running recording started, by board index.
     recorded_segments: Vec<Option<Segment>>,
@@ -213,8 +225,12 @@ impl TrackerApp {
         settings: Settings,
         options: RunOptions,
     ) -> Result<Self, ubk_core::model::ModelError> {
+        crate::ui::install_style(ctx);
         let repaint_ctx = ctx.clone();
-        let waker: UiWaker = Arc::new(move || repaint_ctx.request_repaint());
+        // New data asks for a frame within `DATA_REPAINT_AFTER`: the 200 Hz of solved frames
+        // (and the threads' other news) coalesce into at most one frame per display refresh.
+        let waker: UiWaker =
+            Arc::new(move || repaint_ctx.request_repaint_after(DATA_REPAINT_AFTER));
         let bench = options.bench_frames.map(|n| Bench {
             target: n,
             warmup_left: 30,
@@ -242,6 +258,7 @@ impl TrackerApp {
             view_rect_printed: false,
             now_secs: 0.0,
             tab: Tab::Sensors,
+            scene_cache: crate::scene::SceneCache::default(),
             pending_replay: None,
             recorded_segments: Vec::new(),
             io_results: Arc::new(Mutex::new(Vec::new())),
@@ -383,9 +400,11 @@ impl TrackerApp {
             .retain(|(t, m)| m.is_error || now - t < MESSAGE_SECS);
     }
 
-    /// A recording replayed from its start carries no board hellos, so its boards come up
-    /// without segments: give each the segment it had when recorded (else index order),
-    /// then start playing.
+    /// A replay starts paused until its boards are listed. The recording's header carries
+    /// each port's segment, so they normally come up assigned; a board without one (a
+    /// recording from before the header carried them: its hellos were sent before the
+    /// recording started) gets the segment it had when this run recorded it, else index
+    /// order. Then playing starts.
     fn prepare_replay(&mut self) {
         let Some(wanted) = &self.pending_replay else {
             return;
@@ -515,6 +534,7 @@ impl TrackerApp {
             b.done = true;
             let (median, p99) = b.summary();
             let (ui_median, ui_p99) = median_p99(&b.ui_ms);
+            let (interval_median, interval_p99) = median_p99(&b.interval_ms);
             let elapsed = now - b.started_secs.unwrap_or(now);
             let fps = if elapsed > 0.0 {
                 b.frame_ms.len() as f64 / elapsed
@@ -532,7 +552,13 @@ impl TrackerApp {
             );
             println!("tracker code per frame: median {ui_median:.3} ms, p99 {ui_p99:.3} ms");
             println!(
-                "{{\"frames\":{},\"frame_ms_median\":{median:.3},\"frame_ms_p99\":{p99:.3},\"ui_ms_median\":{ui_median:.3},\"fps\":{fps:.1},\"body_frames_per_s\":{body_hz:.1}}}",
+                "frame (eframe cpu_usage, all but the swap): median {median:.3} ms, p99 {p99:.3} ms"
+            );
+            println!(
+                "frame interval (wall clock, with the swap): median {interval_median:.3} ms, p99 {interval_p99:.3} ms"
+            );
+            println!(
+                "{{\"frames\":{},\"frame_ms_median\":{median:.3},\"frame_ms_p99\":{p99:.3},\"frame_interval_ms_median\":{interval_median:.3},\"frame_interval_ms_p99\":{interval_p99:.3},\"ui_ms_median\":{ui_median:.3},\"fps\":{fps:.1},\"body_frames_per_s\":{body_hz:.1}}}",
                 b.frame_ms.len()
             );
             return true;

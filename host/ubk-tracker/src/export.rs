@@ -8,9 +8,9 @@ use std::sync::atomic::{AtomicU32, Ordering};
 use std::sync::mpsc::{Receiver, TryRecvError, channel};
 use ubk_core::model::BodyModel;
 use ubk_core::model::Segment;
-use ubk_host::capture::Capture;
+use ubk_host::capture::{Capture, PortInfo};
 use ubk_host::export::{ExportFormat, export_file};
-use ubk_host::ingest::{Ingest, IngestConfig};
+use ubk_host::offline::solve_capture;
 use ubk_host::pipeline::BodyFrame;
 
 /// Why an export failed.
@@ -43,7 +43,8 @@ pub struct ExportJob {
 
 impl ExportJob {
     /// Checks the destination's format, then exports `recording` to `out` on a new thread.
-    /// `segments` gives each port's segment, by port index (missing ones: index order).
+    /// The recording's header decides each port's segment and the calibrated mounts;
+    /// `model` and `segments` (by port index) are used where it says nothing.
     pub fn spawn(
         recording: PathBuf,
         out: PathBuf,
@@ -72,9 +73,7 @@ impl ExportJob {
             let r = (|| {
                 let capture = Capture::read(&recording)?;
                 report(0.05);
-                let frames = solve(&capture, &model, &segments, &mut |f| {
-                    report(0.05 + 0.65 * f)
-                });
+                let frames = solve(capture, &model, &segments, &mut |f| report(0.05 + 0.65 * f));
                 export_file(&out, &frames, &model, &mut |f| report(0.7 + 0.3 * f))?;
                 Ok(ExportDone {
                     path: out.clone(),
@@ -103,42 +102,29 @@ impl ExportJob {
     }
 }
 
-/// Runs a capture through the live pipeline's ingest with the ports' segments set.
+/// Runs a capture through the live pipeline (`ubk_host::offline::solve_capture`).
 ///
-/// `ubk_host::offline::solve_capture` leaves segments to the boards' hellos, which a
-/// recording started mid-session does not contain; the tracker knows the segments, so it
-/// drives the same [`Ingest`] itself.
+/// The recording's header gives each port's segment and, when the recording was made after
+/// a calibration, the calibrated mounts; both win over what the tracker passes. `segments`
+/// (by port index, then index order) only fill ports the header leaves without a segment,
+/// as in recordings from before the header carried them.
 fn solve(
-    capture: &Capture,
+    mut capture: Capture,
     model: &BodyModel,
     segments: &[Option<Segment>],
     progress: &mut dyn FnMut(f64),
 ) -> Vec<BodyFrame> {
-    let ports = capture
-        .ports
-        .iter()
-        .enumerate()
-        .map(|(i, p)| {
-            (
-                p.clone(),
-                segments
-                    .get(i)
-                    .copied()
-                    .flatten()
-                    .or(Segment::from_index(i)),
-            )
-        })
-        .collect();
-    let mut ingest = Ingest::new(ports, *model, IngestConfig::default());
-    let mut frames = Vec::with_capacity(capture.chunks.len());
-    let n = capture.chunks.len();
-    for (i, c) in capture.chunks.iter().enumerate() {
-        ingest.push_bytes(c.port, c.arrival_secs, &c.bytes);
-        ingest.poll(c.arrival_secs, &mut frames);
-        if i % 4096 == 0 {
-            progress(i as f64 / n.max(1) as f64);
+    let n = capture.ports.len();
+    capture.port_info.resize(n, PortInfo::default());
+    for (i, info) in capture.port_info.iter_mut().enumerate() {
+        if info.segment.is_none() {
+            info.segment = segments
+                .get(i)
+                .copied()
+                .flatten()
+                .or(Segment::from_index(i));
         }
     }
-    ingest.poll(capture.duration_secs() + 1.0, &mut frames);
-    frames
+    let model = capture.calibrated_model.unwrap_or(*model);
+    solve_capture(&capture, &model, None, progress).0
 }

@@ -110,8 +110,12 @@ impl History {
         self.samples.is_empty()
     }
 
-    /// `(t, value)` points of the last `window_secs`, at most `max_points` of them (evenly
-    /// decimated, so a long window stays cheap to draw).
+    /// `(t, value)` points of the last `window_secs`, at most `max_points` of them.
+    ///
+    /// A long window is decimated on the time axis: one sample per bucket of
+    /// `window_secs / (max_points - 2)` seconds, buckets counted from t = 0, plus the newest
+    /// sample. Buckets fixed in time pick the same samples frame after frame, so a scrolling
+    /// line keeps its shape instead of shimmering as the window slides.
     pub fn series(
         &self,
         window_secs: f64,
@@ -125,12 +129,28 @@ impl History {
             .samples
             .partition_point(|s| last.t_secs - s.t_secs > window_secs);
         let n = self.samples.len() - start;
-        let stride = n.div_ceil(max_points.max(1)).max(1);
-        self.samples
-            .range(start..)
-            .step_by(stride)
-            .map(|s| [s.t_secs, value(s)])
-            .collect()
+        let point = |s: &Sample| [s.t_secs, value(s)];
+        if n <= max_points {
+            return self.samples.range(start..).map(point).collect();
+        }
+        if max_points < 3 || window_secs <= 0.0 {
+            return vec![point(last)];
+        }
+        let bucket_secs = window_secs / (max_points - 2) as f64;
+        let mut out = Vec::with_capacity(max_points);
+        let mut last_bucket = None;
+        for s in self.samples.range(start..) {
+            let bucket = (s.t_secs / bucket_secs).floor();
+            if last_bucket != Some(bucket) {
+                last_bucket = Some(bucket);
+                out.push(point(s));
+            }
+        }
+        if out.last().is_some_and(|p| p[0] != last.t_secs) {
+            out.push(point(last));
+        }
+        out.truncate(max_points);
+        out
     }
 }
 
@@ -156,6 +176,27 @@ mod tests {
         let pts = h.series(2.0, 50, |s| s.angles_deg[0]);
         assert!(pts.len() <= 50 && pts.len() >= 40, "{}", pts.len());
         assert!(pts.iter().all(|p| p[0] >= 9.99 - 2.0 - 1e-9));
+    }
+
+    #[test]
+    fn decimation_picks_the_same_samples_as_the_window_slides() {
+        let mut h = History::new(60.0);
+        for i in 0..3000 {
+            h.push(s(i as f64 * 0.005, i as f64));
+        }
+        let before = h.series(10.0, 100, |s| s.angles_deg[0]);
+        h.push(s(3000.0 * 0.005, 3000.0));
+        let after = h.series(10.0, 100, |s| s.angles_deg[0]);
+        assert!(before.len() <= 100 && after.len() <= 100);
+        // Apart from the ends, the points are the same samples.
+        let inner = |v: &[[f64; 2]]| v[2..v.len() - 1].to_vec();
+        let (b, a) = (inner(&before), inner(&after));
+        assert!(a.iter().filter(|p| b.contains(p)).count() >= a.len() - 1);
+        assert_eq!(
+            after.last().unwrap()[1],
+            3000.0,
+            "the newest sample is drawn"
+        );
     }
 
     #[test]

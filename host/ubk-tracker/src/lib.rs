@@ -35,6 +35,15 @@ pub const SETTINGS_KEY: &str = "ubk-tracker-settings";
 impl eframe::App for TrackerApp {
     fn ui(&mut self, ui: &mut egui::Ui, frame: &mut eframe::Frame) {
         let started = std::time::Instant::now();
+        if let Some(b) = self.bench.as_mut() {
+            if let Some(last) = b.last_frame_start
+                && b.started_secs.is_some()
+            {
+                b.interval_ms
+                    .push(started.duration_since(last).as_secs_f64() * 1000.0);
+            }
+            b.last_frame_start = Some(started);
+        }
         self.show(ui);
         if let Some(b) = self.bench.as_mut()
             && b.started_secs.is_some()
@@ -49,6 +58,11 @@ impl eframe::App for TrackerApp {
                 ui.ctx().request_repaint();
             }
         }
+    }
+
+    fn clear_color(&self, visuals: &egui::Visuals) -> [f32; 4] {
+        // The panels are transparent (`ui::install_style`): the clear is their background.
+        ui::panel_background(visuals).to_normalized_gamma_f32()
     }
 
     fn save(&mut self, storage: &mut dyn eframe::Storage) {

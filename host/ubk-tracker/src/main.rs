@@ -10,8 +10,10 @@ use ubk_tracker::settings::{Settings, SourceKind};
 #[derive(Parser, Debug)]
 #[command(version)]
 struct Args {
-    /// Run N frames on the simulator with continuous repaint, print frame times (last line
-    /// JSON: frame_ms_median, frame_ms_p99) and quit.
+    /// Run N frames on the simulator with continuous repaint, print frame times and quit.
+    /// Last line JSON: frame_ms_median/p99 (eframe's frame time: everything but the buffer
+    /// swap) and frame_interval_ms_median/p99 (wall clock frame to frame, with the swap,
+    /// where a software rasteriser such as llvmpipe does its pixel work).
     #[arg(long, value_name = "N")]
     bench_frames: Option<u32>,
     /// Start on the simulator with this motion script (a–e, or random-N).

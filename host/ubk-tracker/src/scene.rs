@@ -9,6 +9,7 @@ use crate::session::BodyFrame;
 use egui::epaint::{Mesh, Vertex, WHITE_UV};
 use egui::{Color32, Shape, Stroke};
 use glam::{Quat as GQuat, Vec3};
+use std::sync::Arc;
 use ubk_core::model::{BodyModel, Segment, Side};
 use ubk_core::types::{Quat, Vec3 as DVec3};
 
@@ -135,6 +136,57 @@ pub struct Scene {
     pub grid: Vec<Shape>,
     /// The sensors' axes, x red, y green, z blue.
     pub axes: Vec<Shape>,
+}
+
+/// Everything a [`Scene`] is built from: equal inputs give an equal scene.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SceneInputs {
+    /// The solved frame drawn.
+    pub frame: BodyFrame,
+    /// The model (sensor mounts).
+    pub model: BodyModel,
+    /// The camera.
+    pub camera: crate::camera::OrbitCamera,
+    /// The view rectangle, points.
+    pub rect: egui::Rect,
+    /// The floor's height, world frame, metres.
+    pub floor_z_m: f32,
+}
+
+/// The last scene built and what it was built from: a repaint with nothing moved (a paused
+/// replay, hovering the plots) reuses it instead of rebuilding and re-sorting the mesh.
+#[derive(Default)]
+pub struct SceneCache {
+    built: Option<Built>,
+}
+
+/// A cached scene: its inputs, and its mesh shared with the painter.
+struct Built {
+    inputs: SceneInputs,
+    mesh: Arc<Mesh>,
+    grid: Vec<Shape>,
+    axes: Vec<Shape>,
+}
+
+impl SceneCache {
+    /// The mesh, the grid and the axes for `inputs`, built only when they changed.
+    pub fn get(&mut self, inputs: &SceneInputs) -> (Arc<Mesh>, &[Shape], &[Shape]) {
+        let built = match self.built.take() {
+            Some(b) if b.inputs == *inputs => b,
+            _ => {
+                let proj = inputs.camera.projector(inputs.rect);
+                let scene = build_scene(&inputs.frame, &inputs.model, &proj, inputs.floor_z_m);
+                Built {
+                    inputs: *inputs,
+                    mesh: Arc::new(scene.mesh),
+                    grid: scene.grid,
+                    axes: scene.axes,
+                }
+            }
+        };
+        let built = self.built.insert(built);
+        (Arc::clone(&built.mesh), &built.grid, &built.axes)
+    }
 }
 
 /// Builds the scene for `frame` with `model` (for the sensor mounts) seen through `proj`.
@@ -354,6 +406,25 @@ mod tests {
         assert!(inside * 10 > scene.mesh.vertices.len() * 9, "{inside}");
         assert_eq!(scene.axes.len(), 18);
         assert!(!scene.grid.is_empty());
+    }
+
+    #[test]
+    fn the_cache_rebuilds_only_when_something_moved() {
+        let model = BodyModel::from_height(1.75).unwrap();
+        let mut inputs = SceneInputs {
+            frame: frame(&model),
+            model,
+            camera: OrbitCamera::default(),
+            rect: Rect::from_min_size(Pos2::ZERO, egui::vec2(800.0, 600.0)),
+            floor_z_m: -0.9,
+        };
+        let mut cache = SceneCache::default();
+        let first = cache.get(&inputs).0;
+        assert!(Arc::ptr_eq(&first, &cache.get(&inputs).0), "reused");
+        inputs.camera.orbit(30.0, 0.0);
+        let moved = cache.get(&inputs).0;
+        assert!(!Arc::ptr_eq(&first, &moved), "rebuilt for a new camera");
+        assert_ne!(first.vertices[0].pos, moved.vertices[0].pos);
     }
 
     #[test]

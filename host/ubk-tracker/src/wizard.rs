@@ -24,11 +24,11 @@ impl WizardPose {
         }
     }
 
-    /// The session's pose, if the pipeline supports this one.
-    pub fn session_pose(self) -> Option<CalibrationPose> {
+    /// The session's pose (the pipeline calibrates from either).
+    pub fn session_pose(self) -> CalibrationPose {
         match self {
-            WizardPose::NPose => Some(CalibrationPose::Neutral),
-            WizardPose::TPose => None,
+            WizardPose::NPose => CalibrationPose::Neutral,
+            WizardPose::TPose => CalibrationPose::TPose,
         }
     }
 }
@@ -79,17 +79,10 @@ pub struct CalibWizard {
 
 impl CalibWizard {
     /// Starts the countdown at UI time `now_secs`.
-    pub fn begin(&mut self, now_secs: f64, countdown_secs: f64) -> Result<(), String> {
-        if self.pose.session_pose().is_none() {
-            let msg = "T-pose calibration is not supported by the pipeline yet; use the N-pose"
-                .to_owned();
-            self.step = WizardStep::Failed(msg.clone());
-            return Err(msg);
-        }
+    pub fn begin(&mut self, now_secs: f64, countdown_secs: f64) {
         self.step = WizardStep::Countdown {
             until_secs: now_secs + countdown_secs.max(0.0),
         };
-        Ok(())
     }
 
     /// Cancels a running wizard.
@@ -122,7 +115,7 @@ impl CalibWizard {
                     progress: 0.0,
                     still: true,
                 };
-                self.pose.session_pose().map(WizardAction::StartCalibration)
+                Some(WizardAction::StartCalibration(self.pose.session_pose()))
             }
             WizardStep::Holding {
                 seen_collecting,
@@ -180,7 +173,7 @@ mod tests {
     #[test]
     fn countdown_then_hold_then_done() {
         let mut w = CalibWizard::default();
-        w.begin(10.0, 3.0).unwrap();
+        w.begin(10.0, 3.0);
         assert_eq!(w.tick(11.0, &CalibrationState::Idle), None);
         assert!((w.countdown_left(11.0).unwrap() - 2.0).abs() < 1e-9);
         assert_eq!(
@@ -201,9 +194,9 @@ mod tests {
     }
 
     #[test]
-    fn moving_fails_and_t_pose_is_refused() {
+    fn moving_fails_and_t_pose_asks_for_the_t_pose() {
         let mut w = CalibWizard::default();
-        w.begin(0.0, 0.0).unwrap();
+        w.begin(0.0, 0.0);
         w.tick(0.0, &CalibrationState::Idle);
         w.tick(
             0.1,
@@ -216,7 +209,11 @@ mod tests {
         assert!(matches!(w.step, WizardStep::Failed(_)));
         assert_eq!(w.last_report, None);
         w.pose = WizardPose::TPose;
-        assert!(w.begin(0.0, 1.0).is_err());
+        w.begin(0.0, 0.0);
+        assert_eq!(
+            w.tick(0.0, &CalibrationState::Idle),
+            Some(WizardAction::StartCalibration(CalibrationPose::TPose))
+        );
     }
 
     #[test]
@@ -225,7 +222,7 @@ mod tests {
             last_report: Some(report(true)),
             ..Default::default()
         };
-        w.begin(0.0, 0.0).unwrap();
+        w.begin(0.0, 0.0);
         w.tick(0.0, &CalibrationState::Done(report(true)));
         w.tick(0.1, &CalibrationState::Done(report(true)));
         assert!(w.is_running());

@@ -92,6 +92,13 @@ fn the_calibration_wizard_runs_to_a_result() {
     step_until(&mut h, 60.0, "frames", |a| a.frames_received > 200);
     h.get_by_label("Calibration").click();
     h.step();
+    // The T-pose is offered, with a plain warning that the simulated subject never takes it.
+    h.get_by_label("T-pose").click();
+    h.step();
+    assert!(h.query_by_label_contains("include no T-pose").is_some());
+    h.get_by_label("N-pose").click();
+    h.step();
+    assert!(h.query_by_label_contains("include no T-pose").is_none());
     h.get_by_label("Calibrate").click();
     h.step();
     assert!(h.state().wizard.is_running());
@@ -138,6 +145,14 @@ fn record_then_replay_then_export_the_file() {
     let file = dir.join("take1.ubkcap");
     assert_eq!(h.state().last_recording.as_deref(), Some(file.as_path()));
     assert!(std::fs::metadata(&file).unwrap().len() > 10_000);
+    // The recording's header keeps which board was on which segment.
+    let capture = ubk_host::capture::Capture::read(&file).unwrap();
+    assert_eq!(capture.ports.len(), 6);
+    assert!(
+        (0..6).all(|i| capture.segment(i).is_some()),
+        "{:?}",
+        capture.port_info
+    );
 
     h.get_by_label("Replay it").click();
     h.step();
@@ -145,6 +160,11 @@ fn record_then_replay_then_export_the_file() {
     step_until(&mut h, 60.0, "replayed frames", |a| {
         a.sessions.session().is_some_and(|s| s.replay().is_some()) && a.frames_received > 50
     });
+    let boards = h.state().sessions.session().unwrap().boards();
+    assert!(
+        boards.len() == 6 && boards.iter().all(|b| b.segment.is_some()),
+        "{boards:?}"
+    );
     h.get_by_label("Source").click();
     h.step();
     assert!(

@@ -1,7 +1,6 @@
 //! Calibration wizard panel.
 
 use crate::app::TrackerApp;
-use crate::session::Message;
 use crate::wizard::{WizardPose, WizardStep};
 use egui::{Color32, RichText};
 use ubk_core::model::Segment;
@@ -20,6 +19,15 @@ pub(super) fn calib_ui(app: &mut TrackerApp, ui: &mut egui::Ui) {
                 ui.selectable_value(&mut app.wizard.pose, WizardPose::TPose, "T-pose");
             });
             ui.label(app.wizard.pose.instructions());
+            if app.wizard.pose == WizardPose::TPose
+                && app.settings.source == crate::settings::SourceKind::Simulator
+            {
+                ui.colored_label(
+                    Color32::from_rgb(230, 190, 80),
+                    "The simulator's motion scripts include no T-pose: a T-pose calibration of the \
+                     simulated subject gives wrong mounts; use the N-pose.",
+                );
+            }
             ui.horizontal(|ui| {
                 ui.add(
                     egui::DragValue::new(&mut app.settings.calib_countdown_secs)
@@ -38,9 +46,8 @@ pub(super) fn calib_ui(app: &mut TrackerApp, ui: &mut egui::Ui) {
             if ui
                 .add_enabled(enabled, egui::Button::new("Calibrate"))
                 .clicked()
-                && let Err(e) = app.wizard.begin(now, app.settings.calib_countdown_secs)
             {
-                app.push_message(Message::error(e));
+                app.wizard.begin(now, app.settings.calib_countdown_secs);
             }
         }
         WizardStep::Countdown { .. } => {

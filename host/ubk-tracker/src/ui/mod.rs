@@ -12,6 +12,24 @@ mod view_ui;
 use crate::app::{Tab, TrackerApp};
 use egui::{Color32, RichText};
 
+/// The panels' background, painted by clearing the frame (see [`install_style`]).
+pub fn panel_background(visuals: &egui::Visuals) -> Color32 {
+    if visuals.dark_mode {
+        Color32::from_gray(27)
+    } else {
+        Color32::from_gray(248)
+    }
+}
+
+/// Makes the panels transparent: the frame is cleared to [`panel_background`] instead.
+///
+/// Why: on a software rasteriser (llvmpipe, as under Xvfb) every filled pixel costs, and
+/// the panels' fills cover the whole window. A clear is a memset; drawing the same colour
+/// as panel fills shades each pixel again (measured: half the wall-clock frame time).
+pub fn install_style(ctx: &egui::Context) {
+    ctx.all_styles_mut(|s| s.visuals.panel_fill = Color32::TRANSPARENT);
+}
+
 /// Draws the whole window.
 pub fn app_ui(app: &mut TrackerApp, ui: &mut egui::Ui) {
     egui::Panel::top("top").show(ui, |ui| top_bar_ui(app, ui));

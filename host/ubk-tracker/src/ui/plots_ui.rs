@@ -6,8 +6,10 @@ use crate::history::CLINICAL_LABELS;
 use egui::Color32;
 use egui_plot::{Legend, Line, LineStyle, Plot};
 
-/// Most points drawn per line (the history is decimated to this).
-const MAX_POINTS: usize = 600;
+/// Points drawn per line per physical pixel of plot width: the history is decimated to
+/// this, so a line costs the same to tessellate and paint whatever the window length (motion
+/// data sampled at 200 Hz has no detail finer than a couple of pixels at plot scale).
+const POINTS_PER_PIXEL: f32 = 0.5;
 
 const AXIS_COLOURS: [Color32; 3] = [
     Color32::from_rgb(230, 80, 80),
@@ -46,10 +48,13 @@ pub(super) fn plots_ui(app: &mut TrackerApp, ui: &mut egui::Ui) {
     let window = app.settings.plot_window_secs;
     let h = ui.available_height();
     let w = ui.available_width();
+    let plot_w = w * 0.5 - 6.0;
+    let max_points =
+        (plot_w * ui.ctx().pixels_per_point() * POINTS_PER_PIXEL).clamp(50.0, 2000.0) as usize;
     ui.horizontal(|ui| {
         Plot::new("angles")
             .height(h)
-            .width(w * 0.5 - 6.0)
+            .width(plot_w)
             .legend(Legend::default())
             .y_axis_label("deg")
             .x_axis_label("s")
@@ -57,14 +62,14 @@ pub(super) fn plots_ui(app: &mut TrackerApp, ui: &mut egui::Ui) {
             .show(ui, |plot| {
                 for (i, name) in CLINICAL_LABELS.iter().enumerate() {
                     if app.settings.plotted_angles[i] {
-                        let pts = app.history.series(window, MAX_POINTS, |s| s.angles_deg[i]);
+                        let pts = app.history.series(window, max_points, |s| s.angles_deg[i]);
                         plot.line(Line::new(*name, pts));
                     }
                 }
             });
         Plot::new("wrists")
             .height(h)
-            .width(w * 0.5 - 6.0)
+            .width(plot_w)
             .legend(Legend::default())
             .y_axis_label("cm")
             .x_axis_label("s")
@@ -79,7 +84,7 @@ pub(super) fn plots_ui(app: &mut TrackerApp, ui: &mut egui::Ui) {
                     {
                         let pts = app
                             .history
-                            .series(window, MAX_POINTS, |s| s.wrist_cm[side][axis]);
+                            .series(window, max_points, |s| s.wrist_cm[side][axis]);
                         plot.line(
                             Line::new(format!("wrist {name} {label}"), pts)
                                 .color(colour)

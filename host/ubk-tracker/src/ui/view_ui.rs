@@ -2,7 +2,7 @@
 
 use crate::app::TrackerApp;
 use crate::camera::ViewPreset;
-use crate::scene::build_scene;
+use crate::scene::SceneInputs;
 use egui::{Color32, Sense};
 use ubk_core::model::ratios;
 
@@ -55,12 +55,17 @@ pub(super) fn view_ui(app: &mut TrackerApp, ui: &mut egui::Ui) {
         );
         return;
     };
-    let proj = cam.projector(rect);
-    let floor_z = -(ratios::HIP_HEIGHT * app.settings.body.height_m) as f32;
-    let scene = build_scene(frame, &app.model, &proj, floor_z);
-    painter.extend(scene.grid);
-    painter.add(egui::Shape::mesh(scene.mesh));
-    painter.extend(scene.axes);
+    let inputs = SceneInputs {
+        frame: *frame,
+        model: app.model,
+        camera: *cam,
+        rect,
+        floor_z_m: -(ratios::HIP_HEIGHT * app.settings.body.height_m) as f32,
+    };
+    let (mesh, grid, axes) = app.scene_cache.get(&inputs);
+    painter.extend(grid.iter().cloned());
+    painter.add(egui::Shape::Mesh(mesh));
+    painter.extend(axes.iter().cloned());
     if app.options.print_view_rect && !app.view_rect_printed {
         let ppp = ui.ctx().pixels_per_point();
         println!(
