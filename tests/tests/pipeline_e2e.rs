@@ -3,7 +3,7 @@
 
 use std::time::{Duration, Instant};
 use ubk_core::model::{BodyModel, Segment, Side};
-use ubk_host::capture::{Capture, Chunk};
+use ubk_host::capture::Capture;
 use ubk_host::live::{LinkState, LiveSession, PortAssignment, SourceConfig};
 use ubk_host::offline::solve_capture;
 use ubk_sim::link::LinkFaultConfig;
@@ -134,26 +134,10 @@ fn a_corrupted_stream_costs_only_the_damaged_frames() {
     rig.stop();
 }
 
-fn capture_of(run: &OfflineRun) -> Capture {
-    Capture {
-        ports: (0..6).map(|i| format!("sim:{i}")).collect(),
-        chunks: run
-            .arrivals
-            .iter()
-            .map(|a| Chunk {
-                port: a.board,
-                arrival_secs: a.frame.at_secs,
-                bytes: a.frame.bytes.clone(),
-            })
-            .collect(),
-        ..Capture::default()
-    }
-}
-
 fn simulated_capture(script: MotionScript, seed: u64) -> (OfflineRun, Capture, RigConfig) {
     let config = RigConfig::realistic(script, seed);
     let run = OfflineRun::generate(&config, None).unwrap();
-    let capture = capture_of(&run);
+    let capture = Capture::from_simulation(&run);
     (run, capture, config)
 }
 
@@ -227,7 +211,7 @@ fn a_magnetic_disturbance_keeps_the_pose_sane() {
         let mut config = RigConfig::realistic(MotionScript::ForearmsUpStretch, 5);
         config.mag_disturbance = disturbed;
         let run = OfflineRun::generate(&config, None).unwrap();
-        let frames = solve_calibrated(&capture_of(&run));
+        let frames = solve_calibrated(&Capture::from_simulation(&run));
         truth_errors(&run, &config, &frames)
     };
     let (clean_elbow, clean_wrist, _) = solve(false);
@@ -385,7 +369,7 @@ fn a_parallel_offline_solve_matches_the_serial_one() {
     let _serial = one_at_a_time();
     let config = RigConfig::realistic(MotionScript::Random { seed: 4 }, 4);
     let run = OfflineRun::generate(&config, Some(40.0)).unwrap();
-    let capture = capture_of(&run);
+    let capture = Capture::from_simulation(&run);
     let model = BodyModel::from_height(1.75).unwrap();
     let (serial, _) = solve_capture(&capture, &model, None, &mut |_| {});
     let (parallel, _) = ubk_host::offline::solve_capture_parallel(&capture, &model, None, 2);

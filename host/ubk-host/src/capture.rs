@@ -101,6 +101,24 @@ pub fn segment_from_text(text: &str) -> Option<Segment> {
 }
 
 impl Capture {
+    /// The capture of a simulated offline run: every frame of the six virtual boards as it
+    /// arrived, on ports `sim:0`…`sim:5` (no header: segments come from the boards' hellos).
+    pub fn from_simulation(run: &ubk_sim::rig::OfflineRun) -> Capture {
+        Capture {
+            ports: (0..6).map(|i| format!("sim:{i}")).collect(),
+            chunks: run
+                .arrivals
+                .iter()
+                .map(|a| Chunk {
+                    port: a.board,
+                    arrival_secs: a.frame.at_secs,
+                    bytes: a.frame.bytes.clone(),
+                })
+                .collect(),
+            ..Capture::default()
+        }
+    }
+
     /// Time of the last chunk, seconds.
     pub fn duration_secs(&self) -> f64 {
         self.chunks.last().map_or(0.0, |c| c.arrival_secs)

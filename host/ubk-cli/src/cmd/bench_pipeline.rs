@@ -6,7 +6,7 @@ use std::sync::atomic::AtomicBool;
 use std::sync::mpsc::sync_channel;
 use std::time::{Duration, Instant};
 use ubk_core::model::{BodyModel, Segment};
-use ubk_host::capture::{Capture, Chunk};
+use ubk_host::capture::Capture;
 use ubk_host::ingest::{Ingest, IngestConfig};
 use ubk_host::offline::{solve_capture, solve_capture_parallel};
 
@@ -122,19 +122,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         Some(args.offline_secs),
     )
     .ok_or_else(|| anyhow::anyhow!("could not build the simulated rig"))?;
-    let capture = Capture {
-        ports: (0..6).map(|i| format!("sim:{i}")).collect(),
-        chunks: run
-            .arrivals
-            .iter()
-            .map(|a| Chunk {
-                port: a.board,
-                arrival_secs: a.frame.at_secs,
-                bytes: a.frame.bytes.clone(),
-            })
-            .collect(),
-        ..Capture::default()
-    };
+    let capture = Capture::from_simulation(&run);
     // Through a recording file and back, as `ubk record` + `ubk solve` would.
     let path = std::env::temp_dir().join(format!("ubk-bench-{}.ubkrec", std::process::id()));
     let _ = std::fs::remove_file(&path);

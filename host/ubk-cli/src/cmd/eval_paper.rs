@@ -3,7 +3,7 @@
 use indicatif::ProgressBar;
 use ubk_core::model::{BodyModel, Segment, Side};
 use ubk_core::so3;
-use ubk_host::capture::{Capture, Chunk};
+use ubk_host::capture::Capture;
 use ubk_host::offline::solve_capture;
 use ubk_sim::motion::{MotionScript, STATIC_SECS};
 use ubk_sim::rig::{OfflineRun, RigConfig};
@@ -36,19 +36,7 @@ pub fn run_experiment(script: MotionScript, seed: u64) -> anyhow::Result<Experim
     let config = RigConfig::realistic(script, seed);
     let run = OfflineRun::generate(&config, None)
         .ok_or_else(|| anyhow::anyhow!("could not build the simulated rig"))?;
-    let capture = Capture {
-        ports: (0..6).map(|i| format!("sim:{i}")).collect(),
-        chunks: run
-            .arrivals
-            .iter()
-            .map(|a| Chunk {
-                port: a.board,
-                arrival_secs: a.frame.at_secs,
-                bytes: a.frame.bytes.clone(),
-            })
-            .collect(),
-        ..Capture::default()
-    };
+    let capture = Capture::from_simulation(&run);
     // The host knows the geometry and the nominal strap orientations (as a model file
     // would give them), not the mounting errors: calibration finds those.
     let mut host_model =
