@@ -21,6 +21,7 @@
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
 
+use ubk_core::fusion::lag::SensorLagEstimator;
 use ubk_core::fusion::{Fusion, FusionConfig, FusionError, FusionQuat};
 
 /// Errors reading or scoring a BROAD trial.
@@ -313,6 +314,16 @@ pub fn run_fusion(trial: &BroadTrial, config: FusionConfig) -> Result<FusionRun,
         run.estimates_6d.push(wxyz(fusion.world_from_sensor_6d()));
     }
     Ok(run)
+}
+
+/// The sensors' lags behind the gyro estimated from `trial`'s IMU readings alone (the
+/// optical reference is not read): see [`ubk_core::fusion::lag`].
+pub fn estimate_lags(trial: &BroadTrial) -> Result<SensorLagEstimator, BroadError> {
+    let mut estimator = SensorLagEstimator::new(trial.sample_period_secs)?;
+    for s in &trial.samples {
+        estimator.push(s.gyro_rad_s, s.accel_m_s2, Some(s.mag_ut));
+    }
+    Ok(estimator)
 }
 
 /// Runs the filter over `trial` and scores it with BROAD's metric.

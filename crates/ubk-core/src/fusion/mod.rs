@@ -16,7 +16,7 @@
 //!    sizes of a 100–1000 Hz stream, so no `sin`/`cos` runs per sample.
 //! 2. **Inclination from the accelerometer, low-passed in the quasi-inertial frame.** The
 //!    accelerometer is averaged over a short window ([`FusionConfig::correction_period_secs`],
-//!    20 ms) and rotated into the 6D world frame with the orientation of the instant the mean
+//!    25 ms) and rotated into the 6D world frame with the orientation of the instant the mean
 //!    describes (the window's middle, less [`FusionConfig::accel_lag_secs`]). There gravity
 //!    is constant while the linear accelerations of a moving body average out, so a
 //!    second-order Butterworth low-pass ([`FusionConfig::tau_accel_secs`]) removes them
@@ -50,15 +50,16 @@
 //!
 //! # Cost
 //!
-//! Counted from the code, at 200 Hz with the magnetometer at 50 Hz (4-sample windows):
+//! Counted from the code, at 200 Hz with the magnetometer at 50 Hz (5-sample windows):
 //! per sample about 60 float additions or multiplications (strapdown, window sums); per
 //! window about 225 and one division (steady state; start-up corrections add two square
 //! roots); per magnetometer sample about 105, two square roots and two divisions. On
-//! average about 140 operations, 0.5 square roots and 0.75 divisions per sample, no
-//! trigonometric call. A longer window ([`FusionConfig::correction_period_secs`] = 0.04)
-//! halves the window part for a slightly worse inclination (see the README).
+//! average about 130 operations, 0.4 square roots and 0.7 divisions per sample, no
+//! trigonometric call: 7,130 Cortex-M3 instructions per update as `ubk bench firmware`
+//! counts them under QEMU.
 
 mod heading;
+pub mod lag;
 mod quat;
 mod rest;
 
@@ -165,27 +166,35 @@ pub struct FusionFlags {
 }
 
 /// Parameters of the filter. [`FusionConfig::DEFAULT`] is one set for all motions; it is
-/// what `ubk eval fusion` scores on the BROAD trials.
+/// what `ubk eval fusion` scores on the BROAD trials (with the magnetometer lag of BROAD's
+/// hardware measured from its IMU readings). None of the defaults was fitted to a
+/// reference orientation: the two time constants are the VQF paper's published values, the
+/// thresholds are physical bounds stated with each field.
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 pub struct FusionConfig {
     /// Time constant of the accelerometer low-pass in the quasi-inertial frame (s).
     /// Longer rejects linear acceleration better, shorter follows gyro drift faster.
-    /// Default 2.5.
+    /// Default 3, the value the VQF paper publishes for its own low-pass (not fitted here).
     pub tau_accel_secs: f32,
     /// Length of the accelerometer window between inclination corrections (s); also the rate
-    /// of rest detection and motion bias updates. Default 0.02 (50 Hz).
+    /// of rest detection and motion bias updates. Default 0.025 (40 Hz): an odd number of
+    /// samples at 200 Hz (5) and at BROAD's 286 Hz (7), so one sample is the window's
+    /// middle and no two orientations need averaging.
     pub correction_period_secs: f32,
     /// How much later the accelerometer reading describes the motion than the gyro reading
     /// of the same sample, e.g. from the accelerometer's internal filter (s). The window mean
-    /// is rotated with the orientation of that earlier instant. Default 0.0035, measured on
-    /// the BROAD recordings (their accelerometer lags the gyro by about one sample).
+    /// is rotated with the orientation of that earlier instant. Default 0 (sensors sampled
+    /// together, as on ubk's boards); [`lag::SensorLagEstimator`] measures lags from a
+    /// recording.
     pub accel_lag_secs: f32,
     /// How much later the magnetometer reading describes the motion than the gyro reading of
     /// the same instant (s); the reading is rotated with the orientation of that many samples
-    /// before (at most 4). Default 0.007, measured on the BROAD recordings (two samples).
+    /// before (at most 4). Default 0; [`lag::SensorLagEstimator`] measures it from a
+    /// recording (on BROAD's hardware about 10.6 ms, three samples).
     pub mag_lag_secs: f32,
-    /// Time constant of the heading correction from the magnetometer (s). Default 15.
+    /// Time constant of the heading correction from the magnetometer (s). Default 9, the
+    /// value the VQF paper publishes for its own heading correction (not fitted here).
     pub tau_heading_secs: f32,
     /// Time constant with which tilt corrections in motion are integrated into the gyro bias
     /// (s); 0 disables motion bias estimation. Default 400.
@@ -236,11 +245,11 @@ const MOTION_BIAS_WINDOWS: u8 = 5;
 impl FusionConfig {
     /// The documented defaults (see each field).
     pub const DEFAULT: Self = Self {
-        tau_accel_secs: 2.5,
-        correction_period_secs: 0.02,
-        accel_lag_secs: 0.0035,
-        mag_lag_secs: 0.007,
-        tau_heading_secs: 15.0,
+        tau_accel_secs: 3.0,
+        correction_period_secs: 0.025,
+        accel_lag_secs: 0.0,
+        mag_lag_secs: 0.0,
+        tau_heading_secs: 9.0,
         motion_bias_tau_secs: 400.0,
         rest_bias_tau_secs: 1.0,
         bias_max_rad_s: 2.0 * DEG,

@@ -137,8 +137,8 @@ proptest! {
 
 /// A constant rotation of 2 rad/s about a tilted axis for 10 s is tracked to within 0.5°
 /// (gyro exact, accelerometer and magnetometer consistent and simultaneous, hence
-/// `accel_lag_secs = mag_lag_secs = 0`; the defaults, measured on BROAD's sensor, would add
-/// 2 rad/s × 3.5 ms ≈ 0.4° of tilt and 2 rad/s × 7 ms ≈ 0.8° of heading).
+/// `accel_lag_secs = mag_lag_secs = 0`, as in the defaults; BROAD's magnetometer lag of
+/// 10.6 ms, were it set here, would add 2 rad/s × 10.6 ms ≈ 1.2° of heading).
 #[test]
 fn constant_rate_is_tracked() {
     let axis = [0.3f32, -0.5, 0.8];

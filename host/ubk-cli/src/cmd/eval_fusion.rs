@@ -3,6 +3,11 @@
 //! Runs [`ubk_core::fusion`] with its default parameters (one set for every trial) in 9D and
 //! 6D over every `*.csv.gz` trial in the folder, prints a per-trial table and, as the last
 //! line, one JSON object with the means and the per-trial figures.
+//!
+//! Nothing is fitted to the optical reference: the defaults are fixed in
+//! [`FusionConfig::DEFAULT`], and the one hardware-specific value, the magnetometer's lag
+//! behind the gyro, is measured from the trials' own IMU readings
+//! ([`ubk_core::fusion::lag`]) before any trial is scored.
 
 use std::path::PathBuf;
 
@@ -19,6 +24,84 @@ pub struct Args {
     /// Worker threads (each loads and runs one trial at a time).
     #[arg(long, default_value_t = 2)]
     pub threads: usize,
+    /// Sensor lags behind the gyro: `estimate` measures the magnetometer's from the IMU
+    /// readings of all trials together (one value for the one kind of hardware; the optical
+    /// reference is not read) and keeps the accelerometer's at 0 (its estimate is printed
+    /// but cannot be trusted on hand-held motion, see `ubk_core::fusion::lag`); `none` uses
+    /// the filter's defaults (both 0); or give `ACCEL_MS,MAG_MS`.
+    #[arg(long, default_value = "estimate")]
+    pub lags: LagChoice,
+}
+
+/// Where the sensor lags come from.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum LagChoice {
+    /// Estimated from the trials' IMU readings.
+    Estimate,
+    /// The defaults of [`FusionConfig`].
+    Defaults,
+    /// Given in milliseconds (accelerometer, magnetometer).
+    Given(f32, f32),
+}
+
+impl std::str::FromStr for LagChoice {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "estimate" => Ok(Self::Estimate),
+            "none" => Ok(Self::Defaults),
+            _ => {
+                let parse = |v: &str| {
+                    v.trim()
+                        .parse::<f32>()
+                        .ok()
+                        .filter(|ms| ms.is_finite() && *ms >= 0.0)
+                };
+                match s.split_once(',') {
+                    Some((a, m)) => match (parse(a), parse(m)) {
+                        (Some(a), Some(m)) => Ok(Self::Given(a, m)),
+                        _ => Err(format!("lags must be non-negative milliseconds, got {s:?}")),
+                    },
+                    None => Err(format!(
+                        "expected `estimate`, `none` or `ACCEL_MS,MAG_MS`, got {s:?}"
+                    )),
+                }
+            }
+        }
+    }
+}
+
+/// Runs `job` on every item with `threads` workers, results in item order.
+fn parallel_map<T: Sync, R: Send>(
+    items: &[T],
+    threads: usize,
+    job: impl Fn(&T) -> anyhow::Result<R> + Sync,
+) -> anyhow::Result<Vec<R>> {
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let mut results: Vec<Option<anyhow::Result<R>>> = Vec::new();
+    results.resize_with(items.len(), || None);
+    let results = std::sync::Mutex::new(results);
+    std::thread::scope(|scope| {
+        for _ in 0..threads.clamp(1, 64) {
+            scope.spawn(|| {
+                loop {
+                    let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                    let Some(item) = items.get(i) else { break };
+                    let r = job(item);
+                    if let Ok(mut all) = results.lock() {
+                        all[i] = Some(r);
+                    }
+                }
+            });
+        }
+    });
+    results
+        .into_inner()
+        .map_err(|_| anyhow::anyhow!("a worker thread panicked"))?
+        .into_iter()
+        .map(|r| r.context("an item was not processed")?)
+        .collect()
 }
 
 /// Runs the subcommand.
@@ -30,48 +113,63 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         "no *.csv.gz trials in {}",
         args.dir.display()
     );
-    let config = FusionConfig::default();
-    let threads = args.threads.clamp(1, 64);
-    let next = std::sync::atomic::AtomicUsize::new(0);
-    let mut results: Vec<Option<anyhow::Result<TrialScore>>> = Vec::new();
-    results.resize_with(paths.len(), || None);
-    let results = std::sync::Mutex::new(results);
-    std::thread::scope(|scope| {
-        for _ in 0..threads {
-            scope.spawn(|| {
-                loop {
-                    let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                    let Some(path) = paths.get(i) else { break };
-                    let score = broad::read_trial(path)
-                        .and_then(|trial| broad::score_trial(&trial, config))
-                        .with_context(|| format!("trial {}", path.display()));
-                    if let Ok(mut r) = results.lock() {
-                        r[i] = Some(score);
-                    }
-                }
-            });
-        }
-    });
-    let results = results
-        .into_inner()
-        .map_err(|_| anyhow::anyhow!("a worker thread panicked"))?;
-    let mut scores = Vec::with_capacity(results.len());
-    for r in results {
-        scores.push(r.context("a trial was not processed")??);
-    }
+    let trials = parallel_map(&paths, args.threads, |path| {
+        broad::read_trial(path).with_context(|| format!("trial {}", path.display()))
+    })?;
 
+    let defaults = FusionConfig::default();
+    let (config, estimates) = match args.lags {
+        LagChoice::Defaults => (defaults, None),
+        LagChoice::Given(accel_ms, mag_ms) => (
+            FusionConfig {
+                accel_lag_secs: accel_ms / 1000.0,
+                mag_lag_secs: mag_ms / 1000.0,
+                ..defaults
+            },
+            None,
+        ),
+        LagChoice::Estimate => {
+            let per_trial = parallel_map(&trials, args.threads, |trial| {
+                broad::estimate_lags(trial).with_context(|| format!("trial {}", trial.name))
+            })?;
+            let mut pooled = per_trial
+                .first()
+                .cloned()
+                .context("no trial to estimate lags from")?;
+            for e in per_trial.iter().skip(1) {
+                pooled.merge(e);
+            }
+            let lags = pooled.estimate();
+            let per_trial: Vec<_> = per_trial.iter().map(|e| e.estimate()).collect();
+            let config = FusionConfig {
+                mag_lag_secs: lags
+                    .mag_lag_secs
+                    .map_or(defaults.mag_lag_secs, |l| l.max(0.0) as f32),
+                ..defaults
+            };
+            (config, Some((lags, per_trial)))
+        }
+    };
+    let scores = parallel_map(&trials, args.threads, |trial| {
+        broad::score_trial(trial, config).with_context(|| format!("trial {}", trial.name))
+    })?;
+
+    let ms = |lag: Option<f64>| lag.map_or("-".to_string(), |l| format!("{:.2}", l * 1000.0));
     println!(
-        "{:<48} {:>9} {:>11} {:>10} {:>10}",
-        "trial", "total 9D", "heading 9D", "incl 9D", "incl 6D"
+        "{:<48} {:>9} {:>11} {:>10} {:>10} {:>13} {:>11}",
+        "trial", "total 9D", "heading 9D", "incl 9D", "incl 6D", "accel lag ms", "mag lag ms"
     );
-    for s in &scores {
+    for (i, s) in scores.iter().enumerate() {
+        let lags = estimates.as_ref().and_then(|(_, t)| t.get(i));
         println!(
-            "{:<48} {:>9.2} {:>11.2} {:>10.2} {:>10.2}",
+            "{:<48} {:>9.2} {:>11.2} {:>10.2} {:>10.2} {:>13} {:>11}",
             s.name,
             s.errors_9d.total_deg,
             s.errors_9d.heading_deg,
             s.errors_9d.inclination_deg,
-            s.errors_6d.inclination_deg
+            s.errors_6d.inclination_deg,
+            ms(lags.and_then(|l| l.accel_lag_secs)),
+            ms(lags.and_then(|l| l.mag_lag_secs)),
         );
     }
     let n = scores.len() as f64;
@@ -88,6 +186,24 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         incl_9d,
         incl_6d
     );
+    match &estimates {
+        Some((lags, _)) => println!(
+            "sensor lags estimated from the IMU readings of all trials: magnetometer {} ms \
+             ({} samples), accelerometer {} ms ({} samples, not used: see its per-trial \
+             spread); applied: accelerometer {:.2} ms, magnetometer {:.2} ms",
+            ms(lags.mag_lag_secs),
+            lags.mag_samples,
+            ms(lags.accel_lag_secs),
+            lags.accel_samples,
+            config.accel_lag_secs * 1000.0,
+            config.mag_lag_secs * 1000.0
+        ),
+        None => println!(
+            "sensor lags given: accelerometer {:.2} ms, magnetometer {:.2} ms",
+            config.accel_lag_secs * 1000.0,
+            config.mag_lag_secs * 1000.0
+        ),
+    }
     let per_trial: Vec<_> = scores
         .iter()
         .map(|s| {
@@ -107,6 +223,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         "mean_heading_deg_9d": heading,
         "mean_inclination_deg_9d": incl_9d,
         "mean_inclination_deg_6d": incl_6d,
+        "accel_lag_secs": config.accel_lag_secs,
+        "mag_lag_secs": config.mag_lag_secs,
+        "lags_estimated": estimates.is_some(),
         "per_trial": per_trial,
     });
     println!("{summary}");
