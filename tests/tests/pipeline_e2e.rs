@@ -4,7 +4,10 @@
 use std::time::{Duration, Instant};
 use ubk_core::model::{BodyModel, Segment, Side};
 use ubk_host::capture::Capture;
-use ubk_host::live::{LinkState, LiveSession, PortAssignment, SourceConfig};
+use ubk_host::live::{
+    CalibrationPose, CalibrationState, GyroBiasOutcome, LinkState, LiveSession, PortAssignment,
+    SourceConfig,
+};
 use ubk_host::offline::solve_capture;
 use ubk_sim::link::LinkFaultConfig;
 use ubk_sim::motion::{MotionScript, STATIC_SECS};
@@ -404,4 +407,292 @@ fn a_parallel_offline_solve_matches_the_serial_one() {
         worst < 0.02,
         "worst segment orientation difference {worst} rad"
     );
+}
+
+/// Six virtual boards on ptys, at rest in the neutral pose, driven by the test (unlike
+/// [`PtyRig`], which hides its boards) so that each gyro can carry a known bias and one
+/// board can be made to tremble; the boards' applied gyro offsets are published.
+struct BiasRig {
+    paths: Vec<std::path::PathBuf>,
+    offsets_rad_s: std::sync::Arc<std::sync::Mutex<Vec<ubk_core::types::Vec3>>>,
+    stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+/// Tremble of the moving board: a rotation about its own z axis of this amplitude (rad) and
+/// frequency (Hz): a peak rate of 3.1°/s, under the host's stillness limit (10°/s) but a
+/// spread of 6°/s between readings, twice what a board accepts as rest (3°/s).
+const TREMBLE: (f64, f64) = (0.33 * std::f64::consts::PI / 180.0, 1.5);
+
+impl BiasRig {
+    fn spawn(tag: &str, bias_rad_s: Vec<ubk_core::types::Vec3>, trembling: Option<usize>) -> Self {
+        use ubk_sim::board::{BoardConfig, SENSOR_PERIOD_SECS, VirtualBoard};
+        use ubk_sim::clock::BoardClock;
+        use ubk_sim::motion::Motion;
+        use ubk_sim::pty::PtyPort;
+        use ubk_sim::sensors::ErrorLevel;
+        use ubk_sim::subject::Subject;
+        let dir = temp_dir(tag);
+        std::fs::create_dir_all(&dir).unwrap();
+        let model = BodyModel::from_height(1.75).unwrap();
+        let subject = Subject::new(
+            model,
+            nominal_placements(&model),
+            Motion::new(MotionScript::ArmStill),
+        );
+        // Standing still in the script's static window: every joint at neutral.
+        let rest = subject.truth_at(1.0);
+        let mut boards: Vec<VirtualBoard> = Segment::ALL
+            .into_iter()
+            .enumerate()
+            .map(|(i, segment)| {
+                VirtualBoard::new(BoardConfig {
+                    index: i as u8,
+                    segment,
+                    errors: ErrorLevel::Ideal,
+                    clock: BoardClock::IDEAL,
+                    link: LinkFaultConfig::PERFECT,
+                    disturbances: vec![],
+                    seed: 100 + i as u64,
+                    autostart: false,
+                    fusion: ubk_core::fusion::FusionConfig::DEFAULT,
+                    per_sensor_errors: None,
+                })
+                .unwrap()
+            })
+            .collect();
+        let paths: Vec<_> = (0..boards.len())
+            .map(|i| dir.join(format!("board{i}")))
+            .collect();
+        let mut ports: Vec<PtyPort> = paths
+            .iter()
+            .map(|p| PtyPort::open(Some(p)).unwrap())
+            .collect();
+        let offsets_rad_s = std::sync::Arc::new(std::sync::Mutex::new(vec![
+            ubk_core::types::Vec3::zeros();
+            boards.len()
+        ]));
+        let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let thread = {
+            let (offsets, stop) = (offsets_rad_s.clone(), stop.clone());
+            std::thread::spawn(move || {
+                let start = Instant::now();
+                let mut ticks = 0u64;
+                let mut due = Vec::new();
+                let mut buf = [0u8; 256];
+                for b in boards.iter_mut() {
+                    b.announce(0.0);
+                }
+                while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+                    let now = start.elapsed().as_secs_f64();
+                    while ticks as f64 * SENSOR_PERIOD_SECS <= now {
+                        let t = ticks as f64 * SENSOR_PERIOD_SECS;
+                        for (i, (board, segment)) in boards.iter_mut().zip(Segment::ALL).enumerate()
+                        {
+                            let mut imu = rest.imu[segment];
+                            if trembling == Some(i) {
+                                let (amplitude, hz) = TREMBLE;
+                                let phase = std::f64::consts::TAU * hz * t;
+                                let angle = amplitude * phase.sin();
+                                let rate = amplitude * std::f64::consts::TAU * hz * phase.cos();
+                                let turn =
+                                    ubk_core::so3::exp_quat(&(ubk_core::types::Vec3::z() * angle));
+                                imu.world_from_sensor *= turn;
+                                imu.specific_force_in_sensor_m_s2 =
+                                    turn.inverse() * imu.specific_force_in_sensor_m_s2;
+                                imu.omega_in_sensor_rad_s = ubk_core::types::Vec3::z() * rate;
+                            }
+                            // The gyro's bias: what the sensor adds to the true rate.
+                            imu.omega_in_sensor_rad_s += bias_rad_s[i];
+                            board.tick(&imu, t);
+                        }
+                        ticks += 1;
+                    }
+                    for (board, port) in boards.iter_mut().zip(ports.iter_mut()) {
+                        loop {
+                            let n = port.read_nonblocking(&mut buf);
+                            if n == 0 {
+                                break;
+                            }
+                            board.receive(&buf[..n], now);
+                        }
+                        board.take_due(now, &mut due);
+                        for o in due.drain(..) {
+                            port.write_nonblocking(&o.bytes);
+                        }
+                    }
+                    if let Ok(mut o) = offsets.lock() {
+                        for (slot, board) in o.iter_mut().zip(&boards) {
+                            *slot = board.gyro_offset_rad_s();
+                        }
+                    }
+                    std::thread::sleep(Duration::from_millis(2));
+                }
+                for p in ports {
+                    p.vanish();
+                }
+            })
+        };
+        Self {
+            paths,
+            offsets_rad_s,
+            stop,
+            thread: Some(thread),
+        }
+    }
+
+    fn offsets_rad_s(&self) -> Vec<ubk_core::types::Vec3> {
+        self.offsets_rad_s.lock().unwrap().clone()
+    }
+}
+
+impl Drop for BiasRig {
+    fn drop(&mut self) {
+        self.stop.store(true, std::sync::atomic::Ordering::Relaxed);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+fn session_on(paths: &[std::path::PathBuf]) -> LiveSession {
+    let ports = paths
+        .iter()
+        .zip(Segment::ALL)
+        .map(|(p, s)| PortAssignment {
+            path: p.clone(),
+            segment: Some(s),
+        })
+        .collect();
+    LiveSession::start(
+        SourceConfig::Serial {
+            ports,
+            baud: 115_200,
+        },
+        BodyModel::from_height(1.75).unwrap(),
+    )
+    .unwrap()
+}
+
+/// Calibrates in the neutral pose over `hold_secs` and waits for the pose result and every
+/// board's gyro-bias answer (or the deadline).
+fn calibrate_and_wait(
+    session: &LiveSession,
+    hold_secs: f64,
+) -> (CalibrationState, Vec<Option<GyroBiasOutcome>>) {
+    session
+        .calibrate(CalibrationPose::Neutral, hold_secs)
+        .unwrap();
+    let start = Instant::now();
+    loop {
+        let _ = session.drain_frames();
+        let state = session.calibration();
+        let outcomes: Vec<_> = session.boards().iter().map(|b| b.gyro_bias).collect();
+        let answered = outcomes.iter().all(|o| o.is_some_and(|o| o.is_final()));
+        let posed = matches!(
+            state,
+            CalibrationState::Done(_) | CalibrationState::Failed(_)
+        );
+        if (answered && posed) || start.elapsed().as_secs_f64() > hold_secs + 10.0 {
+            return (state, outcomes);
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// A distinct bias per board, 2–4°/s per axis (a few ADC counts of the LPY5150AL).
+fn known_biases() -> Vec<ubk_core::types::Vec3> {
+    (0..6)
+        .map(|i| {
+            let sign = if i % 2 == 0 { 1.0 } else { -1.0 };
+            let k = 1.0 + 0.2 * i as f64;
+            ubk_core::types::Vec3::new(2.0 * sign, -1.6 * k, 1.8 * sign * k).map(f64::to_radians)
+        })
+        .collect()
+}
+
+#[test]
+fn a_live_calibration_has_every_board_measure_its_gyro_bias() {
+    let _serial = one_at_a_time();
+    let biases = known_biases();
+    let rig = BiasRig::spawn("gyro-bias", biases.clone(), None);
+    let session = session_on(&rig.paths);
+    let _ = collect(&session, 1.0);
+    assert!(
+        session.boards().iter().all(|b| b.gyro_bias.is_none()),
+        "nothing is asked before a calibration"
+    );
+    let (state, outcomes) = calibrate_and_wait(&session, 1.5);
+    assert!(matches!(state, CalibrationState::Done(_)), "{state:?}");
+    assert_eq!(outcomes, vec![Some(GyroBiasOutcome::Acked); 6]);
+    // Each board now subtracts what it measured: the simulated bias, to within half a count
+    // of the 12-bit ADC (the ideal sensors here have no noise to average the rounding away).
+    let half_count = 0.5 * ubk_sim::sensors::Lpy5150al::lsb_rad_s() + 1e-9;
+    let mut worst = 0.0_f64;
+    for (i, (applied, simulated)) in rig.offsets_rad_s().iter().zip(&biases).enumerate() {
+        let error = (applied - simulated).amax();
+        worst = worst.max(error);
+        assert!(
+            error <= half_count,
+            "board {i}: applied {applied:?} vs simulated {simulated:?} rad/s"
+        );
+    }
+    eprintln!(
+        "gyro bias applied vs simulated: worst axis error {:.3} deg/s (half an ADC count: {:.3})",
+        worst.to_degrees(),
+        half_count.to_degrees()
+    );
+    session.stop();
+}
+
+#[test]
+fn a_board_that_moves_during_the_hold_refuses_and_the_pose_still_calibrates() {
+    let _serial = one_at_a_time();
+    // Half the biases: the trembling board's fused orientation turns with its bias and the
+    // tremble together, and the host must still see a subject holding still.
+    let biases = known_biases().into_iter().map(|b| 0.5 * b).collect();
+    let rig = BiasRig::spawn("gyro-bias-moving", biases, Some(3));
+    let session = session_on(&rig.paths);
+    let _ = collect(&session, 1.0);
+    let (state, outcomes) = calibrate_and_wait(&session, 1.5);
+    assert!(
+        matches!(&state, CalibrationState::Done(r) if r.still),
+        "the pose calibrates all the same: {state:?}"
+    );
+    for (i, o) in outcomes.iter().enumerate() {
+        let expected = if i == 3 {
+            GyroBiasOutcome::Refused(ubk_proto::NackReason::NotAtRest)
+        } else {
+            GyroBiasOutcome::Acked
+        };
+        assert_eq!(*o, Some(expected), "board {i}");
+    }
+    assert_eq!(
+        rig.offsets_rad_s()[3],
+        ubk_core::types::Vec3::zeros(),
+        "the refusing board keeps its previous (zero) offset"
+    );
+    session.stop();
+}
+
+#[test]
+fn realistic_boards_at_rest_all_accept_the_gyro_bias_capture() {
+    let _serial = one_at_a_time();
+    // Realistic sensors, clocks and link timing; a loss-free link so that no ack can be lost
+    // (a lost ack is reported as "no answer", which this test is not about).
+    let mut config = RigConfig::realistic(MotionScript::ArmStill, 21);
+    config.link = LinkFaultConfig {
+        frame_loss_prob: 0.0,
+        byte_corrupt_prob: 0.0,
+        ..LinkFaultConfig::BLUETOOTH
+    };
+    let rig = PtyRig::spawn(config, &temp_dir("gyro-bias-realistic")).unwrap();
+    let session = serial_session(&rig);
+    let _ = collect(&session, 0.6);
+    // Inside the script's static window (its first STATIC_SECS).
+    let (state, outcomes) = calibrate_and_wait(&session, 1.2);
+    assert!(matches!(state, CalibrationState::Done(_)), "{state:?}");
+    assert_eq!(outcomes, vec![Some(GyroBiasOutcome::Acked); 6]);
+    session.stop();
+    rig.stop();
 }

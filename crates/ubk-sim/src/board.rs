@@ -73,6 +73,11 @@ pub struct BoardConfig {
     /// Start streaming at power-on without waiting for a command (bench and tests; the real
     /// firmware waits for `StartStreaming`).
     pub autostart: bool,
+    /// The fusion filter's parameters (the firmware's are [`FusionConfig::DEFAULT`]).
+    pub fusion: FusionConfig,
+    /// Overrides [`BoardConfig::errors`] per sensor (accelerometer, gyroscope,
+    /// magnetometer), to isolate one sensor's errors in a diagnosis.
+    pub per_sensor_errors: Option<[ErrorLevel; 3]>,
 }
 
 /// An outgoing frame and when the host receives it.
@@ -95,6 +100,8 @@ pub struct SampleTruth {
     pub world_from_sensor: Quat,
     /// The fused estimate that was sent.
     pub estimate: Quat,
+    /// The same filter's estimate without the magnetometer (its heading is arbitrary).
+    pub estimate_6d: Quat,
 }
 
 /// One virtual board.
@@ -130,15 +137,16 @@ impl VirtualBoard {
     /// configuration were invalid (it is the firmware's default).
     pub fn new(config: BoardConfig) -> Option<Self> {
         let rng = SimRng::new(config.seed);
-        let fusion = Fusion::new(FusionConfig::DEFAULT, SENSOR_PERIOD_SECS as f32).ok()?;
+        let fusion = Fusion::new(config.fusion, SENSOR_PERIOD_SECS as f32).ok()?;
+        let levels = config.per_sensor_errors.unwrap_or([config.errors; 3]);
         let name = Name::new(config.segment.name()).unwrap_or_default();
         let streaming = config
             .autostart
             .then_some((200, Streams::ORIENTATION | Streams::STATUS));
         Some(Self {
-            accel: Adxl345::new(config.errors, rng.fork(1)),
-            gyro: Lpy5150al::new(config.errors, rng.fork(2)),
-            mag: Hmc5843::new(config.errors, rng.fork(3)),
+            accel: Adxl345::new(levels[0], rng.fork(1)),
+            gyro: Lpy5150al::new(levels[1], rng.fork(2)),
+            mag: Hmc5843::new(levels[2], rng.fork(3)),
             link: LinkFaults::new(config.link, rng.fork(4)),
             fusion,
             decoder: Decoder::new(),
@@ -344,6 +352,12 @@ impl VirtualBoard {
         self.send(&reply, now_secs);
     }
 
+    /// This unit's constant sensor errors: accelerometer (m/s²), gyroscope (rad/s) and
+    /// magnetometer (gauss), as drawn at power-on (for diagnostics against the truth).
+    pub fn sensor_errors(&self) -> [crate::sensors::TriaxialErrors; 3] {
+        [self.accel.errors, self.gyro.errors, self.mag.errors]
+    }
+
     /// The gyro offset in use (from the last successful `CalibrateGyroBias`), rad/s.
     pub fn gyro_offset_rad_s(&self) -> Vec3 {
         self.gyro_offset_rad_s
@@ -434,12 +448,8 @@ impl VirtualBoard {
             t_secs: now_secs,
             t_micros,
             world_from_sensor: truth.world_from_sensor,
-            estimate: Quat::from_quaternion(nalgebra::Quaternion::new(
-                f64::from(q.w),
-                f64::from(q.x),
-                f64::from(q.y),
-                f64::from(q.z),
-            )),
+            estimate: q.into(),
+            estimate_6d: self.fusion.world_from_sensor_6d().into(),
         })
     }
 
@@ -471,6 +481,8 @@ mod tests {
             disturbances: vec![],
             seed: 42,
             autostart,
+            fusion: FusionConfig::DEFAULT,
+            per_sensor_errors: None,
         }
     }
 

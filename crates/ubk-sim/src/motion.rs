@@ -17,6 +17,21 @@ use ubk_core::types::{Quat, Vec3};
 /// Seconds of neutral standing at the start of every script (the calibration pose).
 pub const STATIC_SECS: f64 = 3.0;
 
+/// Length of the optional T-pose prefix ([`Motion::with_t_pose`]) that follows the neutral
+/// window: arms raised sideways, held, and lowered again, seconds.
+pub const T_POSE_PREFIX_SECS: f64 = 5.0;
+
+/// Seconds into the T-pose prefix at which the arms reach the T-pose, and the hold length.
+const T_POSE_MOVE_SECS: f64 = 1.5;
+const T_POSE_HOLD_SECS: f64 = 2.0;
+
+/// The held T-pose of a [`Motion::with_t_pose`] script, simulation seconds, less 0.2 s at
+/// each end for the arms to settle: the second window of a two-pose calibration.
+pub const T_POSE_WINDOW_SECS: (f64, f64) = (
+    STATIC_SECS + T_POSE_MOVE_SECS + 0.2,
+    STATIC_SECS + T_POSE_MOVE_SECS + T_POSE_HOLD_SECS - 0.2,
+);
+
 /// The motion a simulated subject performs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum MotionScript {
@@ -287,6 +302,60 @@ impl Motion {
         Self { script, keys, sway }
     }
 
+    /// The same motion with a T-pose between the neutral window and the script's movement
+    /// (both arms abducted 90°, elbows straight, palms down: [`T_POSE_WINDOW_SECS`]), the
+    /// second pose of a two-pose calibration. Everything after the neutral window is
+    /// [`T_POSE_PREFIX_SECS`] later.
+    ///
+    /// A person's T-pose is not exact: each arm's flexion (forward of the frontal plane),
+    /// abduction and axial rotation deviate from the ideal by a normal error of
+    /// `imprecision_deg` (rms, each), and each elbow stays flexed by a half-normal error of
+    /// the same size, drawn from `seed`. The host's calibration assumes the ideal pose, so
+    /// this is the error a two-pose calibration makes on a real subject.
+    pub fn with_t_pose(mut self, seed: u64, imprecision_deg: f64) -> Self {
+        let mut rng = SimRng::new(seed ^ 0x7_0005E);
+        let sigma = imprecision_deg.to_radians();
+        let t_pose = {
+            let mut q = [0.0; JointVariables::COUNT];
+            for side in Side::ALL {
+                let e = rng.normal3(sigma);
+                let s = shoulder_from_angles(side, e.x, core::f64::consts::FRAC_PI_2 + e.y, e.z);
+                let elbow = (rng.normal() * sigma).abs();
+                let at = if side == Side::Right { 3 } else { 7 };
+                q[at..at + 3].copy_from_slice(&[s.x, s.y, s.z]);
+                q[at + 3] = elbow;
+            }
+            q
+        };
+        let zero = [0.0; JointVariables::COUNT];
+        let prefix = [
+            Key {
+                t_secs: STATIC_SECS + T_POSE_MOVE_SECS,
+                q: t_pose,
+            },
+            Key {
+                t_secs: STATIC_SECS + T_POSE_MOVE_SECS + T_POSE_HOLD_SECS,
+                q: t_pose,
+            },
+            Key {
+                t_secs: STATIC_SECS + T_POSE_PREFIX_SECS,
+                q: zero,
+            },
+        ];
+        let split = self.keys.partition_point(|k| k.t_secs <= STATIC_SECS);
+        let rest: Vec<Key> = self.keys[split..]
+            .iter()
+            .map(|k| Key {
+                t_secs: k.t_secs + T_POSE_PREFIX_SECS,
+                q: k.q,
+            })
+            .collect();
+        self.keys.truncate(split);
+        self.keys.extend(prefix);
+        self.keys.extend(rest);
+        self
+    }
+
     /// The script.
     pub fn script(&self) -> MotionScript {
         self.script
@@ -331,11 +400,16 @@ mod tests {
 
     #[test]
     fn scripts_start_neutral_and_are_continuous() {
-        for script in MotionScript::PAPER
+        for (script, t_pose) in MotionScript::PAPER
             .into_iter()
             .chain([MotionScript::Random { seed: 3 }])
+            .flat_map(|s| [(s, false), (s, true)])
         {
-            let m = Motion::new(script);
+            let m = if t_pose {
+                Motion::new(script).with_t_pose(1, 5.0)
+            } else {
+                Motion::new(script)
+            };
             let p0 = m.pose_at(1.0).joints.to_array();
             assert!(p0.iter().all(|v| v.abs() < 1e-12), "{script:?} not neutral");
             let dt = 0.001;
@@ -351,6 +425,27 @@ mod tests {
                 t += dt;
             }
         }
+    }
+
+    #[test]
+    fn a_t_pose_prefix_holds_the_t_pose_then_replays_the_script_later() {
+        let plain = Motion::new(MotionScript::ArmStill);
+        let with = Motion::new(MotionScript::ArmStill).with_t_pose(1, 0.0);
+        assert!((with.duration_secs() - plain.duration_secs() - T_POSE_PREFIX_SECS).abs() < 1e-12);
+        let model = ubk_core::model::BodyModel::from_height(1.75).unwrap();
+        let mid = 0.5 * (T_POSE_WINDOW_SECS.0 + T_POSE_WINDOW_SECS.1);
+        let p = ubk_core::kinematics::forward(&model, &Quat::identity(), &with.pose_at(mid).joints);
+        for side in Side::ALL {
+            let arm = (p.elbow_in_world_m[side] - p.shoulder_in_world_m[side]).normalize();
+            // Sideways within the sway (about a degree per joint variable).
+            assert!(arm.y * side.lateral_sign() > 0.99, "{side:?}: {arm}");
+        }
+        assert_eq!(with.pose_at(1.0), plain.pose_at(1.0));
+        // Keyframes move with the prefix (the sway does not, so compare without it).
+        let t = STATIC_SECS + 8.0;
+        let a = plain.pose_at(t).joints.shoulder.right;
+        let b = with.pose_at(t + T_POSE_PREFIX_SECS).joints.shoulder.right;
+        assert!((a - b).norm() < 0.05, "{a} vs {b}");
     }
 
     #[test]

@@ -16,8 +16,14 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
+use ubk_core::fusion::FusionConfig;
 use ubk_core::model::{BodyModel, Segment};
 use ubk_core::types::Vec3;
+
+/// The default deviation of a subject's T-pose from the ideal, degrees rms per joint angle
+/// (flexion, abduction, axial rotation; elbow flexion half-normal). An assumption, not a
+/// measured figure: a person told to hold a T-pose, without a jig.
+pub const T_POSE_IMPRECISION_DEG: f64 = 5.0;
 
 /// How to build the six boards and their subject.
 #[derive(Debug, Clone, PartialEq)]
@@ -38,6 +44,17 @@ pub struct RigConfig {
     pub mag_disturbance: bool,
     /// Boards stream without waiting for a command.
     pub autostart: bool,
+    /// The boards' fusion parameters (the firmware's [`FusionConfig::DEFAULT`]).
+    pub fusion: FusionConfig,
+    /// Overrides `errors` per sensor (accelerometer, gyroscope, magnetometer), to isolate
+    /// one sensor's errors in a diagnosis.
+    pub per_sensor_errors: Option<[ErrorLevel; 3]>,
+    /// Insert a T-pose after the neutral window ([`Motion::with_t_pose`]), for a two-pose
+    /// calibration.
+    pub t_pose_prefix: bool,
+    /// How far the subject's T-pose is from the ideal one, degrees rms per joint angle
+    /// ([`Motion::with_t_pose`]); default [`T_POSE_IMPRECISION_DEG`].
+    pub t_pose_imprecision_deg: f64,
 }
 
 impl RigConfig {
@@ -52,6 +69,10 @@ impl RigConfig {
             random_clocks: true,
             mag_disturbance: false,
             autostart: false,
+            fusion: FusionConfig::DEFAULT,
+            per_sensor_errors: None,
+            t_pose_prefix: false,
+            t_pose_imprecision_deg: T_POSE_IMPRECISION_DEG,
         }
     }
 }
@@ -72,7 +93,13 @@ impl Rig {
         let model = BodyModel::from_height(config.height_m).ok()?;
         let mut rng = SimRng::new(config.seed);
         let placements = placements_with_error(&model, &mut rng);
-        let subject = Subject::new(model, placements, Motion::new(config.script));
+        let motion = Motion::new(config.script);
+        let motion = if config.t_pose_prefix {
+            motion.with_t_pose(config.seed, config.t_pose_imprecision_deg)
+        } else {
+            motion
+        };
+        let subject = Subject::new(model, placements, motion);
         let duration = subject.motion().duration_secs();
         let mut boards = Vec::new();
         for (i, segment) in Segment::ALL.into_iter().enumerate() {
@@ -99,6 +126,8 @@ impl Rig {
                 disturbances,
                 seed: rng.next_u64(),
                 autostart: config.autostart,
+                fusion: config.fusion,
+                per_sensor_errors: config.per_sensor_errors,
             })?);
         }
         Some(Self {

@@ -11,6 +11,12 @@
 //!
 //! The mount estimate is ubk-core's [`calib::calibrate_static`]; this module adds the
 //! collection over a window, the mean orientation and the stillness check.
+//!
+//! One pose cannot tell an arm sensor's heading offset (9D headings differ between boards by
+//! a few degrees: residual magnetometer hard/soft iron, and tilt error seen through the
+//! field's dip) from a yaw of its mount. [`two_pose_outcome`] adds a T-pose window and
+//! measures the offsets ([`calib::calibrate_two_poses`]); the pipeline applies them as
+//! [`CalibrationOutcome::alignment`].
 
 use ubk_core::calib::{self, Heading, StaticPose};
 use ubk_core::model::{BodyModel, Segment, SegmentMap};
@@ -18,6 +24,11 @@ use ubk_core::types::{Quat, Vec3};
 
 /// The largest rotation rate of a still subject, rad/s (10°/s).
 pub const MAX_STILL_RATE_RAD_S: f64 = 10.0 * core::f64::consts::PI / 180.0;
+
+/// The rotation rate is measured between samples at least this far apart, seconds: over one
+/// 5 ms sample period the fused estimates' jitter alone reads several °/s, which would make
+/// a subject holding a pose with normal sway (≈5°/s) look moving.
+pub const RATE_BASELINE_SECS: f64 = 0.1;
 
 /// The result of one calibration.
 #[derive(Debug, Clone, PartialEq)]
@@ -32,6 +43,12 @@ pub struct CalibrationOutcome {
     pub max_rate_rad_s: f64,
     /// The subject was still.
     pub still: bool,
+    /// Per sensor, the heading alignment to apply to its readings before the IK
+    /// (`R_z(h_n) · world_from_sensor`, see [`calib::Calibration::alignment`]): identity for a
+    /// one-pose calibration, measured for the arm sensors by [`two_pose_outcome`].
+    pub alignment: SegmentMap<Quat>,
+    /// The mean sensor orientations over the window (raw readings, before any alignment).
+    pub mean_world_from_sensor: SegmentMap<Quat>,
 }
 
 /// Collects the static window frame by frame.
@@ -66,14 +83,21 @@ impl CalibrationCollector {
     pub fn push(&mut self, t_secs: f64, world_from_sensor: &SegmentMap<Quat>) {
         let start = *self.start_secs.get_or_insert(t_secs);
         self.elapsed_secs = t_secs - start;
-        if let Some((t0, prev)) = &self.last {
-            let dt = t_secs - t0;
-            if dt > 0.0 {
-                for s in Segment::ALL {
-                    let rate = prev[s].angle_to(&world_from_sensor[s]) / dt;
-                    self.max_rate_rad_s = self.max_rate_rad_s.max(rate);
+        let anchor_due = match &self.last {
+            Some((t0, prev)) => {
+                let dt = t_secs - t0;
+                if dt >= RATE_BASELINE_SECS {
+                    for s in Segment::ALL {
+                        let rate = prev[s].angle_to(&world_from_sensor[s]) / dt;
+                        self.max_rate_rad_s = self.max_rate_rad_s.max(rate);
+                    }
                 }
+                dt >= RATE_BASELINE_SECS
             }
+            None => true,
+        };
+        if anchor_due {
+            self.last = Some((t_secs, *world_from_sensor));
         }
         let reference = *self.reference.get_or_insert(*world_from_sensor);
         for s in Segment::ALL {
@@ -84,7 +108,6 @@ impl CalibrationCollector {
             }
             self.sums[s] += c;
         }
-        self.last = Some((t_secs, *world_from_sensor));
     }
 
     /// Fraction of the window collected.
@@ -102,16 +125,21 @@ impl CalibrationCollector {
         self.elapsed_secs >= self.hold_secs
     }
 
-    /// Computes the mounts for `model` from the window.
-    pub fn finish(&self, model: &BodyModel) -> CalibrationOutcome {
-        let mean = self.sums.map(|_, c| {
+    /// The mean orientation of every sensor over the window so far (chordal mean).
+    pub fn mean(&self) -> SegmentMap<Quat> {
+        self.sums.map(|_, c| {
             let n = c.norm();
             if n > 1e-9 {
                 Quat::new_unchecked(nalgebra::Quaternion::from(c / n))
             } else {
                 Quat::identity()
             }
-        });
+        })
+    }
+
+    /// Computes the mounts for `model` from the window.
+    pub fn finish(&self, model: &BodyModel) -> CalibrationOutcome {
+        let mean = self.mean();
         let heading_rad = subject_heading(model, &mean);
         // The mounts themselves are ubk-core's one-pose calibration (N-pose or T-pose), with
         // the heading taken from the pelvis and torso through their nominal mounts (the
@@ -135,7 +163,52 @@ impl CalibrationCollector {
             heading_rad,
             max_rate_rad_s: self.max_rate_rad_s,
             still,
+            alignment: SegmentMap::splat(Quat::identity()),
+            mean_world_from_sensor: mean,
         }
+    }
+}
+
+/// Two-pose calibration from an N-pose window (`first`) and a T-pose window (`second`,
+/// both arms abducted 90°, elbows straight) held without turning.
+///
+/// One pose cannot tell a sensor's heading offset (its fused heading differs from the
+/// others' by the magnetometer's residual hard/soft-iron errors and by its tilt error seen
+/// through the field's dip) from a yaw of its mount; the one-pose calibration puts it all
+/// in the mount, which is exact only in that pose: with the arm raised by `θ` the offset
+/// `h` turns into a joint error of about `2 sin(θ/2) h` (twice `h` over the head). The arm's
+/// known rotation axis between the two poses (horizontal, anterior) measures `h` for each
+/// arm sensor ([`calib::calibrate_two_poses`]); the pelvis and torso sensors stay the
+/// heading reference, with the subject's heading from their nominal mounts as in
+/// [`CalibrationCollector::finish`].
+pub fn two_pose_outcome(
+    model: &BodyModel,
+    first: &CalibrationOutcome,
+    second: &CalibrationOutcome,
+) -> CalibrationOutcome {
+    let n = &first.mean_world_from_sensor;
+    let heading_rad = subject_heading(model, n);
+    let calibration = calib::calibrate_two_poses(
+        model,
+        n,
+        &second.mean_world_from_sensor,
+        Heading::Known {
+            subject_heading_rad: heading_rad,
+        },
+    )
+    .ok();
+    let mounts = calibration.map_or(model.segment_from_sensor, |c| c.segment_from_sensor);
+    let still = first.still && second.still && calibration.is_some();
+    CalibrationOutcome {
+        model: still.then(|| model.with_mounts(mounts)),
+        mount_correction_rad: SegmentMap::from_fn(|s| {
+            model.segment_from_sensor[s].angle_to(&mounts[s])
+        }),
+        heading_rad,
+        max_rate_rad_s: first.max_rate_rad_s.max(second.max_rate_rad_s),
+        still,
+        alignment: calibration.map_or(SegmentMap::splat(Quat::identity()), |c| c.alignment),
+        mean_world_from_sensor: *n,
     }
 }
 
@@ -224,6 +297,56 @@ mod tests {
         let m = wrong.finish(&model).model.unwrap();
         let upper = Segment::UpperArmR;
         assert!(m.segment_from_sensor[upper].angle_to(&true_mounts[upper]) > 1.0);
+    }
+
+    #[test]
+    fn two_poses_recover_mounts_and_heading_offsets() {
+        let model = BodyModel::from_height(1.7).unwrap();
+        let psi = 0.4;
+        let heading = so3::exp_quat(&Vec3::new(0.0, 0.0, psi));
+        let true_mounts = SegmentMap::from_fn(|s| {
+            if matches!(s, Segment::Pelvis | Segment::Torso) {
+                Quat::identity()
+            } else {
+                so3::exp_quat(&Vec3::new(0.2, -0.1 * s.index() as f64, 1.3))
+            }
+        });
+        // Each arm sensor's own heading reference is off by a few degrees.
+        let offset = SegmentMap::from_fn(|s| match s {
+            Segment::Pelvis | Segment::Torso => 0.0,
+            _ => (1.0 + s.index() as f64).to_radians(),
+        });
+        let reading = |pose: StaticPose| {
+            let p = pose.subject_from_segment(&model);
+            SegmentMap::from_fn(|s| {
+                so3::exp_quat(&Vec3::new(0.0, 0.0, -offset[s])) * heading * p[s] * true_mounts[s]
+            })
+        };
+        let window = |pose: StaticPose| {
+            let mut c = CalibrationCollector::new(1.0, pose);
+            for i in 0..=100 {
+                c.push(i as f64 * 0.01, &reading(pose));
+            }
+            c.finish(&model)
+        };
+        let out = two_pose_outcome(
+            &model,
+            &window(StaticPose::NPose),
+            &window(StaticPose::TPose),
+        );
+        assert!(out.still);
+        let m = out.model.unwrap();
+        for s in Segment::ALL {
+            assert!(
+                m.segment_from_sensor[s].angle_to(&true_mounts[s]) < 1e-9,
+                "{s:?}"
+            );
+            let h = so3::log_quat(&out.alignment[s]).z;
+            assert!((h - offset[s]).abs() < 1e-9, "{s:?}: {h} vs {}", offset[s]);
+        }
+        // The one-pose calibration of the same N-pose leaves no alignment.
+        let one = window(StaticPose::NPose);
+        assert!(one.alignment.0.iter().all(|q| q.angle() < 1e-12));
     }
 
     #[test]

@@ -17,7 +17,7 @@ use crate::timeline::{TimedOrientation, Timeline, TimelineConfig};
 use ubk_core::calib::StaticPose;
 use ubk_core::model::{BodyModel, Segment, SegmentMap};
 use ubk_core::types::Quat;
-use ubk_proto::{Decoder, DecoderStats, Hello, Message, SampleFlags, Status};
+use ubk_proto::{Ack, Decoder, DecoderStats, Hello, Message, Nack, SampleFlags, Status};
 
 /// Tuning of [`Ingest`].
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -42,6 +42,37 @@ impl Default for IngestConfig {
             silent_after_secs: 0.05,
             timeline: TimelineConfig::default(),
             clock: ClockSyncConfig::default(),
+        }
+    }
+}
+
+/// Most command answers kept for [`Ingest::take_answers`] (older ones are dropped: a
+/// caller that never takes them, such as an offline solve, does not grow the queue).
+const ANSWER_QUEUE_CAP: usize = 64;
+
+/// A board's answer to a command: an ack or a nack, from one port.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct CommandAnswer {
+    /// The port it came from.
+    pub port: usize,
+    /// `Ok` for an ack, `Err` for a nack.
+    pub answer: Result<Ack, Nack>,
+}
+
+impl CommandAnswer {
+    /// The answered command's id.
+    pub fn command_id(&self) -> u8 {
+        match self.answer {
+            Ok(a) => a.command_id,
+            Err(n) => n.command_id,
+        }
+    }
+
+    /// The answered command's type byte.
+    pub fn command_type(&self) -> u8 {
+        match self.answer {
+            Ok(a) => a.command_type,
+            Err(n) => n.command_type,
         }
     }
 }
@@ -134,6 +165,7 @@ pub struct Ingest {
     calibration: Option<CalibrationCollector>,
     calibration_outcome: Option<CalibrationOutcome>,
     frames_solved: u64,
+    answers: std::collections::VecDeque<CommandAnswer>,
 }
 
 impl Ingest {
@@ -157,6 +189,7 @@ impl Ingest {
             calibration: None,
             calibration_outcome: None,
             frames_solved: 0,
+            answers: std::collections::VecDeque::new(),
             config,
         }
     }
@@ -257,9 +290,23 @@ impl Ingest {
                 Message::Hello(h) => self.on_hello(port, h),
                 Message::Status(s) => self.ports[port].status = Some(s),
                 Message::Sample(s) => self.on_sample(port, arrival_secs, &s),
+                Message::Ack(a) => self.on_answer(port, Ok(a)),
+                Message::Nack(n) => self.on_answer(port, Err(n)),
                 _ => {}
             }
         }
+    }
+
+    fn on_answer(&mut self, port: usize, answer: Result<Ack, Nack>) {
+        if self.answers.len() >= ANSWER_QUEUE_CAP {
+            self.answers.pop_front();
+        }
+        self.answers.push_back(CommandAnswer { port, answer });
+    }
+
+    /// The acks and nacks decoded since the last call, oldest first.
+    pub fn take_answers(&mut self) -> Vec<CommandAnswer> {
+        self.answers.drain(..).collect()
     }
 
     fn on_sample(&mut self, port: usize, arrival_secs: f64, s: &ubk_proto::Sample) {
@@ -299,6 +346,12 @@ impl Ingest {
                 world_from_sensor,
             },
         );
+    }
+
+    /// Sets the per-sensor heading alignment of a two-pose calibration
+    /// (`calibration::two_pose_outcome`), applied to every reading before the IK.
+    pub fn set_alignment(&mut self, alignment: SegmentMap<Quat>) {
+        self.solver.set_alignment(alignment);
     }
 
     /// Starts collecting a static-pose calibration over `hold_secs` of frames, with the
@@ -394,6 +447,7 @@ impl Ingest {
                 let outcome = c.finish(&model);
                 if let Some(new_model) = outcome.model {
                     self.solver.set_model(new_model);
+                    self.solver.set_alignment(outcome.alignment);
                     self.solver.reset();
                 }
                 self.calibration_outcome = Some(outcome);
@@ -403,5 +457,62 @@ impl Ingest {
         self.frames_solved += 1;
         self.solver
             .solve(t, &world_from_sensor, gaps, self.mag_disturbed)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ubk_proto::{MAX_FRAME_LEN, NackReason, encode_frame};
+
+    fn frame(message: &Message) -> Vec<u8> {
+        let mut buf = [0u8; MAX_FRAME_LEN];
+        let n = encode_frame(message, &mut buf).unwrap_or(0);
+        buf[..n].to_vec()
+    }
+
+    #[test]
+    fn acks_and_nacks_are_handed_out_once_and_the_queue_is_bounded() {
+        let model = BodyModel::from_height(1.75).unwrap();
+        let mut ingest = Ingest::new(
+            vec![("a".into(), None), ("b".into(), None)],
+            model,
+            IngestConfig::default(),
+        );
+        let ack = Ack {
+            command_id: 16,
+            command_type: 0x85,
+            t_micros: 5,
+        };
+        let nack = Nack {
+            command_id: 17,
+            command_type: 0x85,
+            reason: NackReason::NotAtRest,
+        };
+        ingest.push_bytes(0, 0.0, &frame(&Message::Ack(ack)));
+        ingest.push_bytes(1, 0.0, &frame(&Message::Nack(nack)));
+        let answers = ingest.take_answers();
+        assert_eq!(
+            answers,
+            vec![
+                CommandAnswer {
+                    port: 0,
+                    answer: Ok(ack)
+                },
+                CommandAnswer {
+                    port: 1,
+                    answer: Err(nack)
+                },
+            ]
+        );
+        assert_eq!(
+            (answers[1].command_id(), answers[1].command_type()),
+            (17, 0x85)
+        );
+        assert!(ingest.take_answers().is_empty());
+        for _ in 0..3 * ANSWER_QUEUE_CAP {
+            ingest.push_bytes(0, 0.0, &frame(&Message::Ack(ack)));
+        }
+        assert_eq!(ingest.take_answers().len(), ANSWER_QUEUE_CAP);
     }
 }

@@ -8,6 +8,7 @@ pub mod calibration;
 pub mod capture;
 pub mod clock_sync;
 pub mod export;
+pub mod gyro_bias;
 pub mod ik_bridge;
 pub mod ingest;
 pub mod live;

@@ -7,6 +7,13 @@
 //! recording and replay state. A waker ([`LiveSession::set_waker`]) is called whenever new
 //! frames or status exist, so a UI can request a repaint instead of polling in a loop.
 //! Dropping the session (or [`LiveSession::stop`]) stops and joins every thread.
+//!
+//! A calibration ([`LiveSession::calibrate`]) does two things over the same static hold: the
+//! pipeline collects the pose for the mounts and the heading, and every connected board is
+//! asked to measure its own gyro bias (the protocol's `CalibrateGyroBias`, sent by the serial
+//! threads; see [`crate::gyro_bias`]). Each board's answer is in [`BoardStatus::gyro_bias`];
+//! a board that moved, is busy or stays silent keeps its previous offset (its fusion still
+//! tracks the bias at rest) and never fails the pose calibration.
 
 use crate::pipeline::BodyFrame;
 use std::path::{Path, PathBuf};
@@ -15,6 +22,7 @@ use std::time::Duration;
 use ubk_core::model::{BodyModel, Segment, SegmentMap};
 use ubk_sim::motion::MotionScript;
 
+pub use crate::gyro_bias::GyroBiasOutcome;
 pub use crate::session::{LiveError, Waker};
 
 /// One serial port and, optionally, the segment its board is strapped to.
@@ -99,6 +107,9 @@ pub struct BoardStatus {
     pub clock_offset_secs: Option<f64>,
     /// Estimated clock drift, ppm.
     pub clock_drift_ppm: f64,
+    /// The board's gyro-bias capture of the last calibration (see
+    /// [`LiveSession::calibrate`]); `None` before any calibration, and for replayed boards.
+    pub gyro_bias: Option<GyroBiasOutcome>,
 }
 
 /// The static pose the subject holds for a calibration.
@@ -222,6 +233,16 @@ impl LiveSession {
 
     /// Starts a calibration: the subject holds `pose` for `hold_secs`; follow it with
     /// [`LiveSession::calibration`].
+    ///
+    /// With live boards (simulator or serial ports) the session also asks every connected
+    /// board to measure its gyro bias over the hold (the protocol's `CalibrateGyroBias`),
+    /// through the serial threads, without waiting: each board's answer appears in
+    /// [`BoardStatus::gyro_bias`] — [`GyroBiasOutcome::Acked`] (the board applies the bias it
+    /// measured), [`GyroBiasOutcome::Refused`] (it moved during the hold, or was busy),
+    /// [`GyroBiasOutcome::NoAnswer`] after the hold plus
+    /// [`crate::gyro_bias::ANSWER_MARGIN_SECS`], or [`GyroBiasOutcome::NotConnected`]. A
+    /// refusal or a silence does not fail the pose calibration: that board's fusion keeps
+    /// its own running bias estimate. A replay sends nothing.
     pub fn calibrate(&self, pose: CalibrationPose, hold_secs: f64) -> Result<(), LiveError> {
         self.inner.calibrate(pose, hold_secs)
     }

@@ -26,8 +26,51 @@ pub fn solve_capture(
             model = m;
         }
     }
+    let frames = solve_with(capture, &model, None, progress);
+    (frames, outcome)
+}
+
+/// [`solve_capture`] with a two-pose calibration
+/// ([`crate::calibration::two_pose_outcome`]): the subject holds the N-pose during
+/// `n_window` and the T-pose during `t_window` (seconds of the capture); the mounts and the
+/// arm sensors' heading alignment found there are used for the whole capture. The outcome
+/// is `None` if a window never completed; a rejected calibration (not still) leaves the
+/// model as given.
+pub fn solve_capture_two_pose(
+    capture: &Capture,
+    model: &BodyModel,
+    n_window: (f64, f64),
+    t_window: (f64, f64),
+    progress: &mut dyn FnMut(f64),
+) -> (Vec<BodyFrame>, Option<CalibrationOutcome>) {
+    let first = calibrate_window(capture, model, n_window, StaticPose::NPose);
+    let second = calibrate_window(capture, model, t_window, StaticPose::TPose);
+    let outcome = match (first, second) {
+        (Some(a), Some(b)) => Some(crate::calibration::two_pose_outcome(model, &a, &b)),
+        _ => None,
+    };
+    let calibrated = outcome
+        .as_ref()
+        .and_then(|o| o.model.map(|m| (m, o.alignment)));
+    let frames = match calibrated {
+        Some((m, alignment)) => solve_with(capture, &m, Some(alignment), progress),
+        None => solve_with(capture, model, None, progress),
+    };
+    (frames, outcome)
+}
+
+/// Runs the whole capture through one pipeline with `model` (and a heading alignment).
+fn solve_with(
+    capture: &Capture,
+    model: &BodyModel,
+    alignment: Option<SegmentMap<Quat>>,
+    progress: &mut dyn FnMut(f64),
+) -> Vec<BodyFrame> {
     let ports = capture.ingest_ports();
-    let mut ingest = Ingest::new(ports, model, IngestConfig::default());
+    let mut ingest = Ingest::new(ports, *model, IngestConfig::default());
+    if let Some(a) = alignment {
+        ingest.set_alignment(a);
+    }
     // One body frame per six sample frames (six boards), plus slack.
     let mut frames = Vec::with_capacity(capture.chunks.len() / Segment::COUNT + 64);
     let n = capture.chunks.len();
@@ -44,7 +87,7 @@ pub fn solve_capture(
         &mut frames,
     );
     progress(1.0);
-    (frames, outcome)
+    frames
 }
 
 /// History replayed before each piece of a parallel solve, seconds: enough for the clock
@@ -164,11 +207,22 @@ fn resolved_ports(capture: &Capture, model: &BodyModel) -> Vec<(String, Option<S
     ports
 }
 
-/// Runs the calibration window of a capture; `None` if the window never completed.
+/// Runs the (N-pose) calibration window of a capture; `None` if the window never completed.
 fn calibrate_capture(
     capture: &Capture,
     model: &BodyModel,
+    window: (f64, f64),
+) -> Option<CalibrationOutcome> {
+    calibrate_window(capture, model, window, StaticPose::NPose)
+}
+
+/// Runs a calibration window of a capture with the subject in `pose`; `None` if the window
+/// never completed.
+fn calibrate_window(
+    capture: &Capture,
+    model: &BodyModel,
     (start, end): (f64, f64),
+    pose: StaticPose,
 ) -> Option<CalibrationOutcome> {
     let mut ingest = Ingest::new(capture.ingest_ports(), *model, IngestConfig::default());
     let mut frames = Vec::new();
@@ -176,7 +230,7 @@ fn calibrate_capture(
     for c in &capture.chunks {
         ingest.push_bytes(c.port, c.arrival_secs, &c.bytes);
         if !started && c.arrival_secs >= start {
-            ingest.start_calibration((end - start).max(0.1), StaticPose::NPose);
+            ingest.start_calibration((end - start).max(0.1), pose);
             started = true;
         }
         ingest.poll(c.arrival_secs, &mut frames);

@@ -48,6 +48,9 @@ pub struct FrameSolver {
     model: BodyModel,
     config: IkConfig,
     warm_start: JointVariables,
+    /// Per sensor, the heading alignment applied to its readings before anything else
+    /// (identity unless a two-pose calibration measured one).
+    alignment: SegmentMap<Quat>,
 }
 
 impl FrameSolver {
@@ -57,7 +60,19 @@ impl FrameSolver {
             model,
             config: IkConfig::default(),
             warm_start: JointVariables::ZERO,
+            alignment: SegmentMap::splat(Quat::identity()),
         }
+    }
+
+    /// Sets the per-sensor heading alignment `R_z(h_n)` applied to every reading
+    /// (`CalibrationOutcome::alignment`; identity after a one-pose calibration).
+    pub fn set_alignment(&mut self, alignment: SegmentMap<Quat>) {
+        self.alignment = alignment;
+    }
+
+    /// The heading alignment in use.
+    pub fn alignment(&self) -> &SegmentMap<Quat> {
+        &self.alignment
     }
 
     /// The body model in use.
@@ -83,6 +98,8 @@ impl FrameSolver {
         gaps: SegmentMap<bool>,
         mag_disturbed: SegmentMap<bool>,
     ) -> BodyFrame {
+        let aligned = SegmentMap::from_fn(|s| self.alignment[s] * world_from_sensor[s]);
+        let world_from_sensor = &aligned;
         let world_from_pelvis = self
             .model
             .world_from_segment(Segment::Pelvis, &world_from_sensor[Segment::Pelvis]);

@@ -5,11 +5,17 @@
 //! arrival instant. When the port vanishes (read error, device gone) it reports the loss and
 //! tries to reopen the same path every [`REOPEN_INTERVAL`], so a board that comes back —
 //! a Bluetooth link re-established, a cable re-plugged — is picked up again.
+//!
+//! Commands to a board go through the same thread ([`spawn_reader_with_commands`]): the
+//! caller queues encoded frames on a channel and the thread writes them between reads (at
+//! most one read timeout, 20 ms, later), so no caller ever blocks on a port. Frames queued
+//! while the port is closed are dropped when it reopens: they were meant for the board's
+//! previous connection.
 
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::mpsc::SyncSender;
+use std::sync::mpsc::{Receiver, SyncSender};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 use ubk_proto::{Action, Command, MAX_FRAME_LEN, Message, Streams, encode_frame};
@@ -65,7 +71,17 @@ pub fn start_commands(rate_hz: u16) -> Vec<u8> {
     out
 }
 
-/// Spawns the reader of port `port` at `path`.
+/// One command as a frame ready for the wire (empty if it cannot be encoded, which no
+/// command of the protocol's size limits does).
+pub fn command_frame(id: u8, action: Action) -> Vec<u8> {
+    let mut buf = [0u8; MAX_FRAME_LEN];
+    match encode_frame(&Message::Command(Command { id, action }), &mut buf) {
+        Ok(n) => buf[..n].to_vec(),
+        Err(_) => Vec::new(),
+    }
+}
+
+/// Spawns the reader of port `port` at `path` (it sends only the [`start_commands`]).
 pub fn spawn_reader(
     port: usize,
     path: PathBuf,
@@ -75,7 +91,22 @@ pub fn spawn_reader(
 ) -> std::io::Result<JoinHandle<()>> {
     std::thread::Builder::new()
         .name(format!("ubk-serial-{port}"))
-        .spawn(move || reader_loop(port, path, baud, tx, stop))
+        .spawn(move || reader_loop(port, path, baud, tx, stop, None))
+}
+
+/// Spawns the reader of port `port` at `path`, which also writes every frame that arrives
+/// on `commands` to the board (see the module docs).
+pub fn spawn_reader_with_commands(
+    port: usize,
+    path: PathBuf,
+    baud: u32,
+    tx: SyncSender<PortEvent>,
+    stop: Arc<AtomicBool>,
+    commands: Receiver<Vec<u8>>,
+) -> std::io::Result<JoinHandle<()>> {
+    std::thread::Builder::new()
+        .name(format!("ubk-serial-{port}"))
+        .spawn(move || reader_loop(port, path, baud, tx, stop, Some(commands)))
 }
 
 fn reader_loop(
@@ -84,6 +115,7 @@ fn reader_loop(
     baud: u32,
     tx: SyncSender<PortEvent>,
     stop: Arc<AtomicBool>,
+    commands: Option<Receiver<Vec<u8>>>,
 ) {
     let mut buf = vec![0u8; 4096];
     let path_str = path.to_string_lossy().into_owned();
@@ -98,6 +130,10 @@ fn reader_loop(
                 continue;
             }
         };
+        // Stale commands, queued for the previous connection, are not replayed to the board.
+        if let Some(rx) = &commands {
+            while rx.try_recv().is_ok() {}
+        }
         if tx.send(PortEvent::Opened { port }).is_err() {
             return;
         }
@@ -106,6 +142,16 @@ fn reader_loop(
         let reason = loop {
             if stop.load(Ordering::Relaxed) {
                 return;
+            }
+            if let Some(rx) = &commands {
+                let mut wrote = false;
+                while let Ok(frame) = rx.try_recv() {
+                    let _ = serial.write_all(&frame);
+                    wrote = true;
+                }
+                if wrote {
+                    let _ = serial.flush();
+                }
             }
             match serial.read(&mut buf) {
                 Ok(0) => {}

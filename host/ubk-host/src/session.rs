@@ -1,6 +1,7 @@
 //! The threads behind [`crate::live::LiveSession`].
 
 use crate::capture::{Capture, CaptureWriter, PortInfo};
+use crate::gyro_bias::GyroBiasRound;
 use crate::ingest::{Ingest, IngestConfig};
 use crate::live::{
     BoardStatus, CalibrationPose, CalibrationReport, CalibrationState, LinkState, RecordingStatus,
@@ -8,7 +9,7 @@ use crate::live::{
 };
 use crate::pipeline::BodyFrame;
 use crate::recording::SyncPolicy;
-use crate::serial::{PortEvent, spawn_reader};
+use crate::serial::{PortEvent, command_frame, spawn_reader_with_commands};
 use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -112,6 +113,7 @@ impl Session {
         let mut threads = Vec::new();
         let mut rig = None;
         let mut sim_paths = Vec::new();
+        let mut commands = Vec::new();
         let (feed, ports): (Feed, Vec<(String, Option<Segment>)>) = match source {
             SourceConfig::Simulator { script, seed } => {
                 let dir = std::env::temp_dir().join(format!(
@@ -128,14 +130,14 @@ impl Session {
                     .collect();
                 rig = Some(r);
                 (
-                    spawn_serial(&ports, 115_200, &stop, &mut threads)?,
+                    spawn_serial(&ports, 115_200, &stop, &mut threads, &mut commands)?,
                     names(&ports),
                 )
             }
             SourceConfig::Serial { ports, baud } => {
                 let ports: Vec<_> = ports.into_iter().map(|p| (p.path, p.segment)).collect();
                 (
-                    spawn_serial(&ports, baud, &stop, &mut threads)?,
+                    spawn_serial(&ports, baud, &stop, &mut threads, &mut commands)?,
                     names(&ports),
                 )
             }
@@ -177,6 +179,9 @@ impl Session {
             recorder: None,
             record_started: None,
             epoch,
+            commands,
+            gyro_bias: None,
+            next_command_id: FIRST_COMMAND_ID,
         };
         threads.push(
             std::thread::Builder::new()
@@ -378,21 +383,32 @@ struct ReplayState {
     paused: bool,
 }
 
+/// Command ids the session uses start here (the readers' start commands use 1 and 2).
+const FIRST_COMMAND_ID: u8 = 16;
+
+/// Frames waiting in one port's command queue at most (a calibration queues one).
+const COMMAND_QUEUE_CAP: usize = 8;
+
+/// Spawns a reader per port; `commands` receives each port's command queue, in port order.
 fn spawn_serial(
     ports: &[(PathBuf, Option<Segment>)],
     baud: u32,
     stop: &Arc<AtomicBool>,
     threads: &mut Vec<JoinHandle<()>>,
+    commands: &mut Vec<SyncSender<Vec<u8>>>,
 ) -> Result<Feed, LiveError> {
     let (tx, rx) = sync_channel(4096);
     for (i, (path, _)) in ports.iter().enumerate() {
-        threads.push(spawn_reader(
+        let (command_tx, command_rx) = sync_channel(COMMAND_QUEUE_CAP);
+        threads.push(spawn_reader_with_commands(
             i,
             path.clone(),
             baud,
             tx.clone(),
             stop.clone(),
+            command_rx,
         )?);
+        commands.push(command_tx);
     }
     Ok(Feed::Serial(rx))
 }
@@ -407,6 +423,11 @@ struct Worker {
     recorder: Option<(Box<CaptureWriter>, PathBuf)>,
     record_started: Option<f64>,
     epoch: Instant,
+    /// Each port's command queue to its serial thread (empty for a replay).
+    commands: Vec<SyncSender<Vec<u8>>>,
+    /// The boards' gyro-bias capture of the last calibration.
+    gyro_bias: Option<GyroBiasRound>,
+    next_command_id: u8,
 }
 
 impl Worker {
@@ -446,6 +467,7 @@ impl Worker {
                 }
             };
             self.ingest.poll(now_secs, &mut frames);
+            self.follow_gyro_bias(now_secs);
             let new_frames = !frames.is_empty();
             self.publish_frames(&mut frames);
             if (last_status.elapsed() >= Duration::from_millis(100) || new_frames)
@@ -507,7 +529,10 @@ impl Worker {
         while let Ok(c) = self.control.try_recv() {
             match c {
                 Control::Assign(port, segment) => self.ingest.assign_segment(port, segment),
-                Control::Calibrate(hold, pose) => self.ingest.start_calibration(hold, pose),
+                Control::Calibrate(hold, pose) => {
+                    self.ingest.start_calibration(hold, pose);
+                    self.start_gyro_bias(hold);
+                }
                 Control::StartRecording(w, path, t0_secs) => {
                     self.record_started = Some(t0_secs);
                     self.recorder = Some((w, path));
@@ -544,6 +569,66 @@ impl Worker {
                     }
                 }
             }
+        }
+    }
+
+    /// Asks every connected board to measure its gyro bias over the calibration's hold. The
+    /// frames go to the serial threads' queues (never blocking); the answers are followed in
+    /// [`Worker::follow_gyro_bias`].
+    fn start_gyro_bias(&mut self, hold_secs: f64) {
+        if self.commands.is_empty() {
+            // A replay: there is no board to ask.
+            return;
+        }
+        let now_secs = self.epoch.elapsed().as_secs_f64();
+        let mut round = GyroBiasRound::new(self.commands.len(), hold_secs, now_secs);
+        let action = round.action();
+        for (port, queue) in self.commands.iter().enumerate() {
+            let open = self.ingest.ports().get(port).is_some_and(|p| p.open);
+            let id = self.next_command_id;
+            self.next_command_id = self
+                .next_command_id
+                .checked_add(1)
+                .unwrap_or(FIRST_COMMAND_ID);
+            if open && queue.try_send(command_frame(id, action)).is_ok() {
+                round.requested(port, id);
+            } else {
+                round.not_connected(port);
+            }
+        }
+        self.gyro_bias = Some(round);
+    }
+
+    /// Feeds the boards' acks and nacks to the gyro-bias round and times out the silent ones.
+    fn follow_gyro_bias(&mut self, now_secs: f64) {
+        let answers = self.ingest.take_answers();
+        let Some(round) = &mut self.gyro_bias else {
+            return;
+        };
+        if round.is_finished() {
+            return;
+        }
+        let before: Vec<_> = (0..self.commands.len()).map(|i| round.outcome(i)).collect();
+        for a in answers {
+            round.on_answer(
+                a.port,
+                a.command_id(),
+                a.command_type(),
+                a.answer.map(|_| ()).map_err(|n| n.reason),
+            );
+        }
+        round.poll(now_secs);
+        // A recording keeps each board's answer next to its bytes, for whoever replays it.
+        let changed: Vec<_> = before
+            .into_iter()
+            .enumerate()
+            .filter_map(|(port, old)| {
+                let new = round.outcome(port)?;
+                (Some(new) != old && new.is_final()).then_some((port, new))
+            })
+            .collect();
+        for (port, outcome) in changed {
+            self.record_event(port, &format!("gyro bias: {outcome}"));
         }
     }
 
@@ -592,7 +677,8 @@ impl Worker {
             .ingest
             .ports()
             .iter()
-            .map(|port| {
+            .enumerate()
+            .map(|(index, port)| {
                 let stats = port.total_stats();
                 let last = port.last_sample_secs.map(|t| (now_secs - t).max(0.0));
                 let link = match (port.open || matches!(feed, Feed::Replay(_)), last) {
@@ -622,6 +708,7 @@ impl Worker {
                         .last_sample_secs
                         .and_then(|_| port.clock.offset_secs(now_secs)),
                     clock_drift_ppm: port.clock.drift_ppm(),
+                    gyro_bias: self.gyro_bias.as_ref().and_then(|r| r.outcome(index)),
                 }
             })
             .collect();

@@ -2,8 +2,8 @@
 //! thread, so that switching source never blocks or restarts the window.
 
 pub use ubk_host::live::{
-    BoardStatus, CalibrationPose, CalibrationReport, CalibrationState, LinkState, LiveError,
-    LiveSession, PortAssignment, RecordingStatus, ReplayStatus, SourceConfig,
+    BoardStatus, CalibrationPose, CalibrationReport, CalibrationState, GyroBiasOutcome, LinkState,
+    LiveError, LiveSession, PortAssignment, RecordingStatus, ReplayStatus, SourceConfig,
 };
 pub use ubk_host::pipeline::BodyFrame;
 

@@ -116,6 +116,17 @@ fn the_calibration_wizard_runs_to_a_result() {
         h.query_all_by_label_contains("mount corrected by").count(),
         6
     );
+    // Every board was asked to measure its gyro bias over the hold; each answer (or its
+    // absence, after the deadline) is shown with the mount.
+    step_until(&mut h, 30.0, "the boards' gyro-bias answers", |a| {
+        a.sessions.session().is_some_and(|s| {
+            s.boards()
+                .iter()
+                .all(|b| b.gyro_bias.is_some_and(|o| o.is_final()))
+        })
+    });
+    assert_eq!(h.query_all_by_label_contains("gyro bias: ").count(), 6);
+    assert_eq!(h.query_all_by_label_contains("measuring").count(), 0);
 }
 
 #[test]

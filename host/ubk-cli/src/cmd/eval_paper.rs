@@ -1,11 +1,21 @@
 //! `ubk eval paper`: the paper's five experiments on the simulator, against ground truth.
+//!
+//! The subject stands in the neutral pose, from which the host calibrates the mounts, then
+//! performs the experiment. With `--two-pose` the subject also holds a T-pose and the host
+//! calibrates from both poses (mounts, and the arm sensors' heading offsets that one pose
+//! cannot see: see `ubk_host::calibration::two_pose_outcome`). The hidden `--diagnose`
+//! decomposes one experiment's joint error (module `diagnose`).
+
+mod diagnose;
 
 use indicatif::ProgressBar;
-use ubk_core::model::{BodyModel, Segment, Side};
+use ubk_core::kinematics::JointVariables;
+use ubk_core::model::{BodyModel, Side};
 use ubk_core::so3;
+use ubk_core::types::Vec3;
 use ubk_host::capture::Capture;
-use ubk_host::offline::solve_capture;
-use ubk_sim::motion::{MotionScript, STATIC_SECS};
+use ubk_host::offline::{solve_capture, solve_capture_two_pose};
+use ubk_sim::motion::{MotionScript, STATIC_SECS, T_POSE_PREFIX_SECS, T_POSE_WINDOW_SECS};
 use ubk_sim::rig::{OfflineRun, RigConfig};
 use ubk_sim::subject::nominal_placements;
 
@@ -15,6 +25,33 @@ pub struct Args {
     /// Seed of the sensor errors, clocks, link faults and mounting errors.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// The subject also holds a T-pose after the neutral pose, and the host calibrates from
+    /// both (mounts and the arm sensors' heading offsets). It helps only if the T-pose is
+    /// held within a degree or two of the ideal: see `--t-pose-imprecision-deg`.
+    #[arg(long)]
+    pub two_pose: bool,
+    /// With `--two-pose`: how far the simulated subject's T-pose is from the ideal one the
+    /// calibration assumes, degrees rms per joint angle.
+    #[arg(long, default_value_t = ubk_sim::rig::T_POSE_IMPRECISION_DEG)]
+    pub t_pose_imprecision_deg: f64,
+    /// Instead of the figures, decompose the joint error of one experiment (`--script`):
+    /// the chain re-run at the boards with parts replaced by the simulator's truth.
+    #[arg(long, hide = true)]
+    pub diagnose: bool,
+    /// The experiment `--diagnose` looks at (a name or its letter).
+    #[arg(long, default_value = "c", hide = true)]
+    pub script: String,
+    /// With `--diagnose`: also try a few other fusion time constants.
+    #[arg(long, hide = true)]
+    pub sweep: bool,
+    /// With `--diagnose`: make these sensors ideal (`accel`, `gyro`, `mag` or `all`; repeat
+    /// or comma-separate) to isolate the others' errors.
+    #[arg(long, value_delimiter = ',', hide = true)]
+    pub ideal: Vec<String>,
+    /// With `--diagnose`: the subject holds a T-pose after the neutral window, and a
+    /// two-pose calibration (N, T) is tried as well.
+    #[arg(long, hide = true)]
+    pub t_pose: bool,
 }
 
 /// The result of one experiment.
@@ -26,14 +63,84 @@ pub struct ExperimentResult {
     /// RMS joint-angle error, degrees (five joints: spherical joints by their rotation
     /// angle, elbows by their angle).
     pub joint_rms_deg: f64,
+    /// RMS error per joint, degrees, in [`JOINT_NAMES`] order.
+    pub per_joint_rms_deg: [f64; 5],
     /// Frames compared.
     pub frames: usize,
 }
 
-/// Runs one experiment: simulate with realistic errors, calibrate from the static neutral
-/// window, solve, compare.
-pub fn run_experiment(script: MotionScript, seed: u64) -> anyhow::Result<ExperimentResult> {
-    let config = RigConfig::realistic(script, seed);
+/// The five joints the joint-angle error is taken over, in [`JointErrors`] order.
+pub const JOINT_NAMES: [&str; 5] = ["waist", "shoulder_r", "elbow_r", "shoulder_l", "elbow_l"];
+
+/// Squared joint-angle errors summed per joint: spherical joints by the angle of the rotation
+/// between the solved and the true joint rotation, elbows by their angle difference.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct JointErrors {
+    sq: [f64; 5],
+    n: usize,
+}
+
+impl JointErrors {
+    /// The error of each joint of one frame, rad, in [`JOINT_NAMES`] order.
+    pub fn errors(solved: &JointVariables, truth: &JointVariables) -> [f64; 5] {
+        let angle = |a: &Vec3, b: &Vec3| so3::exp_quat(a).angle_to(&so3::exp_quat(b));
+        let (s, t) = (solved, truth);
+        [
+            angle(&s.waist, &t.waist),
+            angle(&s.shoulder.right, &t.shoulder.right),
+            (s.elbow_rad.right - t.elbow_rad.right).abs(),
+            angle(&s.shoulder.left, &t.shoulder.left),
+            (s.elbow_rad.left - t.elbow_rad.left).abs(),
+        ]
+    }
+
+    /// Adds one frame.
+    pub fn push(&mut self, solved: &JointVariables, truth: &JointVariables) {
+        for (sq, e) in self.sq.iter_mut().zip(Self::errors(solved, truth)) {
+            *sq += e * e;
+        }
+        self.n += 1;
+    }
+
+    /// Frames added.
+    pub fn frames(&self) -> usize {
+        self.n
+    }
+
+    /// RMS over every joint and frame, degrees (0 with no frame).
+    pub fn rms_deg(&self) -> f64 {
+        let total: f64 = self.sq.iter().sum();
+        (total / (5 * self.n.max(1)) as f64).sqrt().to_degrees()
+    }
+
+    /// RMS per joint, degrees.
+    pub fn per_joint_rms_deg(&self) -> [f64; 5] {
+        self.sq
+            .map(|sq| (sq / self.n.max(1) as f64).sqrt().to_degrees())
+    }
+}
+
+/// How the subject is calibrated before an experiment.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Protocol {
+    /// The neutral pose (N-pose) window only.
+    OnePose,
+    /// The N-pose window, then a T-pose held before the experiment: measures the arm
+    /// sensors' heading offsets (see `ubk_host::calibration::two_pose_outcome`).
+    TwoPose,
+}
+
+/// Runs one experiment: simulate with realistic errors, calibrate from the static window(s)
+/// of `protocol`, solve, compare from the start of the experiment's movement.
+pub fn run_experiment(
+    script: MotionScript,
+    seed: u64,
+    protocol: Protocol,
+    t_pose_imprecision_deg: f64,
+) -> anyhow::Result<ExperimentResult> {
+    let mut config = RigConfig::realistic(script, seed);
+    config.t_pose_prefix = protocol == Protocol::TwoPose;
+    config.t_pose_imprecision_deg = t_pose_imprecision_deg;
     let run = OfflineRun::generate(&config, None)
         .ok_or_else(|| anyhow::anyhow!("could not build the simulated rig"))?;
     let capture = Capture::from_simulation(&run);
@@ -43,25 +150,38 @@ pub fn run_experiment(script: MotionScript, seed: u64) -> anyhow::Result<Experim
         BodyModel::from_height(config.height_m).map_err(|e| anyhow::anyhow!("{e}"))?;
     host_model =
         host_model.with_mounts(nominal_placements(&host_model).map(|_, p| p.segment_from_sensor));
-    let (frames, calib) = solve_capture(
-        &capture,
-        &host_model,
-        Some((0.5, STATIC_SECS - 0.5)),
-        &mut |_| {},
-    );
+    let n_window = (0.5, STATIC_SECS - 0.5);
+    let (frames, calib) = match protocol {
+        Protocol::OnePose => solve_capture(&capture, &host_model, Some(n_window), &mut |_| {}),
+        Protocol::TwoPose => solve_capture_two_pose(
+            &capture,
+            &host_model,
+            n_window,
+            T_POSE_WINDOW_SECS,
+            &mut |_| {},
+        ),
+    };
+    let compare_from = match protocol {
+        Protocol::OnePose => STATIC_SECS,
+        Protocol::TwoPose => STATIC_SECS + T_POSE_PREFIX_SECS,
+    };
     if !calib.as_ref().is_some_and(|c| c.still) {
-        anyhow::bail!("{}: calibration rejected", script.name());
+        anyhow::bail!(
+            "{}: calibration rejected (largest rotation rate {:.1}°/s)",
+            script.name(),
+            calib.map_or(f64::NAN, |c| c.max_rate_rad_s.to_degrees())
+        );
     }
     // The mapped host time runs the link's minimum delay behind the truth.
     let lag_secs = config.link.delay_mean_secs;
     let dt = ubk_sim::board::SENSOR_PERIOD_SECS;
     let mut wrist_sq = [0.0; 3];
-    let mut joint_sq = 0.0;
-    let (mut n_wrist, mut n_joint) = (0usize, 0usize);
+    let mut joint_errors = JointErrors::default();
+    let mut n_wrist = 0usize;
     let mut compared = 0;
     for f in &frames {
         let t_true = f.t_secs - lag_secs;
-        if t_true < STATIC_SECS || f.any_gap() {
+        if t_true < compare_from || f.any_gap() {
             continue;
         }
         // The truth is sampled at the sensor rate; the solve ticks fall between samples, so
@@ -85,7 +205,7 @@ pub fn run_experiment(script: MotionScript, seed: u64) -> anyhow::Result<Experim
                     a + u * (b - a)
                 };
             }
-            ubk_core::kinematics::JointVariables::from_array(&m)
+            JointVariables::from_array(&m)
         };
         compared += 1;
         for side in Side::ALL {
@@ -97,42 +217,116 @@ pub fn run_experiment(script: MotionScript, seed: u64) -> anyhow::Result<Experim
             }
             n_wrist += 1;
         }
-        let q = &f.joints;
-        let tq = &lerp_joints;
-        let angle = |a: &ubk_core::types::Vec3, b: &ubk_core::types::Vec3| {
-            so3::exp_quat(a).angle_to(&so3::exp_quat(b))
-        };
-        let mut errs = vec![angle(&q.waist, &tq.waist)];
-        for side in Side::ALL {
-            errs.push(angle(&q.shoulder[side], &tq.shoulder[side]));
-            errs.push((q.elbow_rad[side] - tq.elbow_rad[side]).abs());
-        }
-        for e in errs {
-            joint_sq += e * e;
-            n_joint += 1;
-        }
+        joint_errors.push(&f.joints, &lerp_joints);
     }
-    let _ = Segment::ALL;
     if compared == 0 {
         anyhow::bail!("{}: no frame to compare", script.name());
     }
     Ok(ExperimentResult {
         name: script.name(),
         wrist_rms_cm: wrist_sq.map(|s| 100.0 * (s / n_wrist as f64).sqrt()),
-        joint_rms_deg: (joint_sq / n_joint as f64).sqrt().to_degrees(),
+        joint_rms_deg: joint_errors.rms_deg(),
+        per_joint_rms_deg: joint_errors.per_joint_rms_deg(),
         frames: compared,
     })
 }
 
 /// Runs the five experiments and prints the figures.
 pub fn run(args: Args) -> anyhow::Result<()> {
+    if args.diagnose {
+        let script = MotionScript::parse(&args.script)
+            .ok_or_else(|| anyhow::anyhow!("unknown script {:?}", args.script))?;
+        let default = ubk_core::fusion::FusionConfig::DEFAULT;
+        let no_lag = ubk_core::fusion::FusionConfig {
+            accel_lag_secs: 0.0,
+            mag_lag_secs: 0.0,
+            ..default
+        };
+        let mut configs = vec![("default", default), ("lags 0", no_lag)];
+        if args.sweep {
+            configs.extend([
+                (
+                    "tau_accel 1",
+                    ubk_core::fusion::FusionConfig {
+                        tau_accel_secs: 1.0,
+                        ..no_lag
+                    },
+                ),
+                (
+                    "tau_accel 5",
+                    ubk_core::fusion::FusionConfig {
+                        tau_accel_secs: 5.0,
+                        ..no_lag
+                    },
+                ),
+                (
+                    "tau_heading 5",
+                    ubk_core::fusion::FusionConfig {
+                        tau_heading_secs: 5.0,
+                        ..no_lag
+                    },
+                ),
+                (
+                    "tau_heading 60",
+                    ubk_core::fusion::FusionConfig {
+                        tau_heading_secs: 60.0,
+                        ..no_lag
+                    },
+                ),
+            ]);
+        }
+        let level = |ideal: bool| {
+            if ideal {
+                ubk_sim::sensors::ErrorLevel::Ideal
+            } else {
+                ubk_sim::sensors::ErrorLevel::Realistic
+            }
+        };
+        let ideal = |name: &str| args.ideal.iter().any(|s| s == name || s == "all");
+        let per_sensor = (!args.ideal.is_empty()).then(|| {
+            [
+                level(ideal("accel")),
+                level(ideal("gyro")),
+                level(ideal("mag")),
+            ]
+        });
+        return diagnose::run(
+            script,
+            args.seed,
+            &configs,
+            per_sensor,
+            args.t_pose,
+            args.t_pose_imprecision_deg,
+        );
+    }
     let bar = ProgressBar::new(MotionScript::PAPER.len() as u64);
     let mut results = Vec::new();
+    let protocol = if args.two_pose {
+        Protocol::TwoPose
+    } else {
+        Protocol::OnePose
+    };
     for script in MotionScript::PAPER {
-        results.push(run_experiment(script, args.seed)?);
+        results.push(run_experiment(
+            script,
+            args.seed,
+            protocol,
+            args.t_pose_imprecision_deg,
+        )?);
         bar.inc(1);
     }
     bar.finish_and_clear();
+    let protocol_name = match protocol {
+        Protocol::OnePose => "one-pose (N)",
+        Protocol::TwoPose => "two-pose (N, T)",
+    };
+    match protocol {
+        Protocol::OnePose => println!("calibration: {protocol_name}, seed {}", args.seed),
+        Protocol::TwoPose => println!(
+            "calibration: {protocol_name}, T-pose imprecision {}° rms, seed {}",
+            args.t_pose_imprecision_deg, args.seed
+        ),
+    }
     println!("experiment                 frames   wrist RMS x / y / z (cm)   joint RMS (deg)");
     for r in &results {
         println!(
@@ -158,9 +352,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             "name": r.name,
             "wrist_rms_cm": r.wrist_rms_cm,
             "joint_rms_deg": r.joint_rms_deg,
+            "joint_rms_deg_by_joint": JOINT_NAMES
+                .iter()
+                .zip(r.per_joint_rms_deg)
+                .map(|(n, v)| ((*n).to_string(), serde_json::json!(v)))
+                .collect::<serde_json::Map<_, _>>(),
         })).collect::<Vec<_>>(),
         "max_wrist_rms_cm": max_wrist,
         "max_joint_rms_deg": max_joint,
+        "calibration": protocol_name,
     });
     println!("{json}");
     Ok(())

@@ -1,6 +1,7 @@
 //! Calibration wizard panel.
 
 use crate::app::TrackerApp;
+use crate::session::GyroBiasOutcome;
 use crate::wizard::{WizardPose, WizardStep};
 use egui::{Color32, RichText};
 use ubk_core::model::Segment;
@@ -88,15 +89,52 @@ pub(super) fn calib_ui(app: &mut TrackerApp, ui: &mut egui::Ui) {
             "Heading {:.1}° · stillness: max {:.1}°/s",
             r.heading_deg, r.max_motion_deg_s
         ));
-        egui::Grid::new("mounts").num_columns(2).show(ui, |ui| {
+        // The boards' own gyro-bias capture ran over the same hold; its answers may arrive a
+        // moment after the pose result, so they are read live from the board status.
+        let boards = app
+            .sessions
+            .session()
+            .map(|session| session.boards())
+            .unwrap_or_default();
+        egui::Grid::new("mounts").num_columns(3).show(ui, |ui| {
             for s in Segment::ALL {
                 ui.label(s.name());
                 ui.label(format!(
                     "mount corrected by {:.1}°",
                     r.mount_correction_deg[s]
                 ));
+                let outcome = boards
+                    .iter()
+                    .find(|b| b.segment == Some(s))
+                    .and_then(|b| b.gyro_bias);
+                gyro_bias_label(ui, outcome);
                 ui.end_row();
             }
         });
     }
+}
+
+/// One board's gyro-bias outcome: green when the board applies a new bias, amber when it kept
+/// its old one (the fusion's running estimate still corrects it).
+fn gyro_bias_label(ui: &mut egui::Ui, outcome: Option<GyroBiasOutcome>) {
+    let (text, colour) = match outcome {
+        None => (
+            "gyro bias: not asked".to_string(),
+            ui.visuals().weak_text_color(),
+        ),
+        Some(GyroBiasOutcome::Measuring) => (
+            "gyro bias: measuring…".to_string(),
+            ui.visuals().text_color(),
+        ),
+        Some(GyroBiasOutcome::Acked) => (
+            "gyro bias: measured".to_string(),
+            Color32::from_rgb(110, 210, 110),
+        ),
+        Some(other) => (
+            format!("gyro bias: {other}"),
+            Color32::from_rgb(230, 190, 80),
+        ),
+    };
+    ui.colored_label(colour, text)
+        .on_hover_text("The board's own gyro-bias capture during the hold (CalibrateGyroBias)");
 }
