@@ -30,23 +30,7 @@ fn temp_dir(tag: &str) -> std::path::PathBuf {
 }
 
 fn serial_session(rig: &PtyRig) -> LiveSession {
-    let ports = rig
-        .paths()
-        .iter()
-        .zip(Segment::ALL)
-        .map(|(p, s)| PortAssignment {
-            path: p.clone(),
-            segment: Some(s),
-        })
-        .collect();
-    LiveSession::start(
-        SourceConfig::Serial {
-            ports,
-            baud: 115_200,
-        },
-        BodyModel::from_height(1.75).unwrap(),
-    )
-    .unwrap()
+    session_on(rig.paths())
 }
 
 fn collect(session: &LiveSession, secs: f64) -> Vec<ubk_host::pipeline::BodyFrame> {
