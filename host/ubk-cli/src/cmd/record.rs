@@ -1,10 +1,13 @@
-//! `ubk record`: record every frame from one or more boards to a recording (RECORDING.md).
+//! `ubk record`: record every frame from one or more boards to a recording (RECORDING.md),
+//! optionally after a live N-pose calibration (mounts, and every board's gyro bias).
 
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 use ubk_core::model::{BodyModel, Segment};
-use ubk_host::live::{LiveSession, PortAssignment, SourceConfig};
+use ubk_host::live::{
+    CalibrationPose, CalibrationState, LinkState, LiveSession, PortAssignment, SourceConfig,
+};
 
 /// Arguments of `ubk record`.
 #[derive(clap::Args)]
@@ -22,6 +25,82 @@ pub struct Args {
     /// Baud rate (USB-serial adapters; ignored by Bluetooth SPP and ptys).
     #[arg(long, default_value_t = 115_200)]
     pub baud: u32,
+    /// Calibrate before recording: the subject holds the N-pose still for this many seconds
+    /// (0.5–60). The mounts found go into the recording's header, and every board measures
+    /// its gyro bias during the hold. A failed calibration is reported and the recording
+    /// goes ahead uncalibrated (`ubk solve --calibrate` can calibrate it later).
+    #[arg(long, value_name = "SECS")]
+    pub calibrate: Option<f64>,
+}
+
+/// How long to wait for every board to stream before calibrating, seconds.
+const CONNECT_TIMEOUT_SECS: f64 = 5.0;
+/// How long after the hold to wait for the calibration and the boards' answers, seconds.
+const ANSWER_TIMEOUT_SECS: f64 = 3.0;
+
+/// Waits until every board streams (or the timeout), then calibrates in the N-pose and
+/// prints the result; returns whether the calibration succeeded.
+fn calibrate(session: &LiveSession, hold_secs: f64) -> anyhow::Result<bool> {
+    let start = Instant::now();
+    while start.elapsed().as_secs_f64() < CONNECT_TIMEOUT_SECS {
+        let boards = session.boards();
+        if !boards.is_empty() && boards.iter().all(|b| b.link == LinkState::Ok) {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(50));
+        session.drain_frames();
+    }
+    eprintln!("calibrating: hold the N-pose still for {hold_secs:.1} s");
+    session.calibrate(CalibrationPose::Neutral, hold_secs)?;
+    let deadline = hold_secs + ANSWER_TIMEOUT_SECS;
+    let begun = Instant::now();
+    let state = loop {
+        std::thread::sleep(Duration::from_millis(50));
+        session.drain_frames();
+        let state = session.calibration();
+        let answered = session
+            .boards()
+            .iter()
+            .all(|b| b.gyro_bias.is_none_or(|o| o.is_final()));
+        let finished = matches!(
+            state,
+            CalibrationState::Done(_) | CalibrationState::Failed(_)
+        );
+        if (finished && answered) || begun.elapsed().as_secs_f64() > deadline {
+            break state;
+        }
+    };
+    let ok = match &state {
+        CalibrationState::Done(report) => {
+            eprintln!(
+                "calibrated: subject heading {:.1}°, largest motion {:.1}°/s",
+                report.heading_deg, report.max_motion_deg_s
+            );
+            for seg in Segment::ALL {
+                eprintln!(
+                    "  {:<12} mount corrected by {:.1}°",
+                    seg.name(),
+                    report.mount_correction_deg[seg]
+                );
+            }
+            true
+        }
+        CalibrationState::Failed(why) => {
+            eprintln!("calibration failed ({why}); recording without it");
+            false
+        }
+        CalibrationState::Idle | CalibrationState::Collecting { .. } => {
+            eprintln!("calibration did not finish in time; recording without it");
+            false
+        }
+    };
+    for b in session.boards() {
+        let outcome = b
+            .gyro_bias
+            .map_or_else(|| "not asked".to_string(), |o| o.to_string());
+        eprintln!("  gyro bias {}: {outcome}", b.port);
+    }
+    Ok(ok)
 }
 
 /// Parses `PATH[=segment]`.
@@ -57,6 +136,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         },
         model,
     )?;
+    if let Some(hold) = args.calibrate {
+        anyhow::ensure!(
+            (0.5..=60.0).contains(&hold),
+            "--calibrate takes 0.5–60 seconds, got {hold}"
+        );
+        calibrate(&session, hold)?;
+    }
     session.start_recording(&args.out)?;
     let bar = ProgressBar::new((args.secs * 10.0) as u64);
     bar.set_style(

@@ -1,0 +1,79 @@
+//! The command-line chain a new user runs: `ubk simulate` in one terminal, `ubk record` with a
+//! live calibration against its ports, then `ubk solve` on the recording.
+
+use std::io::{BufRead, BufReader};
+use std::process::{Child, Command, Stdio};
+
+const UBK: &str = env!("CARGO_BIN_EXE_ubk");
+
+/// Kills the simulator even when an assertion fails.
+struct Simulator(Child);
+
+impl Drop for Simulator {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+#[test]
+fn simulate_record_with_calibration_then_solve() {
+    let dir = std::env::temp_dir().join(format!("ubk-record-chain-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let mut sim = Simulator(
+        Command::new(UBK)
+            .args(["simulate", "--script", "a", "--perfect-link", "--dir"])
+            .arg(dir.join("ports"))
+            .stdout(Stdio::piped())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
+    // One line per board: `PATH<TAB>segment`.
+    let stdout = sim.0.stdout.take().unwrap();
+    let ports: Vec<String> = BufReader::new(stdout)
+        .lines()
+        .take(6)
+        .map(|l| l.unwrap().split('\t').next().unwrap().to_string())
+        .collect();
+    assert_eq!(ports.len(), 6);
+
+    let out = dir.join("take.ubkrec");
+    let mut record = Command::new(UBK);
+    record.arg("record");
+    for p in &ports {
+        record.args(["--port", p]);
+    }
+    let record = record
+        .args(["--calibrate", "1", "--secs", "2", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    let log = String::from_utf8_lossy(&record.stderr);
+    assert!(record.status.success(), "ubk record failed:\n{log}");
+    // The subject stands still for the script's first 3 s: the pose calibration succeeds
+    // and every board measures its gyro bias.
+    assert!(log.contains("calibrated:"), "{log}");
+    assert_eq!(log.matches("gyro bias").count(), 6, "{log}");
+    assert_eq!(log.matches(": acked").count(), 6, "{log}");
+    drop(sim);
+
+    let csv = dir.join("take.csv");
+    let solve = Command::new(UBK)
+        .arg("solve")
+        .arg(&out)
+        .arg("--out")
+        .arg(&csv)
+        .output()
+        .unwrap();
+    assert!(
+        solve.status.success(),
+        "ubk solve failed:\n{}",
+        String::from_utf8_lossy(&solve.stderr)
+    );
+    let rows = std::fs::read_to_string(&csv).unwrap().lines().count();
+    // 2 s at 200 Hz, less the start-up of the timeline.
+    assert!(rows > 300, "{rows} rows");
+    let _ = std::fs::remove_dir_all(&dir);
+}
