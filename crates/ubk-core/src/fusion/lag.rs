@@ -37,6 +37,9 @@
 //! larger than the lag term and correlated with it, and per-trial estimates spread over
 //! tens of milliseconds either side of zero. Measure the accelerometer lag from a recording
 //! of rotations about the sensor's own centre (no linear acceleration), or leave it at 0.
+//! The magnetometer's differences need a reading at the two ends and the centre of each
+//! stencil: a magnetometer slower than the IMU (ubk's boards read it at 50 Hz) enters the
+//! estimate only where its samples fall on those instants.
 
 use super::FusionError;
 
