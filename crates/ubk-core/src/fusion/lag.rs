@@ -42,6 +42,7 @@
 //! estimate only where its samples fall on those instants.
 
 use super::FusionError;
+use crate::types::Vec3;
 
 /// Standard gravity (m/s²), the accelerometer norm the relation above assumes.
 const GRAVITY_M_S2: f64 = 9.806_65;
@@ -57,13 +58,11 @@ const MAX_HALF_SPAN: usize = 16;
 
 const BUFFER_LEN: usize = 2 * MAX_HALF_SPAN + 1;
 
-type V3 = [f64; 3];
-
 #[derive(Debug, Clone, Copy, Default)]
 struct Reading {
-    gyro: V3,
-    accel: V3,
-    mag: Option<V3>,
+    gyro: Vec3,
+    accel: Vec3,
+    mag: Option<Vec3>,
 }
 
 /// Least-squares sums for one sensor: `Σ u·v`, `Σ v·v` and the samples summed.
@@ -75,10 +74,16 @@ struct LagSums {
 }
 
 impl LagSums {
-    fn add(&mut self, u: &V3, v: &V3) {
-        self.uv += dot(u, v);
-        self.vv += dot(v, v);
+    fn add(&mut self, u: &Vec3, v: &Vec3) {
+        self.uv += u.dot(v);
+        self.vv += v.dot(v);
         self.samples += 1;
+    }
+
+    fn merge(&mut self, other: &Self) {
+        self.uv += other.uv;
+        self.vv += other.vv;
+        self.samples += other.samples;
     }
 
     fn lag_secs(&self) -> Option<f64> {
@@ -169,12 +174,8 @@ impl SensorLagEstimator {
 
     /// Adds the sums of `other` (another recording with the same hardware).
     pub fn merge(&mut self, other: &Self) {
-        self.accel.uv += other.accel.uv;
-        self.accel.vv += other.accel.vv;
-        self.accel.samples += other.accel.samples;
-        self.mag.uv += other.mag.uv;
-        self.mag.vv += other.mag.vv;
-        self.mag.samples += other.mag.samples;
+        self.accel.merge(&other.accel);
+        self.mag.merge(&other.mag);
     }
 
     /// The lags estimated from everything pushed and merged so far.
@@ -198,9 +199,9 @@ impl SensorLagEstimator {
         let h = self.half_span;
         let (before, centre, after) = (*self.at(0), *self.at(h), *self.at(2 * h));
         let inv_span = 1.0 / (2.0 * h as f64 * self.dt_secs);
-        let omega_dot = scale(&sub(&after.gyro, &before.gyro), inv_span);
+        let omega_dot = (after.gyro - before.gyro) * inv_span;
 
-        let accel_norm = norm(&centre.accel);
+        let accel_norm = centre.accel.norm();
         if libm::fabs(accel_norm - GRAVITY_M_S2) < NORM_TOL * GRAVITY_M_S2 {
             let (u, v) = relation(
                 &before.accel,
@@ -214,7 +215,7 @@ impl SensorLagEstimator {
         }
 
         if let (Some(m0), Some(m), Some(m1)) = (before.mag, centre.mag, after.mag) {
-            let field = norm(&m);
+            let field = m.norm();
             if field > 0.0 {
                 self.mag_norm_count += 1;
                 self.mag_norm_mean += (field - self.mag_norm_mean) / self.mag_norm_count as f64;
@@ -229,49 +230,20 @@ impl SensorLagEstimator {
 
 /// `u = ȧ + ω × a` and `v = ω̇ × a` at the centre of a stencil.
 fn relation(
-    before: &V3,
-    centre: &V3,
-    after: &V3,
-    omega: &V3,
-    omega_dot: &V3,
+    before: &Vec3,
+    centre: &Vec3,
+    after: &Vec3,
+    omega: &Vec3,
+    omega_dot: &Vec3,
     inv_span: f64,
-) -> (V3, V3) {
-    let rate = scale(&sub(after, before), inv_span);
-    let u = add(&rate, &cross(omega, centre));
-    let v = cross(omega_dot, centre);
+) -> (Vec3, Vec3) {
+    let u = (after - before) * inv_span + omega.cross(centre);
+    let v = omega_dot.cross(centre);
     (u, v)
 }
 
-fn widen(v: &[f32; 3]) -> V3 {
-    [f64::from(v[0]), f64::from(v[1]), f64::from(v[2])]
-}
-
-fn add(a: &V3, b: &V3) -> V3 {
-    [a[0] + b[0], a[1] + b[1], a[2] + b[2]]
-}
-
-fn sub(a: &V3, b: &V3) -> V3 {
-    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
-}
-
-fn scale(a: &V3, k: f64) -> V3 {
-    [a[0] * k, a[1] * k, a[2] * k]
-}
-
-fn dot(a: &V3, b: &V3) -> f64 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-}
-
-fn cross(a: &V3, b: &V3) -> V3 {
-    [
-        a[1] * b[2] - a[2] * b[1],
-        a[2] * b[0] - a[0] * b[2],
-        a[0] * b[1] - a[1] * b[0],
-    ]
-}
-
-fn norm(a: &V3) -> f64 {
-    libm::sqrt(dot(a, a))
+fn widen(v: &[f32; 3]) -> Vec3 {
+    Vec3::new(f64::from(v[0]), f64::from(v[1]), f64::from(v[2]))
 }
 
 #[cfg(test)]
