@@ -21,7 +21,7 @@
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
 
-use ubk_core::fusion::lag::SensorLagEstimator;
+use ubk_core::fusion::lag::{SensorLagEstimator, SensorLags};
 use ubk_core::fusion::{Fusion, FusionConfig, FusionError, FusionQuat};
 
 /// Errors reading or scoring a BROAD trial.
@@ -324,6 +324,33 @@ pub fn estimate_lags(trial: &BroadTrial) -> Result<SensorLagEstimator, BroadErro
         estimator.push(s.gyro_rad_s, s.accel_m_s2, Some(s.mag_ut));
     }
     Ok(estimator)
+}
+
+/// The lags of the one kind of hardware that recorded `trials`: the sums of every trial
+/// pooled into one estimate, and each trial's own estimate (in order).
+pub fn estimate_lags_pooled(
+    trials: &[BroadTrial],
+) -> Result<(SensorLags, Vec<SensorLags>), BroadError> {
+    let mut per_trial = Vec::with_capacity(trials.len());
+    let mut pooled: Option<SensorLagEstimator> = None;
+    for trial in trials {
+        let estimator = estimate_lags(trial)?;
+        per_trial.push(estimator.estimate());
+        match &mut pooled {
+            Some(p) => p.merge(&estimator),
+            None => pooled = Some(estimator),
+        }
+    }
+    let lags = match pooled {
+        Some(p) => p.estimate(),
+        None => SensorLags {
+            accel_lag_secs: None,
+            mag_lag_secs: None,
+            accel_samples: 0,
+            mag_samples: 0,
+        },
+    };
+    Ok((lags, per_trial))
 }
 
 /// Runs the filter over `trial` and scores it with BROAD's metric.

@@ -39,17 +39,11 @@ fn default_filter_beats_floor_on_broad() {
             Err(e) => panic!("{e}"),
         })
         .collect();
-    let mut lags = match broad::estimate_lags(&trials[0]) {
-        Ok(l) => l,
+    let lags = match broad::estimate_lags_pooled(&trials) {
+        Ok((pooled, _)) => pooled,
         Err(e) => panic!("{e}"),
     };
-    for t in &trials[1..] {
-        match broad::estimate_lags(t) {
-            Ok(l) => lags.merge(&l),
-            Err(e) => panic!("{e}"),
-        }
-    }
-    let mag_lag_secs = match lags.estimate().mag_lag_secs {
+    let mag_lag_secs = match lags.mag_lag_secs {
         Some(l) => l,
         None => panic!("no magnetometer lag estimate"),
     };

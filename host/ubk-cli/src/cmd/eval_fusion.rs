@@ -129,18 +129,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             None,
         ),
         LagChoice::Estimate => {
-            let per_trial = parallel_map(&trials, args.threads, |trial| {
-                broad::estimate_lags(trial).with_context(|| format!("trial {}", trial.name))
-            })?;
-            let mut pooled = per_trial
-                .first()
-                .cloned()
-                .context("no trial to estimate lags from")?;
-            for e in per_trial.iter().skip(1) {
-                pooled.merge(e);
-            }
-            let lags = pooled.estimate();
-            let per_trial: Vec<_> = per_trial.iter().map(|e| e.estimate()).collect();
+            let (lags, per_trial) = broad::estimate_lags_pooled(&trials)?;
             let config = FusionConfig {
                 mag_lag_secs: lags
                     .mag_lag_secs
