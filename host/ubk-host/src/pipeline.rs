@@ -48,9 +48,10 @@ pub struct FrameSolver {
     model: BodyModel,
     config: IkConfig,
     warm_start: JointVariables,
-    /// Per sensor, the heading alignment applied to its readings before anything else
-    /// (identity unless a two-pose calibration measured one).
-    alignment: SegmentMap<Quat>,
+    /// Per sensor, the heading alignment applied to its readings before anything else;
+    /// `None` when every one is the identity (no two-pose calibration), which keeps the
+    /// six rotations off the per-frame path.
+    alignment: Option<SegmentMap<Quat>>,
 }
 
 impl FrameSolver {
@@ -60,19 +61,15 @@ impl FrameSolver {
             model,
             config: IkConfig::default(),
             warm_start: JointVariables::ZERO,
-            alignment: SegmentMap::splat(Quat::identity()),
+            alignment: None,
         }
     }
 
     /// Sets the per-sensor heading alignment `R_z(h_n)` applied to every reading
     /// (`CalibrationOutcome::alignment`; identity after a one-pose calibration).
     pub fn set_alignment(&mut self, alignment: SegmentMap<Quat>) {
-        self.alignment = alignment;
-    }
-
-    /// The heading alignment in use.
-    pub fn alignment(&self) -> &SegmentMap<Quat> {
-        &self.alignment
+        let identity = alignment.iter().all(|(_, q)| *q == Quat::identity());
+        self.alignment = (!identity).then_some(alignment);
     }
 
     /// The body model in use.
@@ -98,8 +95,14 @@ impl FrameSolver {
         gaps: SegmentMap<bool>,
         mag_disturbed: SegmentMap<bool>,
     ) -> BodyFrame {
-        let aligned = SegmentMap::from_fn(|s| self.alignment[s] * world_from_sensor[s]);
-        let world_from_sensor = &aligned;
+        let aligned;
+        let world_from_sensor = match &self.alignment {
+            Some(a) => {
+                aligned = SegmentMap::from_fn(|s| a[s] * world_from_sensor[s]);
+                &aligned
+            }
+            None => world_from_sensor,
+        };
         let world_from_pelvis = self
             .model
             .world_from_segment(Segment::Pelvis, &world_from_sensor[Segment::Pelvis]);
