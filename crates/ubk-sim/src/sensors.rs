@@ -3,9 +3,14 @@
 //! Each model turns a true physical quantity (in the sensor frame) into the raw counts the
 //! firmware's driver reads, with bias, scale-factor error, white noise, range clipping and
 //! quantization, and back into SI units the way the firmware converts them (nominal scale, no
-//! knowledge of the errors). The figures are the datasheets' typical values; the biases are
-//! the residuals left after the usual start-up calibration (a factory accelerometer offset
-//! trim and a gyroscope zero-rate capture at rest), not the raw chip tolerances.
+//! knowledge of the errors). At [`ErrorLevel::Realistic`] the figures are the datasheets'
+//! typical values and the biases are the residuals left after the usual calibration (an
+//! accelerometer offset trim, a gyroscope zero-rate capture at rest, a magnetometer field
+//! calibration), not the raw chip tolerances. [`ErrorLevel::Uncalibrated`] is the board as
+//! assembled, before any of that: the magnetometer's hard and soft iron from the battery and
+//! the Bluetooth module beside it, the accelerometer's 0 g offset and sensitivity tolerance,
+//! the gyroscope's zero-rate offset. A user calibration (the host's `board_calibration`
+//! fits) removes those and leaves about the residual level.
 //!
 //! - ADXL345 accelerometer, full-resolution mode, ±16 g, 3.9 mg/LSB, 13 bits, 200 Hz ODR.
 //! - LPY5150AL gyroscope (1× outputs, ±1500 °/s, 0.67 mV/(°/s), zero-rate level 1.23 V) read
@@ -14,7 +19,7 @@
 //!   (−2048…2047), 50 Hz (its fastest continuous rate).
 
 use crate::rng::SimRng;
-use nalgebra::Vector3;
+use nalgebra::{Matrix3, Vector3};
 
 /// Standard gravity, m/s² (the accelerometer's `g`).
 pub const STANDARD_GRAVITY_M_S2: f64 = 9.80665;
@@ -25,9 +30,14 @@ pub const STANDARD_GRAVITY_M_S2: f64 = 9.80665;
 pub enum ErrorLevel {
     /// No noise, bias or scale error; range and quantization still apply.
     Ideal,
-    /// The datasheet figures (see the module docs).
+    /// The datasheet figures, biases as left after the usual calibration (see the module
+    /// docs): what a calibrated board shows.
     #[default]
     Realistic,
+    /// The board before its user calibration: the magnetometer's hard and soft iron, the
+    /// accelerometer's raw 0 g offset and sensitivity error, the gyroscope's raw zero-rate
+    /// offset; the same noise as [`ErrorLevel::Realistic`].
+    Uncalibrated,
 }
 
 /// Per-unit constant errors of one triaxial sensor, drawn once per board.
@@ -55,8 +65,68 @@ impl TriaxialErrors {
         }
     }
 
-    fn apply(&self, value: Vector3<f64>) -> Vector3<f64> {
+    /// The reading for a true `value`, without noise: `value ∘ (1 + scale_error) + bias`.
+    pub fn apply(&self, value: Vector3<f64>) -> Vector3<f64> {
         value.component_mul(&(Vector3::repeat(1.0) + self.scale_error)) + self.bias
+    }
+}
+
+/// A magnetometer's distortion by the board it sits on: the reading is
+/// `soft_iron · field + hard_iron_gauss` (before noise and quantization).
+///
+/// The soft-iron matrix is symmetric: any distortion matrix is a rotation times a symmetric
+/// one, and the rotation is a misalignment of the chip that no field calibration can tell
+/// from the mount, so the model leaves it out.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct IronErrors {
+    /// The board's own constant field (battery, Bluetooth module, screws), sensor frame,
+    /// gauss.
+    pub hard_iron_gauss: Vector3<f64>,
+    /// Symmetric matrix near identity: scale errors on the diagonal (the chip's gain
+    /// tolerance and the board's permeable parts), cross-axis coupling off it.
+    pub soft_iron: Matrix3<f64>,
+}
+
+impl IronErrors {
+    /// No distortion.
+    pub fn none() -> Self {
+        Self {
+            hard_iron_gauss: Vector3::zeros(),
+            soft_iron: Matrix3::identity(),
+        }
+    }
+
+    /// A board's distortion drawn from `rng`: hard iron uniform within ±0.1 G per axis (a
+    /// board with a battery and a Bluetooth module a few centimetres away reads tens of mG
+    /// up to about 0.1 G), soft iron 2.5 % rms on the diagonal and 1.5 % rms cross-axis.
+    pub fn draw(rng: &mut SimRng) -> Self {
+        let hard_iron_gauss = Vector3::new(
+            rng.range(-0.1, 0.1),
+            rng.range(-0.1, 0.1),
+            rng.range(-0.1, 0.1),
+        );
+        let diag = rng.normal3(0.025);
+        let cross = rng.normal3(0.015);
+        let soft_iron = Matrix3::new(
+            1.0 + diag.x,
+            cross.z,
+            cross.y,
+            cross.z,
+            1.0 + diag.y,
+            cross.x,
+            cross.y,
+            cross.x,
+            1.0 + diag.z,
+        );
+        Self {
+            hard_iron_gauss,
+            soft_iron,
+        }
+    }
+
+    /// The distorted field for a true `field_gauss`, without noise.
+    pub fn apply(&self, field_gauss: Vector3<f64>) -> Vector3<f64> {
+        self.soft_iron * field_gauss + self.hard_iron_gauss
     }
 }
 
@@ -102,6 +172,25 @@ impl Adxl345 {
                 noise_sigma_m_s2: 1.1 * Self::LSB_M_S2,
                 rng,
             },
+            ErrorLevel::Uncalibrated => {
+                // The datasheet's 0 g offset spread (±150 mg x/y, ±250 mg z at the limits;
+                // a soldered part typically reads tens of mg, z the most) and its
+                // sensitivity tolerance, ±1–2 %.
+                let g = STANDARD_GRAVITY_M_S2;
+                let bias = Vector3::new(
+                    0.035 * g * rng.normal(),
+                    0.035 * g * rng.normal(),
+                    0.05 * g * rng.normal(),
+                );
+                Self {
+                    errors: TriaxialErrors {
+                        bias,
+                        scale_error: rng.normal3(0.012),
+                    },
+                    noise_sigma_m_s2: 1.1 * Self::LSB_M_S2,
+                    rng,
+                }
+            }
         }
     }
 
@@ -157,6 +246,13 @@ impl Lpy5150al {
                 noise_sigma_rad_s: 0.35_f64.to_radians(),
                 rng,
             },
+            // Before any zero-rate capture: the 1.23 V zero-rate level's spread and the ADC
+            // reference's tolerance together, about 2 °/s rms (a couple of ADC counts).
+            ErrorLevel::Uncalibrated => Self {
+                errors: TriaxialErrors::draw(&mut rng, 2.0_f64.to_radians(), 0.02),
+                noise_sigma_rad_s: 0.35_f64.to_radians(),
+                rng,
+            },
         }
     }
 
@@ -197,10 +293,18 @@ impl Lpy5150al {
 }
 
 /// The HMC5843 magnetometer at its ±1.0 Ga gain.
+///
+/// A reading is `errors.apply(iron.apply(field))` plus noise: [`Hmc5843::iron`] is the
+/// board's hard and soft iron before a user calibration ([`ErrorLevel::Uncalibrated`];
+/// none otherwise), [`Hmc5843::errors`] the residual a calibration leaves
+/// ([`ErrorLevel::Realistic`]; none otherwise).
 #[derive(Debug, Clone)]
 pub struct Hmc5843 {
-    /// This unit's constant errors (gauss): the residual hard-iron bias and soft-iron scale.
+    /// This unit's residual errors after a field calibration (gauss): hard-iron bias and
+    /// soft-iron scale.
     pub errors: TriaxialErrors,
+    /// The board's uncalibrated hard and soft iron.
+    pub iron: IronErrors,
     noise_sigma_gauss: f64,
     rng: SimRng,
 }
@@ -220,6 +324,7 @@ impl Hmc5843 {
         match level {
             ErrorLevel::Ideal => Self {
                 errors: TriaxialErrors::none(),
+                iron: IronErrors::none(),
                 noise_sigma_gauss: 0.0,
                 rng,
             },
@@ -227,6 +332,13 @@ impl Hmc5843 {
                 // Residual hard iron after a field calibration ~5 mGa, soft iron ~2 %,
                 // noise ~2 mGa rms.
                 errors: TriaxialErrors::draw(&mut rng, 0.005, 0.02),
+                iron: IronErrors::none(),
+                noise_sigma_gauss: 0.002,
+                rng,
+            },
+            ErrorLevel::Uncalibrated => Self {
+                errors: TriaxialErrors::none(),
+                iron: IronErrors::draw(&mut rng),
                 noise_sigma_gauss: 0.002,
                 rng,
             },
@@ -235,8 +347,8 @@ impl Hmc5843 {
 
     /// Raw counts for a true field (gauss, sensor frame).
     pub fn sample_counts(&mut self, field_in_sensor_gauss: Vector3<f64>) -> [i16; 3] {
-        let measured =
-            self.errors.apply(field_in_sensor_gauss) + self.rng.normal3(self.noise_sigma_gauss);
+        let measured = self.errors.apply(self.iron.apply(field_in_sensor_gauss))
+            + self.rng.normal3(self.noise_sigma_gauss);
         let q = |v: f64| {
             quantize_clamp(
                 v,
@@ -326,6 +438,73 @@ mod tests {
         assert!(
             sd > 0.5 * Adxl345::LSB_M_S2 && sd < 2.0 * Adxl345::LSB_M_S2,
             "sd {sd}"
+        );
+    }
+
+    #[test]
+    fn uncalibrated_boards_carry_seeded_iron_and_offsets_of_a_real_board() {
+        let mag = |seed| Hmc5843::new(ErrorLevel::Uncalibrated, SimRng::new(seed));
+        assert_eq!(mag(5).iron, mag(5).iron);
+        assert_ne!(mag(5).iron, mag(6).iron);
+        let mut largest_hard_gauss: f64 = 0.0;
+        for seed in 0..64 {
+            let m = mag(seed);
+            assert_eq!(m.errors, TriaxialErrors::none());
+            let hard = m.iron.hard_iron_gauss;
+            assert!(hard.amax() <= 0.1, "{hard}");
+            largest_hard_gauss = largest_hard_gauss.max(hard.amax());
+            let soft = m.iron.soft_iron;
+            assert_eq!(soft, soft.transpose());
+            let off_identity = soft - Matrix3::identity();
+            assert!(off_identity.amax() < 0.12, "{soft}");
+            assert!(off_identity.amax() > 0.003, "{soft}");
+            let acc = Adxl345::new(ErrorLevel::Uncalibrated, SimRng::new(seed));
+            assert!(acc.errors.bias.amax() < 0.25 * STANDARD_GRAVITY_M_S2);
+            assert!(acc.errors.scale_error.amax() < 0.06);
+        }
+        // Tens of mG up to about 0.1 G.
+        assert!(largest_hard_gauss > 0.08, "{largest_hard_gauss}");
+        // The residual level keeps no iron.
+        assert_eq!(
+            Hmc5843::new(ErrorLevel::Realistic, SimRng::new(5)).iron,
+            IronErrors::none()
+        );
+        // Accelerometer offsets of tens of mg, well above the calibrated residual.
+        let spread = |level| {
+            (0..64)
+                .map(|seed| {
+                    Adxl345::new(level, SimRng::new(seed))
+                        .errors
+                        .bias
+                        .norm_squared()
+                })
+                .sum::<f64>()
+                .sqrt()
+                / 8.0
+                / STANDARD_GRAVITY_M_S2
+        };
+        let (raw, residual) = (
+            spread(ErrorLevel::Uncalibrated),
+            spread(ErrorLevel::Realistic),
+        );
+        assert!(raw > 0.04 && raw < 0.1, "{raw} g");
+        assert!(raw > 4.0 * residual, "{raw} vs {residual}");
+    }
+
+    #[test]
+    fn an_uncalibrated_magnetometer_reads_its_iron_distorted_field() {
+        let mut mag = Hmc5843::new(ErrorLevel::Uncalibrated, SimRng::new(9));
+        let field = Vector3::new(0.2, -0.3, 0.35);
+        let expected = mag.iron.apply(field);
+        let n = 400;
+        let mean = (0..n)
+            .map(|_| Hmc5843::counts_to_gauss(mag.sample_counts(field)))
+            .sum::<Vector3<f64>>()
+            / n as f64;
+        assert!((mean - expected).amax() < 0.001, "{mean} vs {expected}");
+        assert!(
+            (mean - field).amax() > 0.01,
+            "the iron shows: {mean} vs {field}"
         );
     }
 }
