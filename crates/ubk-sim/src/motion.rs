@@ -394,6 +394,254 @@ impl Motion {
     }
 }
 
+/// Default length of a calibration tumble, seconds ("turn it in every direction for 20 s").
+pub const TUMBLE_SECS: f64 = 20.0;
+
+/// How long the hand holds the board still at each pause of a tumble, seconds (about; each
+/// is drawn within ±0.1 s): long enough for a 0.5 s stillness window to fit anywhere in it.
+const TUMBLE_PAUSE_SECS: f64 = 0.75;
+
+/// Speed ramps at the start and end of each turn of a tumble, seconds: a hand speeds up and
+/// slows down smoothly, so the accelerometer sees no jolt.
+const TUMBLE_RAMP_SECS: f64 = 0.3;
+
+/// Spins of the board about its own z during a tumble's tilt from z up to z down: the
+/// spiral's turns 60° apart, as many as fit in 20 s at about 90 °/s.
+const TUMBLE_SPIN_TURNS: f64 = 3.0;
+
+/// Turns of the heading (about the vertical) over a whole tumble: the field's horizontal part
+/// then sweeps round the board as well, so the field's directions come out even whichever
+/// way the person faced at the start.
+const TUMBLE_HEADING_TURNS: f64 = 1.0;
+
+/// One turn of a tumble: from one (tilt, spin) to the next, then a pause or none.
+#[derive(Debug, Clone, Copy)]
+struct TumbleLeg {
+    start_secs: f64,
+    move_secs: f64,
+    /// Tilt about the world-horizontal axis and spin about the board's z, radians.
+    from: (f64, f64),
+    to: (f64, f64),
+    pause_secs: f64,
+}
+
+/// A slow tumble of one board in a hand: "turn it in every direction for 20 s".
+///
+/// `world_from_board = Rz(heading) · Rx(tilt) · Rz(spin)`: the board starts flat (its z
+/// up) and tilts steadily on to its back (z down) while spinning three times about its own
+/// z, and the person turns round once meanwhile. Gravity then spirals over the whole board
+/// frame, and the earth's field sweeps it too, whichever way the person faces. The hand
+/// holds still for about 0.75 s at the start, with each of x, y, −x and −y up (within about
+/// 30°) round the middle of the tilt, and at the end (the accelerometer's six still
+/// orientations); between pauses it turns at one steady rate, about 90 °/s at most, with
+/// smooth starts and stops, and sways a couple of centimetres. The seed turns the starting
+/// heading and spin, jitters each pause's orientation by a few degrees (a hand is not
+/// exact) and its length.
+///
+/// A 20 s tumble at a human pace cannot pass close to every direction: it hits about 17–22
+/// of a cube's 26 face, edge and corner directions with the field, and more with gravity,
+/// spread evenly (the mean field direction stays within 0.2 of centre).
+#[derive(Debug, Clone)]
+pub struct Tumble {
+    legs: Vec<TumbleLeg>,
+    heading0_rad: f64,
+    heading_turn_rad: f64,
+    sway: [(f64, f64, f64); 3],
+    duration_secs: f64,
+}
+
+impl Tumble {
+    /// A tumble of about [`TUMBLE_SECS`] drawn from `seed`.
+    pub fn new(seed: u64) -> Self {
+        Self::with_duration(seed, TUMBLE_SECS)
+    }
+
+    /// A tumble lasting `duration_secs` (at least 12 s: shorter cannot cover every
+    /// direction at a human pace; a non-finite value gives the default).
+    pub fn with_duration(seed: u64, duration_secs: f64) -> Self {
+        let duration_secs = if duration_secs.is_finite() {
+            duration_secs.max(12.0)
+        } else {
+            TUMBLE_SECS
+        };
+        let mut rng = SimRng::new(seed ^ 0x7_0B1E);
+        let quarter = core::f64::consts::FRAC_PI_2;
+        let half = core::f64::consts::PI;
+        // One spiral from flat (z up) to upside down (z down), TUMBLE_SPIN_TURNS spins about
+        // the board's z meanwhile. The spin at mid-tilt falls half way between two quarter
+        // turns, so the four pauses round the middle have x, y, −x, −y up, each within
+        // about 30° of the tilt's 90°.
+        let turns = TUMBLE_SPIN_TURNS;
+        let spin0 = quarter * (rng.next_u64() % 4) as f64;
+        let spin_offset = 0.5 * quarter - (half * turns).rem_euclid(quarter);
+        let on_spiral = |s: f64| {
+            (
+                half * s,
+                spin0 + spin_offset + core::f64::consts::TAU * turns * s,
+            )
+        };
+        let mid_offsets = [-3.0, -1.0, 1.0, 3.0].map(|k| 0.5 + k / (8.0 * turns));
+        let mut jitter = || rng.normal() * deg(3.0);
+        let waypoints = core::iter::once(0.0)
+            .chain(mid_offsets)
+            .chain(core::iter::once(1.0))
+            .map(|s| {
+                let (tilt, spin) = on_spiral(s);
+                (tilt + jitter(), spin + jitter(), true)
+            })
+            .collect::<Vec<_>>();
+        let mut pauses: Vec<f64> = waypoints
+            .iter()
+            .map(|w| {
+                if w.2 {
+                    TUMBLE_PAUSE_SECS + rng.range(-0.05, 0.05)
+                } else {
+                    0.0
+                }
+            })
+            .collect();
+        // The first pause is the start: the hand holds the board flat before turning it.
+        let first_pause = pauses.remove(0);
+        let heading_turn_rad = TUMBLE_HEADING_TURNS * core::f64::consts::TAU;
+        let heading_per_leg = heading_turn_rad / (waypoints.len() - 1).max(1) as f64;
+        // Each leg's fastest turn rate per unit of its progress, rad: with
+        // R = Rz(heading)·Rx(tilt)·Rz(spin), |ω|² = tilt'² + spin'² + heading'² +
+        // 2·heading'·spin'·cos(tilt).
+        let peaks: Vec<f64> = waypoints
+            .windows(2)
+            .map(|w| {
+                let (dtilt, dspin) = (w[1].0 - w[0].0, w[1].1 - w[0].1);
+                (0..=16)
+                    .map(|k| {
+                        let tilt = w[0].0 + dtilt * f64::from(k) / 16.0;
+                        (dtilt * dtilt
+                            + dspin * dspin
+                            + heading_per_leg * heading_per_leg
+                            + 2.0 * heading_per_leg * dspin * tilt.cos())
+                        .max(0.0)
+                        .sqrt()
+                    })
+                    .fold(0.0, f64::max)
+            })
+            .collect();
+        let moving_secs = duration_secs - first_pause - pauses.iter().sum::<f64>();
+        // Every leg cruises at the same peak rate, in the time left after the pauses and the
+        // ramps (each ramp covers half its time at cruise speed).
+        let ramps = peaks.len() as f64 * TUMBLE_RAMP_SECS;
+        let secs_per_rad = (moving_secs - ramps).max(1.0) / peaks.iter().sum::<f64>().max(1e-9);
+        let mut legs = Vec::with_capacity(peaks.len());
+        let mut t = first_pause;
+        for (i, peak) in peaks.iter().enumerate() {
+            let move_secs = peak * secs_per_rad + TUMBLE_RAMP_SECS;
+            let pause_secs = pauses.get(i).copied().unwrap_or(0.0);
+            legs.push(TumbleLeg {
+                start_secs: t,
+                move_secs,
+                from: (waypoints[i].0, waypoints[i].1),
+                to: (waypoints[i + 1].0, waypoints[i + 1].1),
+                pause_secs,
+            });
+            t += move_secs + pause_secs;
+        }
+        let heading0_rad = rng.range(0.0, core::f64::consts::TAU);
+        let sway = core::array::from_fn(|_| {
+            (
+                rng.range(0.01, 0.025),
+                rng.range(0.3, 0.6),
+                rng.range(0.0, core::f64::consts::TAU),
+            )
+        });
+        Self {
+            legs,
+            heading0_rad,
+            heading_turn_rad,
+            sway,
+            duration_secs: t,
+        }
+    }
+
+    /// Length of the tumble, seconds (it holds its last orientation afterwards).
+    pub fn duration_secs(&self) -> f64 {
+        self.duration_secs
+    }
+
+    /// The windows during which the hand holds the board still, seconds from the tumble's
+    /// start: the first before any motion, then one after each turn that ends in a pause.
+    pub fn pauses_secs(&self) -> Vec<(f64, f64)> {
+        let first = self.legs.first().map_or(0.0, |l| l.start_secs);
+        core::iter::once((0.0, first))
+            .chain(self.legs.iter().filter(|l| l.pause_secs > 0.0).map(|l| {
+                let end = l.start_secs + l.move_secs;
+                (end, end + l.pause_secs)
+            }))
+            .collect()
+    }
+
+    /// Progress along the tumble at `t_secs`: the leg index plus the fraction of its turn
+    /// done, which holds still during pauses (so everything driven by it pauses too).
+    fn progress(&self, t_secs: f64) -> (usize, f64) {
+        let last = self.legs.len().saturating_sub(1);
+        for (i, leg) in self.legs.iter().enumerate() {
+            if t_secs < leg.start_secs {
+                return (i, 0.0);
+            }
+            if t_secs < leg.start_secs + leg.move_secs {
+                return (i, ramped_fraction(t_secs - leg.start_secs, leg.move_secs));
+            }
+        }
+        (last, 1.0)
+    }
+
+    /// The board's orientation `t_secs` after the tumble starts.
+    pub fn world_from_board(&self, t_secs: f64) -> Quat {
+        let (i, f) = self.progress(t_secs);
+        let Some(leg) = self.legs.get(i) else {
+            return Quat::identity();
+        };
+        let tilt = leg.from.0 + f * (leg.to.0 - leg.from.0);
+        let spin = leg.from.1 + f * (leg.to.1 - leg.from.1);
+        let u = (i as f64 + f) / self.legs.len().max(1) as f64;
+        let heading = self.heading0_rad + u * self.heading_turn_rad;
+        so3::exp_quat(&Vec3::new(0.0, 0.0, heading))
+            * so3::exp_quat(&Vec3::new(tilt, 0.0, 0.0))
+            * so3::exp_quat(&Vec3::new(0.0, 0.0, spin))
+    }
+
+    /// Where the hand holds the board `t_secs` after the start, relative to where it started
+    /// (a sway of a couple of centimetres while it turns, none while it pauses), m.
+    pub fn offset_in_world_m(&self, t_secs: f64) -> Vec3 {
+        let (i, f) = self.progress(t_secs);
+        let u = i as f64 + f;
+        let wave = |(amp, cycles, phase): (f64, f64, f64)| {
+            amp * ((core::f64::consts::TAU * cycles * u + phase).sin() - phase.sin())
+        };
+        Vec3::new(wave(self.sway[0]), wave(self.sway[1]), wave(self.sway[2]))
+    }
+}
+
+/// Fraction of a turn done `tau_secs` into a `move_secs` turn: the speed rises along a
+/// half cosine over the first [`TUMBLE_RAMP_SECS`], cruises, and falls symmetrically, so
+/// both speed and acceleration are continuous.
+fn ramped_fraction(tau_secs: f64, move_secs: f64) -> f64 {
+    let r = TUMBLE_RAMP_SECS.min(0.5 * move_secs).max(1e-9);
+    let total = move_secs - r;
+    let dist = |t: f64| {
+        // Distance at unit cruise speed after t of a ramp-up (then cruising).
+        if t <= r {
+            0.5 * t - r / (2.0 * core::f64::consts::PI) * (core::f64::consts::PI * t / r).sin()
+        } else {
+            0.5 * r + (t - r)
+        }
+    };
+    let t = tau_secs.clamp(0.0, move_secs);
+    let d = if t <= 0.5 * move_secs {
+        dist(t)
+    } else {
+        total - dist(move_secs - t)
+    };
+    (d / total.max(1e-9)).clamp(0.0, 1.0)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -7,7 +7,7 @@
 //! orientation change over a central difference. Both use the analytic forward kinematics
 //! (ubk-core), so they are exact up to O(h²).
 
-use crate::motion::{Motion, ScriptPose};
+use crate::motion::{Motion, ScriptPose, Tumble};
 use crate::rng::SimRng;
 use crate::sensors::STANDARD_GRAVITY_M_S2;
 use nalgebra::Vector3;
@@ -155,21 +155,7 @@ impl Subject {
         let (pose, body, now) = self.sensor_frames(t_secs);
         let (_, _, before) = self.sensor_frames(t_secs - h);
         let (_, _, after) = self.sensor_frames(t_secs + h);
-        let gravity_in_world = Vector3::new(0.0, 0.0, -STANDARD_GRAVITY_M_S2);
-        let imu = SegmentMap::from_fn(|s| {
-            let (q, p) = now[s];
-            let (q0, p0) = before[s];
-            let (q1, p1) = after[s];
-            let accel_in_world = (p1 - 2.0 * p + p0) / (h * h);
-            let specific_force_in_world = accel_in_world - gravity_in_world;
-            let omega = so3::log_quat(&(q0.inverse() * q1)) / (2.0 * h);
-            ImuTruth {
-                world_from_sensor: q,
-                omega_in_sensor_rad_s: omega,
-                specific_force_in_sensor_m_s2: q.inverse() * specific_force_in_world,
-                position_in_world_m: p,
-            }
-        });
+        let imu = SegmentMap::from_fn(|s| imu_truth(before[s], now[s], after[s], h));
         SubjectTruth {
             t_secs,
             pose,
@@ -177,6 +163,43 @@ impl Subject {
             imu,
         }
     }
+}
+
+/// An ideal IMU's readings at the middle of three frames (`world_from_sensor`, position in
+/// world, m) taken `h_secs` apart, by central differences.
+fn imu_truth(
+    before: (Quat, Vec3),
+    now: (Quat, Vec3),
+    after: (Quat, Vec3),
+    h_secs: f64,
+) -> ImuTruth {
+    let gravity_in_world = Vector3::new(0.0, 0.0, -STANDARD_GRAVITY_M_S2);
+    let ((q0, p0), (q, p), (q1, p1)) = (before, now, after);
+    let accel_in_world = (p1 - 2.0 * p + p0) / (h_secs * h_secs);
+    let specific_force_in_world = accel_in_world - gravity_in_world;
+    let omega = so3::log_quat(&(q0.inverse() * q1)) / (2.0 * h_secs);
+    ImuTruth {
+        world_from_sensor: q,
+        omega_in_sensor_rad_s: omega,
+        specific_force_in_sensor_m_s2: q.inverse() * specific_force_in_world,
+        position_in_world_m: p,
+    }
+}
+
+/// What an ideal IMU on a board in a calibration tumble measures `t_secs` after the tumble
+/// started, the hand holding it about `held_at_in_world_m`.
+///
+/// This is the truth a virtual board follows instead of its segment's while its firmware
+/// says a calibration motion is in progress.
+pub fn tumble_truth_at(tumble: &Tumble, t_secs: f64, held_at_in_world_m: Vec3) -> ImuTruth {
+    let frame = |t: f64| {
+        (
+            tumble.world_from_board(t),
+            held_at_in_world_m + tumble.offset_in_world_m(t),
+        )
+    };
+    let h = DIFF_STEP_SECS;
+    imu_truth(frame(t_secs - h), frame(t_secs), frame(t_secs + h), h)
 }
 
 #[cfg(test)]
@@ -218,5 +241,114 @@ mod tests {
         }
         let truth = s.truth_at(t).imu[Segment::ForearmR].world_from_sensor;
         assert!(q.angle_to(&truth) < 0.01, "drift {}", q.angle_to(&truth));
+    }
+
+    /// The 26 directions of a cube's faces, edges and corners.
+    fn cube_directions() -> Vec<Vec3> {
+        let mut dirs = Vec::new();
+        for i in -1..=1 {
+            for j in -1..=1 {
+                for k in -1..=1 {
+                    if (i, j, k) != (0, 0, 0) {
+                        dirs.push(Vec3::new(i as f64, j as f64, k as f64).normalize());
+                    }
+                }
+            }
+        }
+        dirs
+    }
+
+    /// How many of the 26 cube directions are the nearest to at least two of `dirs`.
+    fn bins_hit(dirs: &[Vec3]) -> usize {
+        let bins = cube_directions();
+        let mut hits = vec![0usize; bins.len()];
+        for d in dirs {
+            let nearest = (0..bins.len())
+                .max_by(|&a, &b| bins[a].dot(d).total_cmp(&bins[b].dot(d)))
+                .unwrap();
+            hits[nearest] += 1;
+        }
+        hits.iter().filter(|&&h| h >= 2).count()
+    }
+
+    #[test]
+    fn a_tumble_turns_gravity_and_the_field_through_every_direction_at_a_human_pace() {
+        let field = crate::sensors::earth_field_in_world(0.5, 53.5_f64.to_radians());
+        for seed in 1..=16 {
+            let tumble = Tumble::new(seed);
+            assert!((tumble.duration_secs() - 20.0).abs() < 0.5, "seed {seed}");
+            let mut up = Vec::new();
+            let mut north = Vec::new();
+            let mut peak_rad_s: f64 = 0.0;
+            let mut t = 0.0;
+            while t < tumble.duration_secs() {
+                let imu = tumble_truth_at(&tumble, t, Vec3::new(0.3, 0.0, 1.0));
+                up.push(imu.world_from_sensor.inverse() * Vec3::z());
+                north.push((imu.world_from_sensor.inverse() * field).normalize());
+                peak_rad_s = peak_rad_s.max(imu.omega_in_sensor_rad_s.norm());
+                t += 0.02;
+            }
+            let balance = |dirs: &[Vec3]| (dirs.iter().sum::<Vec3>() / dirs.len() as f64).norm();
+            let (field_bins, up_bins) = (bins_hit(&north), bins_hit(&up));
+            let report = format!(
+                "seed {seed}: peak {:.1}°/s, field {field_bins} bins, balance {:.2}, gravity {up_bins} bins, balance {:.2}",
+                peak_rad_s.to_degrees(),
+                balance(&north),
+                balance(&up)
+            );
+            assert!(peak_rad_s.to_degrees() <= 90.0, "{report}");
+            // Of the 26 directions of a cube's faces, edges and corners, a hemisphere holds
+            // about 17 and leaves the mean direction half a unit off centre.
+            assert!(field_bins >= 17 && up_bins >= 20, "{report}");
+            assert!(balance(&north) < 0.25 && balance(&up) < 0.25, "{report}");
+        }
+    }
+
+    #[test]
+    fn a_tumble_pauses_with_each_axis_up_and_moves_smoothly() {
+        let tumble = Tumble::new(3);
+        let pauses = tumble.pauses_secs();
+        assert_eq!(pauses.len(), 6);
+        let mut ups = Vec::new();
+        for (start, end) in pauses {
+            assert!(end - start >= 0.69, "{start}–{end}");
+            let mid = 0.5 * (start + end);
+            let still = tumble_truth_at(&tumble, mid, Vec3::zeros());
+            assert!(still.omega_in_sensor_rad_s.norm() < 1e-9);
+            let f = still.specific_force_in_sensor_m_s2;
+            assert!((f.norm() - STANDARD_GRAVITY_M_S2).abs() < 1e-6);
+            ups.push(f / f.norm());
+        }
+        // Each of ±x, ±y, ±z points up at one pause, within about 30° (the spiral passes the
+        // edges at tilts from 60° to 120°) and the hand's few degrees.
+        for axis in 0..3 {
+            for sign in [1.0, -1.0] {
+                assert!(
+                    ups.iter().any(|u| sign * u[axis] > 0.85),
+                    "axis {axis} sign {sign}: {ups:?}"
+                );
+            }
+        }
+        // No jolts: the specific force changes by less than 0.3 m/s² per 5 ms sample.
+        let mut prev = tumble_truth_at(&tumble, 0.0, Vec3::zeros());
+        let mut t = 0.005;
+        while t < tumble.duration_secs() + 1.0 {
+            let now = tumble_truth_at(&tumble, t, Vec3::zeros());
+            let jump = (now.world_from_sensor * now.specific_force_in_sensor_m_s2
+                - prev.world_from_sensor * prev.specific_force_in_sensor_m_s2)
+                .norm();
+            assert!(jump < 0.3, "at {t}: {jump}");
+            prev = now;
+            t += 0.005;
+        }
+    }
+
+    #[test]
+    fn tumbles_are_seeded() {
+        let (a, b, c) = (Tumble::new(4), Tumble::new(4), Tumble::new(5));
+        for t in [0.0, 3.3, 11.7, 19.0] {
+            assert_eq!(a.world_from_board(t), b.world_from_board(t));
+        }
+        assert!(a.world_from_board(7.0).angle_to(&c.world_from_board(7.0)) > 1e-3);
     }
 }
