@@ -3,6 +3,7 @@
 //! Serial links, board identification, clock mapping, the common timeline, calibration and
 //! the IK pipeline, recordings and exports. The `ubk` CLI and the tracker are thin over it.
 
+pub mod board_calibration;
 pub mod broad;
 pub mod calibration;
 pub mod capture;
