@@ -456,8 +456,9 @@ impl Tumble {
         Self::with_duration(seed, TUMBLE_SECS)
     }
 
-    /// A tumble lasting `duration_secs` (at least 12 s: shorter cannot cover every
-    /// direction at a human pace; a non-finite value gives the default).
+    /// A tumble lasting `duration_secs` (at least 12 s; a non-finite value gives the
+    /// default). The path is the same whatever the length; the pace scales with it: about
+    /// 90 °/s at the default 20 s, faster when shorter.
     pub fn with_duration(seed: u64, duration_secs: f64) -> Self {
         let duration_secs = if duration_secs.is_finite() {
             duration_secs.max(12.0)
