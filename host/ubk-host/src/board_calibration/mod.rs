@@ -17,6 +17,7 @@
 //! things worse. The module is pure math: no I/O, no clock, no protocol types.
 
 pub mod accel;
+pub mod from_raw;
 pub mod gyro;
 pub mod mag;
 
