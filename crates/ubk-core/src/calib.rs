@@ -29,6 +29,15 @@
 //! heading reference (`h = 0`).
 //!
 //! Both recover mounts exactly from noise-free readings (tests below).
+//!
+//! # Functional elbow axes
+//!
+//! [`hinge`] estimates an elbow's hinge axis in both of its sensors' frames from the take's
+//! motion; [`functional_elbow`] maps them through the static-pose mounts into the upper-arm
+//! frame (the carrying angle: the axis the model's default −y misses) and turns both arm
+//! mounts minimally so that each sensor's axis lands on it.
+
+pub mod hinge;
 
 use crate::kinematics::{JointVariables, forward};
 use crate::math;
@@ -256,6 +265,78 @@ pub fn calibrate_two_poses(
     })
 }
 
+/// The functional elbow calibration of one arm ([`functional_elbow`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[non_exhaustive]
+pub struct ElbowAxisCalibration {
+    /// The elbow hinge axis in the upper-arm frame, unit, signed like the model's axis
+    /// (flexion positive): the new [`crate::model::ArmModel::elbow_axis_in_upper_arm`].
+    pub axis_in_upper_arm: Vec3,
+    /// The upper-arm sensor's mount, turned so that its axis estimate lies on the axis.
+    pub upper_arm_from_sensor: Quat,
+    /// The forearm sensor's mount, likewise.
+    pub forearm_from_sensor: Quat,
+    /// Angle between the axis seen by the upper-arm sensor and by the forearm sensor, each
+    /// through its static-pose mount, rad: 0 when the static pose was held as assumed.
+    pub disagreement_rad: f64,
+    /// Angle between the new axis and the model's previous one, rad.
+    pub change_rad: f64,
+}
+
+/// The smallest rotation taking unit `from` onto unit `to`: the quaternion `(1 + a·b, a × b)`
+/// normalised (exact near identity, where an `acos` of the dot product loses half the digits).
+fn rotation_between(from: &Vec3, to: &Vec3) -> Quat {
+    let w = 1.0 + from.dot(to);
+    let v = from.cross(to);
+    if w > 1e-9 {
+        return Quat::new_normalize(nalgebra::Quaternion::new(w, v.x, v.y, v.z));
+    }
+    // Opposite vectors: a half turn about any perpendicular axis.
+    let perp = if math::abs(from.x) < 0.9 {
+        from.cross(&Vec3::x())
+    } else {
+        from.cross(&Vec3::y())
+    };
+    so3::exp_quat(&(perp.normalize() * core::f64::consts::PI))
+}
+
+/// The elbow axis of `side` in the upper-arm frame from a functional hinge estimate `axes`
+/// (sensor A the upper arm's, B the forearm's) and the static-pose `mounts` (which in the
+/// neutral pose, elbow straight, put both segments' frames together). The sign is chosen
+/// closest to the model's axis (its flexion direction); each arm mount is then turned by the
+/// smallest rotation that puts its sensor's axis on the mean of the two. With noise-free data
+/// and mounts from an exact static pose, the mounts are returned unchanged and the axis is
+/// the true one.
+pub fn functional_elbow(
+    model: &BodyModel,
+    side: Side,
+    mounts: &SegmentMap<Quat>,
+    axes: &hinge::HingeAxes,
+) -> ElbowAxisCalibration {
+    let (ua, fa) = (side.upper_arm(), side.forearm());
+    let previous = model.arms[side].elbow_axis_in_upper_arm;
+    let mut from_upper = mounts[ua] * axes.axis_in_a;
+    let mut from_forearm = mounts[fa] * axes.axis_in_b;
+    if from_upper.dot(&previous) + from_forearm.dot(&previous) < 0.0 {
+        from_upper = -from_upper;
+        from_forearm = -from_forearm;
+    }
+    let disagreement_rad = from_upper.angle(&from_forearm);
+    let sum = from_upper + from_forearm;
+    let axis = if sum.norm() > 1e-9 {
+        sum.normalize()
+    } else {
+        from_upper
+    };
+    ElbowAxisCalibration {
+        axis_in_upper_arm: axis,
+        upper_arm_from_sensor: rotation_between(&from_upper, &axis) * mounts[ua],
+        forearm_from_sensor: rotation_between(&from_forearm, &axis) * mounts[fa],
+        disagreement_rad,
+        change_rad: axis.angle(&previous),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -336,6 +417,49 @@ mod tests {
                     .angle_to(&so3::exp_quat(&truth.shoulder[side]));
                 prop_assert!(e < 1e-8);
                 prop_assert!(sol.joints.elbow_rad[side].abs() < 1e-8);
+            }
+        }
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(16))]
+        #[test]
+        fn functional_elbow_recovers_mounts_and_a_carrying_angle_exactly(
+            mounts in mounts(), psi in -3.0..3.0f64, carrying in -0.35..0.35f64,
+            tilt in -0.2..0.2f64,
+        ) {
+            // The true arm: its elbow axis off the default −y by a carrying angle (about x)
+            // and a tilt (about z).
+            let mut truth = BodyModel::from_height(1.7).unwrap();
+            for side in Side::ALL {
+                truth.arms[side].elbow_axis_in_upper_arm =
+                    so3::exp_quat(&Vec3::new(carrying, 0.0, tilt)) * -Vec3::y();
+            }
+            let r = readings(&truth, StaticPose::NPose, psi, &mounts, &SegmentMap::splat(0.0));
+            let host = BodyModel::from_height(1.7).unwrap();
+            let c = calibrate_static(&host, StaticPose::NPose, &r,
+                Heading::Known { subject_heading_rad: psi }).unwrap();
+            let truth = truth.with_mounts(mounts);
+            for side in Side::ALL {
+                let mut acc = hinge::RelativeAxisAccumulator::new();
+                for k in 0..1500 {
+                    let t = k as f64 * 0.01;
+                    let mut q = JointVariables::ZERO;
+                    q.shoulder[side] = Vec3::new(0.4 * (0.7 * t).sin(), -0.5 * (0.5 * t).sin(),
+                        0.3 * (0.9 * t).sin());
+                    q.elbow_rad[side] = 1.0 - (1.3 * t).cos();
+                    let pose = forward(&truth, &yaw(psi), &q).world_from_sensor(&truth);
+                    acc.push(&pose[side.upper_arm()], &pose[side.forearm()]);
+                }
+                let axes = acc.estimate().unwrap();
+                let e = functional_elbow(&host, side, &c.segment_from_sensor, &axes);
+                let axis = truth.arms[side].elbow_axis_in_upper_arm;
+                prop_assert!((e.axis_in_upper_arm - axis).norm() < 1e-9);
+                // (`angle_to` bottoms out at ~1.5e-8 through its acos: compare by the log.)
+                let off = |a: &Quat, b: &Quat| so3::log_quat(&(a.inverse() * b)).norm();
+                prop_assert!(off(&e.upper_arm_from_sensor, &mounts[side.upper_arm()]) < 1e-9);
+                prop_assert!(off(&e.forearm_from_sensor, &mounts[side.forearm()]) < 1e-9);
+                prop_assert!(e.disagreement_rad < 1e-9);
             }
         }
     }
