@@ -6,8 +6,16 @@
 //! `segment_from_sensor = R_hᵀ · world_from_sensor`. The heading is the one free parameter:
 //! it is taken from the pelvis and torso sensors through their mounts as given in the body
 //! model (a belt or vest fixes their yaw well), and every mount's tilt and yaw are then
-//! re-estimated. The window is rejected if any sensor turned faster than
-//! [`MAX_STILL_RATE_RAD_S`].
+//! re-estimated, unless the caller states the heading ([`Facing::Known`]).
+//!
+//! # Stillness
+//!
+//! The window is cut into sub-windows of [`SUBWINDOW_SECS`]; the subject was still if no
+//! sensor's mean orientation over one sub-window is more than [`MAX_STILL_DRIFT_RAD`] from
+//! its mean over any other. Sample-to-sample differences would read the per-sample noise of
+//! the orientations as motion (5° of white noise at 100 Hz is ~700°/s of "rate"); means over
+//! 25 samples cut that noise five-fold, while a real turn of 20°/s for 0.3 s (6°) moves the
+//! means by its full size.
 //!
 //! The mount estimate is ubk-core's [`calib::calibrate_static`]; this module adds the
 //! collection over a window, the mean orientation and the stillness check.
@@ -18,17 +26,32 @@
 //! measures the offsets ([`calib::calibrate_two_poses`]); the pipeline applies them as
 //! [`CalibrationOutcome::alignment`].
 
-use ubk_core::calib::{self, Heading, StaticPose};
-use ubk_core::model::{BodyModel, Segment, SegmentMap};
+use ubk_core::calib::hinge::{HingeAxes, HingeError, RelativeAxisAccumulator};
+use ubk_core::calib::{self, ElbowAxisCalibration, Heading, StaticPose};
+use ubk_core::model::{BodyModel, Segment, SegmentMap, Side, Sides};
 use ubk_core::types::{Quat, Vec3};
 
-/// The largest rotation rate of a still subject, rad/s (10°/s).
-pub const MAX_STILL_RATE_RAD_S: f64 = 10.0 * core::f64::consts::PI / 180.0;
+/// The largest drift (rad, 4°) between two sub-window means of one sensor of a still
+/// subject (module docs). Noise of 5° rms per sample at 100 Hz gives at most ~3°; normal sway
+/// while holding a pose 1–2°.
+pub const MAX_STILL_DRIFT_RAD: f64 = 4.0 * core::f64::consts::PI / 180.0;
 
-/// The rotation rate is measured between samples at least this far apart, seconds: over one
-/// 5 ms sample period the fused estimates' jitter alone reads several °/s, which would make
-/// a subject holding a pose with normal sway (≈5°/s) look moving.
-pub const RATE_BASELINE_SECS: f64 = 0.1;
+/// Length of the sub-windows whose mean orientations are compared, seconds.
+pub const SUBWINDOW_SECS: f64 = 0.25;
+
+/// Where the subject's heading in the calibration window comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub enum Facing {
+    /// The pelvis and torso sensors through their mounts as the body model gives them (the
+    /// default for recordings: the belt and vest are worn as the model says).
+    #[default]
+    TrunkSensors,
+    /// The subject faced this heading (rad, counter-clockwise from world +x).
+    Known {
+        /// The heading, rad.
+        heading_rad: f64,
+    },
+}
 
 /// The result of one calibration.
 #[derive(Debug, Clone, PartialEq)]
@@ -39,8 +62,16 @@ pub struct CalibrationOutcome {
     pub mount_correction_rad: SegmentMap<f64>,
     /// The subject's heading (pelvis x axis) in the window, radians from east toward north.
     pub heading_rad: f64,
-    /// Largest rotation rate seen, rad/s.
+    /// Largest rate between adjacent sub-window means (a low-passed rotation rate), rad/s.
     pub max_rate_rad_s: f64,
+    /// Largest drift between two sub-window means of one sensor, rad (see the module docs).
+    pub motion_rad: f64,
+    /// The sensor that drifted most (`None` with fewer than two sub-windows).
+    pub moving_segment: Option<Segment>,
+    /// Sub-windows the window was cut into.
+    pub subwindows: usize,
+    /// The heading was taken from the trunk sensors' nominal mounts, not stated.
+    pub heading_from_trunk_sensors: bool,
     /// The subject was still.
     pub still: bool,
     /// Per sensor, the heading alignment to apply to its readings before the IK
@@ -57,11 +88,50 @@ pub struct CalibrationCollector {
     hold_secs: f64,
     pose: StaticPose,
     start_secs: Option<f64>,
-    last: Option<(f64, SegmentMap<Quat>)>,
     sums: SegmentMap<nalgebra::Vector4<f64>>,
     reference: Option<SegmentMap<Quat>>,
-    max_rate_rad_s: f64,
     elapsed_secs: f64,
+    /// The open sub-window: its start and its sign-aligned quaternion sums.
+    sub_start_secs: f64,
+    sub_sums: SegmentMap<nalgebra::Vector4<f64>>,
+    sub_count: usize,
+    /// Samples in the first closed sub-window.
+    first_sub_count: Option<usize>,
+    /// The closed sub-windows' mid times and mean orientations.
+    sub_means: Vec<(f64, SegmentMap<Quat>)>,
+}
+
+/// How far a set of sub-window means moved: the largest drift between any two of one sensor
+/// (rad, and which sensor), and the largest rate between adjacent ones (rad/s).
+fn drift(sub_means: &[(f64, SegmentMap<Quat>)]) -> (f64, Option<Segment>, f64) {
+    let mut worst = (0.0, None);
+    let mut rate: f64 = 0.0;
+    for (i, (ti, a)) in sub_means.iter().enumerate() {
+        for (_, b) in &sub_means[i + 1..] {
+            for s in Segment::ALL {
+                let d = a[s].angle_to(&b[s]);
+                if d > worst.0 || worst.1.is_none() {
+                    worst = (d, Some(s));
+                }
+            }
+        }
+        if let Some((tn, n)) = sub_means.get(i + 1) {
+            let dt = (tn - ti).max(1e-9);
+            for s in Segment::ALL {
+                rate = rate.max(a[s].angle_to(&n[s]) / dt);
+            }
+        }
+    }
+    (worst.0, worst.1, rate)
+}
+
+fn chordal_mean(c: &nalgebra::Vector4<f64>) -> Quat {
+    let n = c.norm();
+    if n > 1e-9 && n.is_finite() {
+        Quat::new_unchecked(nalgebra::Quaternion::from(c / n))
+    } else {
+        Quat::identity()
+    }
 }
 
 impl CalibrationCollector {
@@ -71,11 +141,14 @@ impl CalibrationCollector {
             hold_secs: hold_secs.max(0.1),
             pose,
             start_secs: None,
-            last: None,
             sums: SegmentMap::splat(nalgebra::Vector4::zeros()),
             reference: None,
-            max_rate_rad_s: 0.0,
             elapsed_secs: 0.0,
+            sub_start_secs: 0.0,
+            sub_sums: SegmentMap::splat(nalgebra::Vector4::zeros()),
+            sub_count: 0,
+            first_sub_count: None,
+            sub_means: Vec::new(),
         }
     }
 
@@ -83,21 +156,11 @@ impl CalibrationCollector {
     pub fn push(&mut self, t_secs: f64, world_from_sensor: &SegmentMap<Quat>) {
         let start = *self.start_secs.get_or_insert(t_secs);
         self.elapsed_secs = t_secs - start;
-        let anchor_due = match &self.last {
-            Some((t0, prev)) => {
-                let dt = t_secs - t0;
-                if dt >= RATE_BASELINE_SECS {
-                    for s in Segment::ALL {
-                        let rate = prev[s].angle_to(&world_from_sensor[s]) / dt;
-                        self.max_rate_rad_s = self.max_rate_rad_s.max(rate);
-                    }
-                }
-                dt >= RATE_BASELINE_SECS
-            }
-            None => true,
-        };
-        if anchor_due {
-            self.last = Some((t_secs, *world_from_sensor));
+        if self.sub_count > 0 && t_secs - self.sub_start_secs >= SUBWINDOW_SECS {
+            self.close_subwindow();
+        }
+        if self.sub_count == 0 {
+            self.sub_start_secs = t_secs;
         }
         let reference = *self.reference.get_or_insert(*world_from_sensor);
         for s in Segment::ALL {
@@ -107,7 +170,32 @@ impl CalibrationCollector {
                 c = -c;
             }
             self.sums[s] += c;
+            self.sub_sums[s] += c;
         }
+        self.sub_count += 1;
+    }
+
+    fn close_subwindow(&mut self) {
+        let mean = self.sub_sums.map(|_, c| chordal_mean(&c));
+        self.sub_means
+            .push((self.sub_start_secs + 0.5 * SUBWINDOW_SECS, mean));
+        self.first_sub_count.get_or_insert(self.sub_count);
+        self.sub_sums = SegmentMap::splat(nalgebra::Vector4::zeros());
+        self.sub_count = 0;
+    }
+
+    /// The closed sub-windows, with the open one if it holds at least half as many samples
+    /// as a closed one (a few samples alone would bring back the per-sample noise).
+    fn all_sub_means(&self) -> Vec<(f64, SegmentMap<Quat>)> {
+        let mut all = self.sub_means.clone();
+        let full = self.first_sub_count.unwrap_or(0);
+        if self.sub_count > 0 && 2 * self.sub_count >= full {
+            all.push((
+                self.sub_start_secs + 0.5 * SUBWINDOW_SECS,
+                self.sub_sums.map(|_, c| chordal_mean(&c)),
+            ));
+        }
+        all
     }
 
     /// Fraction of the window collected.
@@ -115,9 +203,9 @@ impl CalibrationCollector {
         (self.elapsed_secs / self.hold_secs).clamp(0.0, 1.0)
     }
 
-    /// Still so far.
+    /// Still so far (the closed sub-windows' drift within [`MAX_STILL_DRIFT_RAD`]).
     pub fn still(&self) -> bool {
-        self.max_rate_rad_s <= MAX_STILL_RATE_RAD_S
+        drift(&self.sub_means).0 <= MAX_STILL_DRIFT_RAD
     }
 
     /// The window is complete.
@@ -127,20 +215,23 @@ impl CalibrationCollector {
 
     /// The mean orientation of every sensor over the window so far (chordal mean).
     pub fn mean(&self) -> SegmentMap<Quat> {
-        self.sums.map(|_, c| {
-            let n = c.norm();
-            if n > 1e-9 {
-                Quat::new_unchecked(nalgebra::Quaternion::from(c / n))
-            } else {
-                Quat::identity()
-            }
-        })
+        self.sums.map(|_, c| chordal_mean(&c))
     }
 
-    /// Computes the mounts for `model` from the window.
+    /// Computes the mounts for `model` from the window, the heading from the trunk sensors.
     pub fn finish(&self, model: &BodyModel) -> CalibrationOutcome {
+        self.finish_facing(model, Facing::TrunkSensors)
+    }
+
+    /// Computes the mounts for `model` from the window, the subject's heading from `facing`.
+    pub fn finish_facing(&self, model: &BodyModel, facing: Facing) -> CalibrationOutcome {
         let mean = self.mean();
-        let heading_rad = subject_heading(model, &mean);
+        let (heading_rad, heading_from_trunk_sensors) = match facing {
+            Facing::TrunkSensors => (subject_heading(model, &mean), true),
+            Facing::Known { heading_rad } => (heading_rad, false),
+        };
+        let subs = self.all_sub_means();
+        let (motion_rad, moving_segment, max_rate_rad_s) = drift(&subs);
         // The mounts themselves are ubk-core's one-pose calibration (N-pose or T-pose), with
         // the heading taken from the pelvis and torso through their nominal mounts (the
         // arms' pose does not change the trunk's heading).
@@ -156,12 +247,17 @@ impl CalibrationCollector {
         let mounts = calibration.map_or(model.segment_from_sensor, |c| c.segment_from_sensor);
         let mount_correction_rad =
             SegmentMap::from_fn(|s| model.segment_from_sensor[s].angle_to(&mounts[s]));
-        let still = self.still() && self.last.is_some() && calibration.is_some();
+        // Two sub-windows at least: one alone cannot tell motion from a pose.
+        let still = motion_rad <= MAX_STILL_DRIFT_RAD && subs.len() >= 2 && calibration.is_some();
         CalibrationOutcome {
             model: still.then(|| model.with_mounts(mounts)),
             mount_correction_rad,
             heading_rad,
-            max_rate_rad_s: self.max_rate_rad_s,
+            max_rate_rad_s,
+            motion_rad,
+            moving_segment,
+            subwindows: subs.len(),
+            heading_from_trunk_sensors,
             still,
             alignment: SegmentMap::splat(Quat::identity()),
             mean_world_from_sensor: mean,
@@ -206,10 +302,57 @@ pub fn two_pose_outcome(
         }),
         heading_rad,
         max_rate_rad_s: first.max_rate_rad_s.max(second.max_rate_rad_s),
+        motion_rad: first.motion_rad.max(second.motion_rad),
+        moving_segment: if first.motion_rad >= second.motion_rad {
+            first.moving_segment
+        } else {
+            second.moving_segment
+        },
+        subwindows: first.subwindows.min(second.subwindows),
+        heading_from_trunk_sensors: true,
         still,
         alignment: calibration.map_or(SegmentMap::splat(Quat::identity()), |c| c.alignment),
         mean_world_from_sensor: *n,
     }
+}
+
+/// One arm's functional elbow step ([`functional_elbows`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ElbowReport {
+    /// The hinge axes in the two sensors' frames, with the quality figures.
+    pub axes: HingeAxes,
+    /// The axis in the upper-arm frame and the turned mounts.
+    pub calibration: ElbowAxisCalibration,
+}
+
+/// The functional step for both elbows: estimates each elbow's hinge axis from the take's
+/// sensor orientations (`world_from_sensor` per frame, one common world frame) and, from the
+/// static-pose mounts of `model`, the elbow axis in the upper-arm frame and the arm mounts
+/// ([`calib::functional_elbow`]). An arm whose motion was too small or not a hinge keeps
+/// `model`'s axis and mounts; its entry says why.
+pub fn functional_elbows<'a>(
+    model: &BodyModel,
+    frames: impl IntoIterator<Item = &'a SegmentMap<Quat>>,
+) -> (BodyModel, Sides<Result<ElbowReport, HingeError>>) {
+    let mut acc = Sides::from_fn(|_| RelativeAxisAccumulator::new());
+    for f in frames {
+        for side in Side::ALL {
+            acc[side].push(&f[side.upper_arm()], &f[side.forearm()]);
+        }
+    }
+    let mut out = *model;
+    let reports = Sides::from_fn(|side| {
+        let axes = acc[side].estimate()?;
+        let c = calib::functional_elbow(model, side, &model.segment_from_sensor, &axes);
+        out.arms[side].elbow_axis_in_upper_arm = c.axis_in_upper_arm;
+        out.segment_from_sensor[side.upper_arm()] = c.upper_arm_from_sensor;
+        out.segment_from_sensor[side.forearm()] = c.forearm_from_sensor;
+        Ok(ElbowReport {
+            axes,
+            calibration: c,
+        })
+    });
+    (out, reports)
 }
 
 /// Heading of the pelvis and torso (circular mean of their x axes' yaw) through the mounts of
@@ -347,6 +490,146 @@ mod tests {
         // The one-pose calibration of the same N-pose leaves no alignment.
         let one = window(StaticPose::NPose);
         assert!(one.alignment.0.iter().all(|q| q.angle() < 1e-12));
+    }
+
+    /// A small deterministic pseudo-random stream for the noise.
+    struct Lcg(u64);
+    impl Lcg {
+        fn uniform(&mut self) -> f64 {
+            self.0 = self
+                .0
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((self.0 >> 11) as f64) / ((1u64 << 53) as f64)
+        }
+        fn normal(&mut self) -> f64 {
+            let (u1, u2) = (self.uniform().max(1e-12), self.uniform());
+            (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
+        }
+        /// A rotation of `rms_rad` rms angle about a random axis (per-axis σ = rms/√3).
+        fn noise(&mut self, rms_rad: f64) -> Quat {
+            let s = rms_rad / 3f64.sqrt();
+            so3::exp_quat(&Vec3::new(
+                self.normal() * s,
+                self.normal() * s,
+                self.normal() * s,
+            ))
+        }
+    }
+
+    /// A 2 s window at 100 Hz of six sensors with `noise_deg` rms per sample, the torso
+    /// turning at `rate_deg_s` for `move_secs` from 0.8 s.
+    fn window(seed: u64, noise_deg: f64, rate_deg_s: f64, move_secs: f64) -> CalibrationOutcome {
+        let model = BodyModel::from_height(1.7).unwrap();
+        let mut rng = Lcg(seed);
+        let base =
+            SegmentMap::from_fn(|s| so3::exp_quat(&Vec3::new(0.1, -0.3, 0.2 * s.index() as f64)));
+        let mut c = CalibrationCollector::new(2.0, StaticPose::NPose);
+        for i in 0..=200 {
+            let t = i as f64 * 0.01;
+            let turned = (t - 0.8).clamp(0.0, move_secs) * rate_deg_s.to_radians();
+            let r = SegmentMap::from_fn(|s| {
+                let motion = if s == Segment::Torso {
+                    so3::exp_quat(&Vec3::new(0.0, 0.0, turned))
+                } else {
+                    Quat::identity()
+                };
+                motion * base[s] * rng.noise(noise_deg.to_radians())
+            });
+            c.push(t, &r);
+        }
+        c.finish(&model)
+    }
+
+    #[test]
+    fn a_still_subject_with_five_degrees_of_noise_is_still() {
+        for seed in 0..40 {
+            let out = window(seed, 5.0, 0.0, 0.0);
+            assert!(
+                out.still,
+                "seed {seed}: drift {:.2}°",
+                out.motion_rad.to_degrees()
+            );
+            assert_eq!(out.subwindows, 8);
+        }
+    }
+
+    #[test]
+    fn twenty_degrees_per_second_for_a_third_of_a_second_is_motion() {
+        for seed in 0..40 {
+            let out = window(seed, 5.0, 20.0, 0.3);
+            assert!(
+                !out.still,
+                "seed {seed}: drift {:.2}°",
+                out.motion_rad.to_degrees()
+            );
+            assert_eq!(out.moving_segment, Some(Segment::Torso));
+            assert!(out.model.is_none());
+        }
+        // Without noise as well.
+        assert!(!window(1, 0.0, 20.0, 0.3).still);
+    }
+
+    #[test]
+    fn a_stated_facing_is_used_not_the_trunk_sensors() {
+        let model = BodyModel::from_height(1.7).unwrap();
+        // Trunk sensors worn turned 40° from the model's nominal mounts: their heading lies.
+        let worn = so3::exp_quat(&Vec3::new(0.0, 0.0, 0.7));
+        let facing = so3::exp_quat(&Vec3::new(0.0, 0.0, -0.3));
+        let mounts = SegmentMap::from_fn(|s| {
+            worn * so3::exp_quat(&Vec3::new(0.05 * s.index() as f64, 0.0, 0.0))
+        });
+        let r = SegmentMap::from_fn(|s| facing * mounts[s]);
+        let mut c = CalibrationCollector::new(1.0, StaticPose::NPose);
+        for i in 0..=100 {
+            c.push(i as f64 * 0.01, &r);
+        }
+        let guessed = c.finish(&model);
+        assert!(guessed.heading_from_trunk_sensors);
+        assert!((guessed.heading_rad - 0.4).abs() < 1e-9);
+        let stated = c.finish_facing(&model, Facing::Known { heading_rad: -0.3 });
+        assert!(!stated.heading_from_trunk_sensors);
+        let m = stated.model.unwrap();
+        for s in Segment::ALL {
+            let d = so3::log_quat(&(m.segment_from_sensor[s].inverse() * mounts[s])).norm();
+            assert!(d < 1e-9, "{s}: {d}");
+        }
+    }
+
+    #[test]
+    fn the_functional_step_recovers_a_carrying_angle_and_falls_back_without_motion() {
+        use ubk_core::kinematics::{JointVariables, forward};
+        let mut truth = BodyModel::from_height(1.7).unwrap();
+        truth.arms.right.elbow_axis_in_upper_arm =
+            so3::exp_quat(&Vec3::new(0.25, 0.0, 0.0)) * -Vec3::y();
+        let mounts = SegmentMap::from_fn(|s| {
+            so3::exp_quat(&Vec3::new(0.4, 1.0 - 0.3 * s.index() as f64, 2.0))
+        });
+        let truth = truth.with_mounts(mounts);
+        // The mounts as a static pose gives them; only the right elbow moves.
+        let host = BodyModel::from_height(1.7).unwrap().with_mounts(mounts);
+        let frames: Vec<SegmentMap<Quat>> = (0..1500)
+            .map(|k| {
+                let t = k as f64 * 0.01;
+                let mut q = JointVariables::ZERO;
+                q.shoulder.right = Vec3::new(-0.3 * (0.6 * t).sin(), -0.4 * (0.4 * t).sin(), 0.2);
+                q.elbow_rad.right = 1.0 - (1.5 * t).cos();
+                forward(&truth, &Quat::identity(), &q).world_from_sensor(&truth)
+            })
+            .collect();
+        let (m, reports) = functional_elbows(&host, &frames);
+        let right = reports.right.unwrap();
+        assert!(
+            (m.arms.right.elbow_axis_in_upper_arm - truth.arms.right.elbow_axis_in_upper_arm)
+                .norm()
+                < 1e-9
+        );
+        assert!((right.calibration.change_rad - 0.25).abs() < 1e-9);
+        assert!(matches!(
+            reports.left,
+            Err(HingeError::TooLittleMotion { .. })
+        ));
+        assert_eq!(m.arms.left, host.arms.left);
     }
 
     #[test]
