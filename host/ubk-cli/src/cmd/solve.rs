@@ -3,8 +3,14 @@
 use anyhow::{Context, anyhow, bail};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::{Path, PathBuf};
-use ubk_core::model::{BodyModel, Segment, SegmentMap};
-use ubk_host::calibration::{CalibrationOutcome, MAX_STILL_RATE_RAD_S};
+use ubk_core::calib::hinge::HingeError;
+use ubk_core::calib::{Heading, StaticPose, calibrate_static};
+use ubk_core::model::{BodyModel, Side, Sides, Segment, SegmentMap};
+use ubk_core::types::Quat;
+use ubk_host::calibration::{
+    CalibrationCollector, CalibrationOutcome, ElbowReport, Facing, MAX_STILL_DRIFT_RAD,
+    functional_elbows,
+};
 use ubk_host::capture::Capture;
 use ubk_host::export::{ExportFormat, export_file};
 use ubk_host::offline::{solve_capture, solve_capture_parallel, solve_rows};
@@ -32,9 +38,28 @@ pub struct Args {
     pub height: Option<f64>,
     /// Calibrate the sensor mounts from a static neutral pose held in this window of the
     /// input, `START,END` seconds (e.g. `0.5,2.5`). The window must lie inside the take,
-    /// and a window where the subject moved is refused (nothing is written).
+    /// and a window where the subject moved is refused (nothing is written). See
+    /// docs/CALIBRATION.md.
     #[arg(long, value_parser = parse_window)]
     pub calibrate: Option<(f64, f64)>,
+    /// With `--calibrate`: use the window even if the subject moved in it (the report says
+    /// how much).
+    #[arg(long, requires = "calibrate")]
+    pub allow_motion: bool,
+    /// With `--calibrate`: the way the subject faced during the window, a horizontal axis of
+    /// the input's own world frame (`x`, `-x`, `y`, `-y`, `z`, `-z`). Default for an `.sto`:
+    /// `x` (OpenSense's convention, the subject faces the ground's +X); for a recording the
+    /// pelvis and torso sensors' mounts as the body model gives them.
+    #[arg(long, requires = "calibrate", value_parser = ["x", "-x", "y", "-y", "z", "-z"])]
+    pub facing: Option<String>,
+    /// Skip the functional step (each elbow's hinge axis and the arm mounts estimated from
+    /// the take's elbow motion; `.sto` inputs): keep the model's elbow axes.
+    #[arg(long)]
+    pub no_functional: bool,
+    /// Write the model solved with (calibrated mounts, functional elbow axes) to this TOML
+    /// file, to pass as `--model` next time.
+    #[arg(long)]
+    pub save_model: Option<PathBuf>,
     /// Up axis of a `.sto` input's world frame (OpenSim's ground is y up).
     #[arg(long, default_value = "y", value_parser = ["y", "z"])]
     pub up_axis: String,
@@ -120,11 +145,85 @@ fn bar(len: u64, what: &str) -> ProgressBar {
     bar
 }
 
-/// What a solve gives: the frames, the calibration (if asked) and the model solved with.
+/// What a solve gives: the frames, the calibration (if asked), the model solved with and the
+/// functional step's report lines.
 struct Solved {
     frames: Vec<BodyFrame>,
     calibration: Option<CalibrationOutcome>,
     model: BodyModel,
+    functional: Vec<String>,
+}
+
+/// The heading (rad, ubk's z-up world) of a horizontal axis of an input's world frame.
+fn facing_heading(axis: &str, up: UpAxis) -> anyhow::Result<f64> {
+    use std::f64::consts::{FRAC_PI_2, PI};
+    let (sign, name) = match axis.strip_prefix('-') {
+        Some(n) => (-1.0, n),
+        None => (1.0, axis),
+    };
+    // OpenSim's y-up ground into ubk's z-up world: x stays, z_opensim = −y_ubk.
+    let base = match (up, name) {
+        (_, "x") => 0.0,
+        (UpAxis::Z, "y") => FRAC_PI_2,
+        (UpAxis::Y, "z") => -FRAC_PI_2,
+        _ => bail!("--facing {axis}: that is the vertical axis of the input; give a horizontal one"),
+    };
+    Ok(if sign < 0.0 { base + PI } else { base })
+}
+
+/// The mounts of a calibration window refused for motion, for `--allow-motion`.
+fn mounts_despite_motion(
+    model: &BodyModel,
+    outcome: &CalibrationOutcome,
+) -> anyhow::Result<BodyModel> {
+    let c = calibrate_static(
+        model,
+        StaticPose::NPose,
+        &outcome.mean_world_from_sensor,
+        Heading::Known {
+            subject_heading_rad: outcome.heading_rad,
+        },
+    )
+    .map_err(|e| anyhow!("calibration: {e}"))?;
+    Ok(model.with_mounts(c.segment_from_sensor))
+}
+
+/// The functional step over a take's sensor orientations: the model with the new elbow axes
+/// and arm mounts, and one report line per arm.
+fn functional_step<'a>(
+    model: &BodyModel,
+    frames: impl IntoIterator<Item = &'a SegmentMap<Quat>>,
+) -> (BodyModel, Vec<String>) {
+    let (m, reports): (BodyModel, Sides<Result<ElbowReport, HingeError>>) =
+        functional_elbows(model, frames);
+    let lines = Side::ALL
+        .into_iter()
+        .map(|side| {
+            let arm = match side {
+                Side::Right => "right",
+                Side::Left => "left",
+            };
+            match &reports[side] {
+                Ok(r) => {
+                    let a = r.calibration.axis_in_upper_arm;
+                    format!(
+                        "functional: {arm} elbow axis in the upper arm ({:.3}, {:.3}, {:.3}),                          {:.1}° from the model's; the two sensors agree within {:.1}°;                          off-axis ratio {:.2} over {} pairs (0 is an ideal hinge)",
+                        a.x,
+                        a.y,
+                        a.z,
+                        r.calibration.change_rad.to_degrees(),
+                        r.calibration.disagreement_rad.to_degrees(),
+                        r.axes.off_axis_ratio,
+                        r.axes.samples
+                    )
+                }
+                Err(e) => format!(
+                    "functional: {arm} elbow keeps the model's axis and the static mounts: {e}"
+                ),
+            }
+        })
+        .collect();
+    (m, lines)
 }
 
 /// Solves and exports; writes nothing unless every check passes.
@@ -150,10 +249,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         frames,
         calibration,
         model,
+        functional,
     } = solved.with_context(|| input.clone())?;
-    if let Some(window) = args.calibrate {
-        check_calibration(window, calibration.as_ref()).with_context(|| input.clone())?;
-    }
     if frames.is_empty() {
         bail!(
             "{input}: no frames could be solved (no board streamed long enough to make one); \
@@ -174,13 +271,33 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         eprintln!("warning: {input}: {w}");
     }
     if let Some(c) = &calibration {
+        let heading = if c.heading_from_trunk_sensors {
+            "from the pelvis and torso sensors worn as the model says; pass --facing to state it"
+        } else {
+            "as stated"
+        };
+        let state = if c.still { "ok" } else { "used despite motion (--allow-motion)" };
         eprintln!(
-            "calibration: ok (max rate {:.1}°/s, heading {:.1}°)",
-            c.max_rate_rad_s.to_degrees(),
-            c.heading_rad.to_degrees()
+            "calibration: {state} (largest drift {:.1}° of {:.1}° allowed, heading {:.1}° {heading})",
+            c.motion_rad.to_degrees(),
+            MAX_STILL_DRIFT_RAD.to_degrees(),
+            c.heading_rad.to_degrees(),
         );
     }
-    let used_model = calibration.as_ref().and_then(|c| c.model).unwrap_or(model);
+    for line in &functional {
+        eprintln!("{line}");
+    }
+    let used_model = model;
+    if let Some(path) = &args.save_model {
+        let file = ubk_core::model::file::BodyModelFile::from_model(
+            args.height.unwrap_or(BodyModel::DEFAULT_HEIGHT_M),
+            &used_model,
+        );
+        let text = toml::to_string_pretty(&file)
+            .map_err(|e| anyhow!("{}: {e}", path.display()))?;
+        std::fs::write(path, text).map_err(|e| anyhow!("{}: {e}", path.display()))?;
+        eprintln!("model -> {}", path.display());
+    }
     let exporting = bar(1000, "export");
     let exported = export_file(&args.out, &frames, &used_model, &mut |f| {
         exporting.set_position((f * 1000.0) as u64)
@@ -228,15 +345,53 @@ fn solve_sto(
     };
     let text = std::fs::read_to_string(&args.input)?;
     let rows = read_sto(&text, &columns, up)?;
+    let mut model = *model;
+    let mut calibration = None;
     if let (Some(window), Some(first), Some(last)) = (args.calibrate, rows.first(), rows.last()) {
         check_window(window, (first.t_secs, last.t_secs))?;
+        let heading_rad = facing_heading(args.facing.as_deref().unwrap_or("x"), up)?;
+        let mut c = CalibrationCollector::new(window.1 - window.0, StaticPose::NPose);
+        for r in rows
+            .iter()
+            .filter(|r| r.t_secs >= window.0 && r.t_secs <= window.1)
+        {
+            c.push(r.t_secs, &r.world_from_sensor);
+        }
+        let outcome = c.finish_facing(&model, Facing::Known { heading_rad });
+        model = accepted_model(window, &outcome, &model, args.allow_motion)?;
+        calibration = Some(outcome);
     }
-    let (frames, calibration) = solve_rows(&rows, model, args.calibrate, progress);
+    let mut functional = Vec::new();
+    if !args.no_functional && (calibration.is_some() || args.model.is_some()) {
+        let (m, lines) = functional_step(&model, rows.iter().map(|r| &r.world_from_sensor));
+        model = m;
+        functional = lines;
+    }
+    let (frames, _) = solve_rows(&rows, &model, None, progress);
     Ok(Solved {
         frames,
         calibration,
-        model: *model,
+        model,
+        functional,
     })
+}
+
+/// The calibrated model of an outcome, or the refusal (`allow_motion` takes the mounts of a
+/// window that moved).
+fn accepted_model(
+    window: (f64, f64),
+    outcome: &CalibrationOutcome,
+    model: &BodyModel,
+    allow_motion: bool,
+) -> anyhow::Result<BodyModel> {
+    match (outcome.model, check_calibration(window, Some(outcome))) {
+        (Some(m), Ok(())) => Ok(m),
+        (_, Err(e)) if allow_motion && outcome.subwindows >= 2 => {
+            mounts_despite_motion(model, outcome).map_err(|_| e)
+        }
+        (_, Err(e)) => Err(e),
+        (None, Ok(())) => bail!("calibration gave no model"),
+    }
 }
 
 /// Reads (and re-fuses, if asked) and solves a recording; errors are about the input file.
@@ -284,15 +439,57 @@ fn solve_recording(
         Some(m) if !given => m,
         _ => model,
     };
-    let (frames, calibration) = if args.threads > 1 {
-        solve_capture_parallel(&capture, &model, args.calibrate, args.threads)
+    let solve = |model: &BodyModel, window, progress: &mut dyn FnMut(f64)| {
+        if args.threads > 1 {
+            solve_capture_parallel(&capture, model, window, args.threads)
+        } else {
+            solve_capture(&capture, model, window, progress)
+        }
+    };
+    let (mut frames, mut calibration) = solve(&model, args.calibrate, progress);
+    let mut used = model;
+    if let Some(window) = args.calibrate {
+        let outcome = calibration.as_ref();
+        let Some(o) = outcome else {
+            check_calibration(window, None)?;
+            bail!("calibration gave no outcome");
+        };
+        let stated = match &args.facing {
+            Some(axis) => Some(facing_heading(axis, UpAxis::Z)?),
+            None => None,
+        };
+        let accepted = accepted_model(window, o, &model, args.allow_motion)?;
+        let redo = stated.is_some() || o.model.is_none();
+        if redo {
+            // A stated heading (or an override of the stillness check) changes the mounts:
+            // solve again with them, without the window.
+            let mut o = o.clone();
+            if let Some(h) = stated {
+                o.heading_rad = h;
+                o.heading_from_trunk_sensors = false;
+            }
+            used = mounts_despite_motion(&model, &o)?;
+            let (f, _) = solve(&used, None, progress);
+            frames = f;
+            calibration = Some(o);
+        } else {
+            used = accepted;
+        }
+    }
+    let functional = if args.no_functional {
+        Vec::new()
     } else {
-        solve_capture(&capture, &model, args.calibrate, progress)
+        vec![
+            "functional: not run on recordings yet (the solve keeps no raw sensor \
+             orientations to estimate the elbow axes from); the model's elbow axes are used"
+                .to_string(),
+        ]
     };
     Ok(Solved {
         frames,
         calibration,
-        model,
+        model: used,
+        functional,
     })
 }
 
@@ -338,19 +535,23 @@ fn check_calibration(
     if o.still {
         return Ok(());
     }
-    let rate_deg_s = o.max_rate_rad_s.to_degrees();
-    if o.max_rate_rad_s > MAX_STILL_RATE_RAD_S {
+    if o.motion_rad > MAX_STILL_DRIFT_RAD {
+        let who = o.moving_segment.map_or("a sensor", |s| s.name());
         bail!(
-            "{window} rejected: the subject moved (largest rate {rate_deg_s:.1}°/s, \
-             still is at most {:.1}°/s); pick a window where the subject holds still, \
-             or solve without --calibrate",
-            MAX_STILL_RATE_RAD_S.to_degrees()
+            "{window} rejected: the subject moved ({who} turned {:.1}° within the window, \
+             low-passed rate up to {:.1}°/s; still is at most {:.1}°); pick a window where \
+             the subject holds still, pass --allow-motion to use it anyway, or solve without \
+             --calibrate",
+            o.motion_rad.to_degrees(),
+            o.max_rate_rad_s.to_degrees(),
+            MAX_STILL_DRIFT_RAD.to_degrees()
         );
     }
     bail!(
-        "{window} rejected: it gives no calibration (too few samples, or a pose that is \
-         not the neutral one; largest rate {rate_deg_s:.1}°/s); pick a window where the \
-         subject holds the neutral pose, or solve without --calibrate"
+        "{window} rejected: it gives no calibration (under {:.1} s of samples, or a pose that \
+         is not the neutral one); pick a window of at least 0.5 s where the subject holds \
+         the neutral pose, or solve without --calibrate",
+        2.0 * ubk_host::calibration::SUBWINDOW_SECS
     )
 }
 
