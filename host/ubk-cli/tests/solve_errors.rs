@@ -201,7 +201,10 @@ fn a_calibration_over_motion_is_refused_not_solved_uncalibrated() {
         "calibration window 3.5–6.5 s rejected: the subject moved (",
     );
     // It names the sensor that moved most and how much.
-    assert!(line.contains("turned ") && line.contains("° within the window"), "{line}");
+    assert!(
+        line.contains("turned ") && line.contains("° within the window"),
+        "{line}"
+    );
     assert!(line.contains("--allow-motion"), "{line}");
     assert!(line.contains("or solve without --calibrate"), "{line}");
 }

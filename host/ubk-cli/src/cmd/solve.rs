@@ -5,7 +5,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use std::path::{Path, PathBuf};
 use ubk_core::calib::hinge::HingeError;
 use ubk_core::calib::{Heading, StaticPose, calibrate_static};
-use ubk_core::model::{BodyModel, Side, Sides, Segment, SegmentMap};
+use ubk_core::model::{BodyModel, Segment, SegmentMap, Side, Sides};
 use ubk_core::types::Quat;
 use ubk_host::calibration::{
     CalibrationCollector, CalibrationOutcome, ElbowReport, Facing, MAX_STILL_DRIFT_RAD,
@@ -166,7 +166,9 @@ fn facing_heading(axis: &str, up: UpAxis) -> anyhow::Result<f64> {
         (_, "x") => 0.0,
         (UpAxis::Z, "y") => FRAC_PI_2,
         (UpAxis::Y, "z") => -FRAC_PI_2,
-        _ => bail!("--facing {axis}: that is the vertical axis of the input; give a horizontal one"),
+        _ => {
+            bail!("--facing {axis}: that is the vertical axis of the input; give a horizontal one")
+        }
     };
     Ok(if sign < 0.0 { base + PI } else { base })
 }
@@ -276,7 +278,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         } else {
             "as stated"
         };
-        let state = if c.still { "ok" } else { "used despite motion (--allow-motion)" };
+        let state = if c.still {
+            "ok"
+        } else {
+            "used despite motion (--allow-motion)"
+        };
         eprintln!(
             "calibration: {state} (largest drift {:.1}° of {:.1}° allowed, heading {:.1}° {heading})",
             c.motion_rad.to_degrees(),
@@ -293,8 +299,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             args.height.unwrap_or(BodyModel::DEFAULT_HEIGHT_M),
             &used_model,
         );
-        let text = toml::to_string_pretty(&file)
-            .map_err(|e| anyhow!("{}: {e}", path.display()))?;
+        let text = toml::to_string_pretty(&file).map_err(|e| anyhow!("{}: {e}", path.display()))?;
         std::fs::write(path, text).map_err(|e| anyhow!("{}: {e}", path.display()))?;
         eprintln!("model -> {}", path.display());
     }
