@@ -55,6 +55,9 @@ pub struct RigConfig {
     /// How far the subject's T-pose is from the ideal one, degrees rms per joint angle
     /// ([`Motion::with_t_pose`]); default [`T_POSE_IMPRECISION_DEG`].
     pub t_pose_imprecision_deg: f64,
+    /// How far the subject holds the static calibration pose from the ideal one, degrees
+    /// per joint ([`Subject::with_calibration_pose_error`]); 0 by default.
+    pub calibration_pose_error_deg: f64,
 }
 
 impl RigConfig {
@@ -73,6 +76,7 @@ impl RigConfig {
             per_sensor_errors: None,
             t_pose_prefix: false,
             t_pose_imprecision_deg: T_POSE_IMPRECISION_DEG,
+            calibration_pose_error_deg: 0.0,
         }
     }
 }
@@ -99,7 +103,8 @@ impl Rig {
         } else {
             motion
         };
-        let subject = Subject::new(model, placements, motion);
+        let subject = Subject::new(model, placements, motion)
+            .with_calibration_pose_error(config.seed, config.calibration_pose_error_deg);
         let duration = subject.motion().duration_secs();
         let mut boards = Vec::new();
         for (i, segment) in Segment::ALL.into_iter().enumerate() {

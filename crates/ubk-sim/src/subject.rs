@@ -7,10 +7,11 @@
 //! orientation change over a central difference. Both use the analytic forward kinematics
 //! (ubk-core), so they are exact up to O(h²).
 
-use crate::motion::{Motion, ScriptPose};
+use crate::motion::{Motion, STATIC_SECS, ScriptPose};
 use crate::rng::SimRng;
 use crate::sensors::STANDARD_GRAVITY_M_S2;
 use nalgebra::Vector3;
+use ubk_core::kinematics::JointVariables;
 use ubk_core::kinematics::{self, BodyPose};
 use ubk_core::model::{BodyModel, Segment, SegmentMap, Side};
 use ubk_core::so3;
@@ -106,7 +107,13 @@ pub struct Subject {
     /// True sensor placements.
     pub placements: SegmentMap<SensorPlacement>,
     motion: Motion,
+    /// How far the subject holds the static calibration pose from the ideal one (joint
+    /// variables added during the static window, faded out over [`POSE_ERROR_FADE_SECS`]).
+    calibration_pose_error: JointVariables,
 }
+
+/// After the static window the calibration pose error fades out over this long, seconds.
+pub const POSE_ERROR_FADE_SECS: f64 = 1.0;
 
 /// Central-difference step for velocities and accelerations, seconds.
 const DIFF_STEP_SECS: f64 = 1e-3;
@@ -119,7 +126,50 @@ impl Subject {
             model: model.with_mounts(mounts),
             placements,
             motion,
+            calibration_pose_error: JointVariables::ZERO,
         }
+    }
+
+    /// The subject holds its static calibration pose off by `error_deg` at every joint: each
+    /// spherical joint turned by that angle about a random axis, each elbow flexed by it (an
+    /// elbow held "straight" is never hyperextended). Random per joint from `seed`.
+    pub fn with_calibration_pose_error(mut self, seed: u64, error_deg: f64) -> Self {
+        let mut rng = SimRng::new(seed).fork(0x706f_7365);
+        let angle = error_deg.to_radians();
+        let mut spherical = || {
+            let v = rng.normal3(1.0);
+            if v.norm() > 1e-9 {
+                v.normalize() * angle
+            } else {
+                Vec3::new(angle, 0.0, 0.0)
+            }
+        };
+        let mut e = JointVariables::ZERO;
+        e.waist = spherical();
+        e.shoulder.right = spherical();
+        e.shoulder.left = spherical();
+        e.elbow_rad.right = angle;
+        e.elbow_rad.left = angle;
+        self.calibration_pose_error = e;
+        self
+    }
+
+    /// The script's pose with the calibration pose error of the static window.
+    fn pose_at(&self, t_secs: f64) -> ScriptPose {
+        let mut pose = self.motion.pose_at(t_secs);
+        let u = ((t_secs - STATIC_SECS) / POSE_ERROR_FADE_SECS).clamp(0.0, 1.0);
+        // Smooth (min-jerk) fade so the rates stay continuous.
+        let fade = 1.0 - u * u * u * (10.0 - 15.0 * u + 6.0 * u * u);
+        if fade > 0.0 {
+            let e = &self.calibration_pose_error;
+            let q = &mut pose.joints;
+            q.waist += e.waist * fade;
+            for side in Side::ALL {
+                q.shoulder[side] += e.shoulder[side] * fade;
+                q.elbow_rad[side] += e.elbow_rad[side] * fade;
+            }
+        }
+        pose
     }
 
     /// The motion.
@@ -128,7 +178,7 @@ impl Subject {
     }
 
     fn sensor_frames(&self, t_secs: f64) -> (ScriptPose, BodyPose, SegmentMap<(Quat, Vec3)>) {
-        let pose = self.motion.pose_at(t_secs);
+        let pose = self.pose_at(t_secs);
         let body = kinematics::forward(&self.model, &pose.world_from_pelvis, &pose.joints);
         let origin = |s: Segment| match s {
             Segment::Pelvis => Vec3::zeros(),

@@ -10,13 +10,14 @@ mod diagnose;
 
 use indicatif::ProgressBar;
 use ubk_core::kinematics::JointVariables;
-use ubk_core::model::{BodyModel, Side};
+use ubk_core::model::{BodyModel, Segment, SegmentMap, Side};
 use ubk_core::so3;
+use ubk_core::types::Quat;
 use ubk_core::types::Vec3;
 use ubk_host::capture::Capture;
 use ubk_host::offline::{solve_capture, solve_capture_two_pose};
 use ubk_sim::motion::{MotionScript, STATIC_SECS, T_POSE_PREFIX_SECS, T_POSE_WINDOW_SECS};
-use ubk_sim::rig::{OfflineRun, RigConfig};
+use ubk_sim::rig::{OfflineRun, Rig, RigConfig};
 use ubk_sim::subject::nominal_placements;
 
 /// Arguments of `ubk eval paper`.
@@ -34,6 +35,14 @@ pub struct Args {
     /// calibration assumes, degrees rms per joint angle.
     #[arg(long, default_value_t = ubk_sim::rig::T_POSE_IMPRECISION_DEG)]
     pub t_pose_imprecision_deg: f64,
+    /// The simulated subject holds its calibration pose off by this many degrees at every
+    /// joint (spherical joints about a random axis, elbows flexed).
+    #[arg(long, default_value_t = 0.0)]
+    pub pose_error_deg: f64,
+    /// After the static calibration, the functional step: each elbow's hinge axis and the
+    /// arm mounts from the take's motion (`ubk_host::calibration::functional_elbows`).
+    #[arg(long)]
+    pub functional: bool,
     /// Instead of the figures, decompose the joint error of one experiment (`--script`):
     /// the chain re-run at the boards with parts replaced by the simulator's truth.
     #[arg(long, hide = true)]
@@ -137,10 +146,13 @@ pub fn run_experiment(
     seed: u64,
     protocol: Protocol,
     t_pose_imprecision_deg: f64,
+    pose_error_deg: f64,
+    functional: bool,
 ) -> anyhow::Result<ExperimentResult> {
     let mut config = RigConfig::realistic(script, seed);
     config.t_pose_prefix = protocol == Protocol::TwoPose;
     config.t_pose_imprecision_deg = t_pose_imprecision_deg;
+    config.calibration_pose_error_deg = pose_error_deg;
     let run = OfflineRun::generate(&config, None)
         .ok_or_else(|| anyhow::anyhow!("could not build the simulated rig"))?;
     let capture = Capture::from_simulation(&run);
@@ -172,6 +184,14 @@ pub fn run_experiment(
             calib.map_or(f64::NAN, |c| c.max_rate_rad_s.to_degrees())
         );
     }
+    let frames = match (functional, calib.as_ref().and_then(|c| c.model)) {
+        (true, Some(calibrated)) => {
+            let streamed = streamed_orientations(&config)?;
+            let (m, _) = ubk_host::calibration::functional_elbows(&calibrated, &streamed);
+            solve_capture(&capture, &m, None, &mut |_| {}).0
+        }
+        _ => frames,
+    };
     // The mapped host time runs the link's minimum delay behind the truth.
     let lag_secs = config.link.delay_mean_secs;
     let dt = ubk_sim::board::SENSOR_PERIOD_SECS;
@@ -229,6 +249,31 @@ pub fn run_experiment(
         per_joint_rms_deg: joint_errors.per_joint_rms_deg(),
         frames: compared,
     })
+}
+
+/// Every board's streamed orientation at every tick where all six streamed (the same run
+/// again at the boards, without the link): what the functional step reads.
+fn streamed_orientations(config: &RigConfig) -> anyhow::Result<Vec<SegmentMap<Quat>>> {
+    let mut config = config.clone();
+    config.autostart = true;
+    let mut rig = Rig::new(&config).ok_or_else(|| anyhow::anyhow!("could not build the rig"))?;
+    let duration = rig.subject.motion().duration_secs();
+    let mut out = Vec::new();
+    while rig.now_secs() < duration {
+        let (_, samples) = rig.tick();
+        let mut q = SegmentMap::splat(Quat::identity());
+        let mut complete = true;
+        for (s, sample) in Segment::ALL.into_iter().zip(samples) {
+            match sample {
+                Some(x) => q[s] = x.estimate,
+                None => complete = false,
+            }
+        }
+        if complete {
+            out.push(q);
+        }
+    }
+    Ok(out)
 }
 
 /// Runs the five experiments and prints the figures.
@@ -312,6 +357,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             args.seed,
             protocol,
             args.t_pose_imprecision_deg,
+            args.pose_error_deg,
+            args.functional,
         )?);
         bar.inc(1);
     }
@@ -320,6 +367,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         Protocol::OnePose => "one-pose (N)",
         Protocol::TwoPose => "two-pose (N, T)",
     };
+    println!(
+        "calibration pose error {}° per joint, functional step {}",
+        args.pose_error_deg,
+        if args.functional { "on" } else { "off" }
+    );
     match protocol {
         Protocol::OnePose => println!("calibration: {protocol_name}, seed {}", args.seed),
         Protocol::TwoPose => println!(
@@ -361,6 +413,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         "max_wrist_rms_cm": max_wrist,
         "max_joint_rms_deg": max_joint,
         "calibration": protocol_name,
+        "pose_error_deg": args.pose_error_deg,
+        "functional": args.functional,
     });
     println!("{json}");
     Ok(())
