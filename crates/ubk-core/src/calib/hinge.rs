@@ -169,7 +169,7 @@ impl RelativeAxisAccumulator {
         let off = (self.scatter.trace() - on).max(0.0);
         let ratio = math::sqrt(off / on.max(1e-300));
         let b = self.sum_b_from_a * axis_in_a;
-        if !(ratio <= MAX_OFF_AXIS_RATIO) || b.norm() < 1e-9 {
+        if ratio.is_nan() || ratio > MAX_OFF_AXIS_RATIO || b.norm() < 1e-9 {
             return Err(HingeError::NotAHinge {
                 off_axis_ratio: ratio,
             });
@@ -199,7 +199,7 @@ fn dominant_eigenvector(m: &Mat3) -> Vec3 {
     for _ in 0..200 {
         let next = m * v;
         let n = next.norm();
-        if !(n > 1e-300) {
+        if n.is_nan() || n <= 1e-300 {
             break;
         }
         v = next / n;
@@ -332,7 +332,7 @@ pub fn axes_from_rates(omega_a: &[Vec3], omega_b: &[Vec3]) -> Result<HingeAxes, 
         }
     }
     let ratio = math::sqrt(cost / perp.max(1e-300));
-    if !(ratio <= MAX_OFF_AXIS_RATIO) {
+    if ratio.is_nan() || ratio > MAX_OFF_AXIS_RATIO {
         return Err(HingeError::NotAHinge {
             off_axis_ratio: ratio,
         });
