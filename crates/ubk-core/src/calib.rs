@@ -321,7 +321,9 @@ pub fn functional_elbow(
         from_upper = -from_upper;
         from_forearm = -from_forearm;
     }
-    let disagreement_rad = from_upper.angle(&from_forearm);
+    // atan2 of the cross and dot products: exact near 0, where an acos is not.
+    let angle = |a: &Vec3, b: &Vec3| math::atan2(a.cross(b).norm(), a.dot(b));
+    let disagreement_rad = angle(&from_upper, &from_forearm);
     let sum = from_upper + from_forearm;
     let axis = if sum.norm() > 1e-9 {
         sum.normalize()
@@ -333,7 +335,7 @@ pub fn functional_elbow(
         upper_arm_from_sensor: rotation_between(&from_upper, &axis) * mounts[ua],
         forearm_from_sensor: rotation_between(&from_forearm, &axis) * mounts[fa],
         disagreement_rad,
-        change_rad: axis.angle(&previous),
+        change_rad: angle(&axis, &previous),
     }
 }
 
