@@ -20,13 +20,17 @@ step() { printf '\n==> firmware: %s\n' "$*"; }
 
 step "format"
 # The firmware packages only (`--all` would also take the path dependencies in crates/).
-cargo fmt --check -p ubk-node -p ubk-board-bluepill -p ubk-board-qemu
+cargo fmt --check -p ubk-board-bluepill -p ubk-board-qemu
+(cd "$repo" && cargo fmt --check -p ubk-node)
 
+# ubk-node (crates/ubk-node) is a host-workspace crate, like ubk-core: the simulator runs it
+# too. It is tested there, on the host, and built here for the boards.
 step "node logic on the host ($host)"
-cargo test --locked -p ubk-node --target "$host"
+(cd "$repo" && CARGO_TARGET_DIR=$host_target cargo test --locked -p ubk-node)
 
 step "clippy"
-cargo clippy --locked -p ubk-node --target "$host" --all-targets -- -D warnings
+(cd "$repo" && CARGO_TARGET_DIR=$host_target \
+  cargo clippy --locked -p ubk-node --all-targets -- -D warnings)
 # One invocation per board: built together, cargo would unify the blue pill's device
 # features (its interrupt vector table) into the QEMU board.
 cargo clippy --locked --release -p ubk-board-bluepill -- -D warnings
