@@ -83,7 +83,7 @@ fn bump(c: &mut u16) {
 }
 
 /// The application. One per board; lives in a `static` or on the main stack (≈1.5 KiB).
-#[derive(Debug)]
+#[derive(Debug, Clone)]
 pub struct Node {
     cfg: NodeConfig,
     si: SiScales,
@@ -162,6 +162,12 @@ impl Node {
     /// The fusion filter (read-only).
     pub fn fusion(&self) -> &Fusion {
         &self.fusion
+    }
+
+    /// The gyro offset from the last accepted bias calibration, ADC counts, subtracted from
+    /// every reading (zero until one is accepted).
+    pub fn gyro_offset_counts(&self) -> [i16; 3] {
+        self.gyro_offset_counts
     }
 
     /// True once a `Reboot` was acknowledged: the board drains [`tx`](Self::tx) and resets.
@@ -498,7 +504,8 @@ impl Node {
         }
     }
 
-    fn hello(&self) -> Hello {
+    /// The hello this board sends: at start-up and on `GetInfo`.
+    pub fn hello(&self) -> Hello {
         Hello {
             protocol_version: PROTOCOL_VERSION,
             firmware: crate::FIRMWARE_VERSION,

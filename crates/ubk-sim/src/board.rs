@@ -1,30 +1,40 @@
-//! A virtual IMU board: the three sensor models, the firmware's fusion filter and framing,
-//! a board clock and a faulty link. It answers the protocol's commands like the firmware.
+//! A virtual IMU board: the firmware's own application ([`ubk_node::Node`]) on simulated
+//! sensors and a simulated board clock, behind a faulty link.
 //!
-//! [`VirtualBoard::tick`] runs one 200 Hz sensor period from the subject's true kinematics;
+//! The node does what it does on a real board (commands, gyro-bias capture, the counts' SI
+//! conversion, fusion, framing); this module only gives it a board (its `hardware` module)
+//! and carries its bytes. [`VirtualBoard::tick`] runs one 200 Hz sensor period from the
+//! subject's true kinematics, ticking the node at the rate it set its sample timer to;
 //! [`VirtualBoard::receive`] feeds it bytes from the host. Outgoing frames wait in an outbox
 //! stamped with their arrival time at the host (after the link's delay), which the caller
 //! drains as time passes ([`VirtualBoard::take_due`]).
+
+mod hardware;
 
 use crate::clock::BoardClock;
 use crate::link::{Delivery, LinkFaultConfig, LinkFaults};
 use crate::rng::SimRng;
 use crate::sensors::{Adxl345, ErrorLevel, Hmc5843, Lpy5150al, earth_field_in_world};
 use crate::subject::ImuTruth;
+use hardware::SimHardware;
 use std::collections::VecDeque;
-use ubk_core::fusion::{Fusion, FusionConfig};
+use ubk_core::fusion::FusionConfig;
 use ubk_core::model::Segment;
 use ubk_core::types::{Quat, Vec3};
+use ubk_node::{Node, NodeConfig};
 use ubk_proto::{
-    Ack, Action, BoardId, Decoder, FirmwareVersion, Hello, MAX_FRAME_LEN, Message, Nack,
-    NackReason, Name, Quaternion, RawSample, RawScales, Sample, SampleFlags, Sensors, Status,
-    Streams, encode_frame,
+    Action, BoardId, Command, Decoder, Hello, MAX_FRAME_LEN, Message, Name, RawScales, Sensors,
+    Streams, encode_frame, msg_type,
 };
 
 /// The board's sensor period, seconds (the ADXL345's and the ADC's 200 Hz).
-pub const SENSOR_PERIOD_SECS: f64 = 1.0 / 200.0;
+pub const SENSOR_PERIOD_SECS: f64 = 1.0 / SENSOR_RATE_HZ as f64;
+/// The sensor rate, Hz: also the highest sample rate the board accepts.
+pub const SENSOR_RATE_HZ: u16 = 200;
 /// Sensor periods per magnetometer sample (HMC5843 at 50 Hz).
 pub const MAG_DECIMATION: u64 = 4;
+/// The node's tick rate while not streaming, Hz (the blue pill's).
+pub const IDLE_RATE_HZ: u16 = 50;
 
 /// A transient magnetic disturbance (a steel object, a loudspeaker) near one board.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -35,22 +45,6 @@ pub struct MagDisturbance {
     pub duration_secs: f64,
     /// The added field, world frame, gauss.
     pub field_in_world_gauss: Vec3,
-}
-
-/// Largest spread (max − min, any axis) of the gyro readings during a bias capture for the
-/// board to count as at rest, rad/s (3°/s: a few times the LPY5150AL's noise through the
-/// 12-bit ADC, far below any deliberate motion).
-pub const BIAS_REST_SPREAD_RAD_S: f64 = 3.0 * core::f64::consts::PI / 180.0;
-
-/// A gyro-bias capture in progress.
-#[derive(Debug, Clone, Copy)]
-struct BiasCapture {
-    command_id: u8,
-    ticks_left: u32,
-    count: u32,
-    sum: Vec3,
-    min: Vec3,
-    max: Vec3,
 }
 
 /// Everything that makes one board unlike another.
@@ -94,7 +88,8 @@ pub struct Outgoing {
 pub struct SampleTruth {
     /// Simulation time of the reading.
     pub t_secs: f64,
-    /// The board timestamp it was sent with.
+    /// The board timestamp it was sent with (the board clock's reading if the tick streamed
+    /// neither orientations nor raw samples).
     pub t_micros: u32,
     /// True `world_from_sensor`.
     pub world_from_sensor: Quat,
@@ -108,28 +103,54 @@ pub struct SampleTruth {
 #[derive(Debug, Clone)]
 pub struct VirtualBoard {
     config: BoardConfig,
-    accel: Adxl345,
-    gyro: Lpy5150al,
-    mag: Hmc5843,
-    fusion: Fusion,
+    node: Node,
+    hw: SimHardware,
     link: LinkFaults,
-    decoder: Decoder,
-    earth_field_in_world: Vec3,
-    ticks: u64,
-    /// Gyro bias measured by the last `CalibrateGyroBias`, rad/s, subtracted before fusion.
-    gyro_offset_rad_s: Vec3,
-    /// A `CalibrateGyroBias` in progress.
-    bias_capture: Option<BiasCapture>,
-    seq: u8,
-    streaming: Option<(u16, Streams)>,
-    name: Name,
+    /// Sample-timer phase, in node ticks × sensor rate: the node ticks whenever it reaches
+    /// [`SENSOR_RATE_HZ`], so at exactly the rate it set, in step with the sensor periods.
+    timer_phase: u32,
+    /// Watches the node's frames for what the caller is told (sample times, bias captures).
+    watch: Decoder,
+    /// Bytes of the node's frame not yet complete.
+    frame: Vec<u8>,
+    /// Scratch for the bytes drained from the node.
+    drained: Vec<u8>,
+    /// A `CalibrateGyroBias` was accepted since power-on.
+    bias_measured: bool,
     outbox: VecDeque<Outgoing>,
-    rx_errors: u16,
-    dropped: u16,
 }
 
-fn to_f32(v: &Vec3) -> [f32; 3] {
-    [v.x as f32, v.y as f32, v.z as f32]
+/// The raw scales of the simulated parts, as the protocol's integers (the real board rounds
+/// its own the same way, [`ubk_node::convert::board_scales`]): the ideal gyro's zero-rate
+/// reading, which the node subtracts before its bias capture has measured the unit's own.
+fn sensor_scales() -> RawScales {
+    let ideal_gyro_zero =
+        Lpy5150al::new(ErrorLevel::Ideal, SimRng::new(0)).sample_counts(Vec3::zeros());
+    RawScales {
+        accel_ug_per_lsb: (Adxl345::LSB_M_S2 / crate::sensors::STANDARD_GRAVITY_M_S2 * 1e6).round()
+            as u16,
+        gyro_urad_s_per_lsb: (Lpy5150al::lsb_rad_s() * 1e6).round() as u32,
+        gyro_zero_counts: ideal_gyro_zero[0],
+        mag_counts_per_gauss: Hmc5843::COUNTS_PER_GAUSS as u16,
+    }
+}
+
+fn board_id(config: &BoardConfig) -> BoardId {
+    let mut id = [0u8; 12];
+    id[..4].copy_from_slice(b"UBKS");
+    id[4] = config.index;
+    id[5..].copy_from_slice(&config.seed.to_le_bytes()[..7]);
+    BoardId(id)
+}
+
+/// Feeds `action` to `node` as a framed command from the host.
+fn command(node: &mut Node, hw: &mut SimHardware, id: u8, action: Action) {
+    let mut buf = [0u8; MAX_FRAME_LEN];
+    if let Ok(n) = encode_frame(&Message::Command(Command { id, action }), &mut buf) {
+        for &b in &buf[..n] {
+            node.receive(b, hw);
+        }
+    }
 }
 
 impl VirtualBoard {
@@ -137,31 +158,61 @@ impl VirtualBoard {
     /// configuration were invalid (it is the firmware's default).
     pub fn new(config: BoardConfig) -> Option<Self> {
         let rng = SimRng::new(config.seed);
-        let fusion = Fusion::new(config.fusion, SENSOR_PERIOD_SECS as f32).ok()?;
         let levels = config.per_sensor_errors.unwrap_or([config.errors; 3]);
-        let name = Name::new(config.segment.name()).unwrap_or_default();
-        let streaming = config
-            .autostart
-            .then_some((200, Streams::ORIENTATION | Streams::STATUS));
+        let mut hw = SimHardware::new(
+            (
+                Adxl345::new(levels[0], rng.fork(1)),
+                Lpy5150al::new(levels[1], rng.fork(2)),
+                Hmc5843::new(levels[2], rng.fork(3)),
+            ),
+            config.clock,
+            config.disturbances.clone(),
+            earth_field_in_world(0.5, 53.5_f64.to_radians()),
+        );
+        let mut node = Self::power_on(&config, &mut hw)?;
+        // Nobody listens at power-on: the hello (and an autostart's ack) go nowhere; the
+        // caller announces the board when a host connects.
+        node.tx().drain(|_| true);
         Some(Self {
-            accel: Adxl345::new(levels[0], rng.fork(1)),
-            gyro: Lpy5150al::new(levels[1], rng.fork(2)),
-            mag: Hmc5843::new(levels[2], rng.fork(3)),
+            node,
+            hw,
             link: LinkFaults::new(config.link, rng.fork(4)),
-            fusion,
-            decoder: Decoder::new(),
-            earth_field_in_world: earth_field_in_world(0.5, 53.5_f64.to_radians()),
-            ticks: 0,
-            gyro_offset_rad_s: Vec3::zeros(),
-            bias_capture: None,
-            seq: 0,
-            streaming,
-            name,
+            timer_phase: 0,
+            watch: Decoder::new(),
+            frame: Vec::with_capacity(MAX_FRAME_LEN),
+            drained: Vec::new(),
+            bias_measured: false,
             outbox: VecDeque::new(),
-            rx_errors: 0,
-            dropped: 0,
             config,
         })
+    }
+
+    /// A freshly started node on `hw`, streaming already if the board autostarts.
+    fn power_on(config: &BoardConfig, hw: &mut SimHardware) -> Option<Node> {
+        let mut node = Node::new(NodeConfig {
+            board_id: board_id(config),
+            name: Name::new(config.segment.name()).unwrap_or_default(),
+            max_rate_hz: SENSOR_RATE_HZ,
+            idle_rate_hz: IDLE_RATE_HZ,
+            sensors: Sensors::ACCEL | Sensors::GYRO | Sensors::MAG,
+            scales: sensor_scales(),
+            fusion: config.fusion,
+        })
+        .ok()?;
+        hw.rate_hz = node.rate_hz();
+        if config.autostart {
+            let streams = Streams::ORIENTATION | Streams::STATUS;
+            command(
+                &mut node,
+                hw,
+                0,
+                Action::StartStreaming {
+                    rate_hz: SENSOR_RATE_HZ,
+                    streams,
+                },
+            );
+        }
+        Some(node)
     }
 
     /// The board's configuration.
@@ -171,36 +222,22 @@ impl VirtualBoard {
 
     /// The board's unique id.
     pub fn board_id(&self) -> BoardId {
-        let mut id = [0u8; 12];
-        id[..4].copy_from_slice(b"UBKS");
-        id[4] = self.config.index;
-        id[5..].copy_from_slice(&self.config.seed.to_le_bytes()[..7]);
-        BoardId(id)
+        board_id(&self.config)
     }
 
     /// The hello this board sends.
     pub fn hello(&self) -> Hello {
-        let (rate_hz, streams) = self.streaming.unwrap_or((0, Streams::EMPTY));
-        Hello {
-            protocol_version: ubk_proto::PROTOCOL_VERSION,
-            firmware: FirmwareVersion {
-                major: 0,
-                minor: 1,
-                patch: 0,
-            },
-            board_id: self.board_id(),
-            sensors: Sensors::ACCEL | Sensors::GYRO | Sensors::MAG,
-            rate_hz,
-            max_rate_hz: 200,
-            streams,
-            scales: RawScales::default(),
-            name: self.name,
-        }
+        self.node.hello()
     }
 
     /// Whether the board is streaming.
     pub fn is_streaming(&self) -> bool {
-        self.streaming.is_some()
+        self.node.is_streaming()
+    }
+
+    /// The node the board runs (read-only).
+    pub fn node(&self) -> &Node {
+        &self.node
     }
 
     /// Forces the link down for `secs` from `now_secs` (a vanished port).
@@ -213,256 +250,129 @@ impl VirtualBoard {
         self.link.is_down(now_secs)
     }
 
-    fn send(&mut self, message: &Message, now_secs: f64) {
-        let mut buf = [0u8; MAX_FRAME_LEN];
-        let Ok(n) = encode_frame(message, &mut buf) else {
-            return;
-        };
-        let mut bytes = buf[..n].to_vec();
-        match self.link.transmit(now_secs, &mut bytes) {
-            Delivery::Arrives { at_secs } => self.outbox.push_back(Outgoing { at_secs, bytes }),
-            Delivery::Lost | Delivery::Down => self.dropped = self.dropped.saturating_add(1),
-        }
-    }
-
     /// Sends a hello now (on boot, or when a host connects).
     pub fn announce(&mut self, now_secs: f64) {
-        let hello = self.hello();
-        self.send(&Message::Hello(hello), now_secs);
-    }
-
-    fn board_micros(&self, now_secs: f64) -> u32 {
-        // The firmware's 32-bit microsecond timer wraps.
-        (self.config.clock.board_micros(now_secs) & 0xFFFF_FFFF) as u32
-    }
-
-    /// Bytes from the host (commands). Each decoded command is answered.
-    pub fn receive(&mut self, mut bytes: &[u8], now_secs: f64) {
-        while let Some(result) = self.decoder.feed(&mut bytes) {
-            match result {
-                Ok(Message::Command(cmd)) => self.handle(cmd.id, cmd.action, now_secs),
-                Ok(_) => {}
-                Err(_) => self.rx_errors = self.rx_errors.saturating_add(1),
-            }
+        let mut buf = [0u8; MAX_FRAME_LEN];
+        if let Ok(n) = encode_frame(&Message::Hello(self.node.hello()), &mut buf) {
+            self.transmit(buf[..n].to_vec(), now_secs);
         }
     }
 
-    fn handle(&mut self, id: u8, action: Action, now_secs: f64) {
-        let ack = |board: &Self| {
-            Message::Ack(Ack {
-                command_id: id,
-                command_type: action.msg_type(),
-                t_micros: board.board_micros(now_secs),
-            })
-        };
-        let nack = |reason| {
-            Message::Nack(Nack {
-                command_id: id,
-                command_type: action.msg_type(),
-                reason,
-            })
-        };
-        let reply = match action {
-            Action::StartStreaming { rate_hz, streams } => {
-                if rate_hz == 0 || rate_hz > 200 {
-                    nack(NackReason::InvalidArgument)
-                } else {
-                    self.streaming = Some((rate_hz, streams));
-                    self.seq = 0;
-                    ack(self)
-                }
-            }
-            Action::StopStreaming => {
-                self.streaming = None;
-                ack(self)
-            }
-            Action::Identify { .. } => ack(self),
-            Action::CalibrateGyroBias { duration_ms } => {
-                // Answered when the window is over (see `tick`).
-                self.bias_capture = Some(BiasCapture {
-                    command_id: id,
-                    ticks_left: (f64::from(duration_ms.max(1)) * 1e-3 / SENSOR_PERIOD_SECS).ceil()
-                        as u32,
-                    count: 0,
-                    sum: Vec3::zeros(),
-                    min: Vec3::repeat(f64::INFINITY),
-                    max: Vec3::repeat(f64::NEG_INFINITY),
-                });
-                return;
-            }
-            Action::SetName(name) => {
-                if self.streaming.is_some() {
-                    nack(NackReason::WrongState)
-                } else {
-                    self.name = name;
-                    ack(self)
-                }
-            }
-            Action::SetTime { t_micros } => {
-                let now_board = self.config.clock.board_secs(now_secs);
-                self.config.clock.offset_secs += f64::from(t_micros) * 1e-6 - now_board;
-                ack(self)
-            }
-            Action::GetInfo => {
-                let a = ack(self);
-                self.send(&a, now_secs);
-                Message::Hello(self.hello())
-            }
-            Action::Reboot => {
-                self.streaming = None;
-                ack(self)
-            }
-        };
-        self.send(&reply, now_secs);
+    fn transmit(&mut self, mut bytes: Vec<u8>, now_secs: f64) {
+        match self.link.transmit(now_secs, &mut bytes) {
+            Delivery::Arrives { at_secs } => self.outbox.push_back(Outgoing { at_secs, bytes }),
+            // Lost on the link: the host never hears of it.
+            Delivery::Lost | Delivery::Down => {}
+        }
     }
 
-    /// Feeds a gyro reading to a bias capture in progress; at its end applies the mean as the
-    /// new offset and acks, or nacks `NotAtRest` if the readings spread more than
-    /// [`BIAS_REST_SPREAD_RAD_S`] (the board moved).
-    fn capture_bias(&mut self, gyro_rad_s: &Vec3, now_secs: f64) {
-        let Some(c) = &mut self.bias_capture else {
-            return;
-        };
-        c.count += 1;
-        c.sum += gyro_rad_s;
-        c.min = c.min.inf(gyro_rad_s);
-        c.max = c.max.sup(gyro_rad_s);
-        c.ticks_left = c.ticks_left.saturating_sub(1);
-        if c.ticks_left > 0 {
-            return;
+    /// Bytes from the host (commands), each given to the node, which answers them.
+    pub fn receive(&mut self, bytes: &[u8], now_secs: f64) {
+        self.hw.now_secs = now_secs;
+        for &b in bytes {
+            self.node.receive(b, &mut self.hw);
         }
-        let c = *c;
-        self.bias_capture = None;
-        let command_type = Action::CalibrateGyroBias { duration_ms: 0 }.msg_type();
-        let at_rest = (c.max - c.min).max() <= BIAS_REST_SPREAD_RAD_S;
-        let reply = if at_rest && c.count > 0 {
-            self.gyro_offset_rad_s = c.sum / f64::from(c.count);
-            Message::Ack(Ack {
-                command_id: c.command_id,
-                command_type,
-                t_micros: self.board_micros(now_secs),
-            })
-        } else {
-            Message::Nack(Nack {
-                command_id: c.command_id,
-                command_type,
-                reason: NackReason::NotAtRest,
-            })
+        self.flush(now_secs);
+    }
+
+    /// Sends what the node queued, frame by frame, through the link; returns the board time
+    /// of the last orientation or raw sample among it. Reboots the node if it asked to.
+    fn flush(&mut self, now_secs: f64) -> Option<u32> {
+        let mut drained = std::mem::take(&mut self.drained);
+        drained.clear();
+        self.node.tx().drain(|b| {
+            drained.push(b);
+            true
+        });
+        let mut sample_micros = None;
+        for &b in &drained {
+            self.frame.push(b);
+            match self.watch.push(b) {
+                Some(Ok(Message::Sample(s))) => sample_micros = Some(s.t_micros),
+                Some(Ok(Message::RawSample(r))) => sample_micros = Some(r.t_micros),
+                Some(Ok(Message::Ack(a))) if a.command_type == msg_type::CALIBRATE_GYRO_BIAS => {
+                    self.bias_measured = true;
+                }
+                _ => {}
+            }
+            if b == 0 {
+                let frame = std::mem::replace(&mut self.frame, Vec::with_capacity(MAX_FRAME_LEN));
+                self.transmit(frame, now_secs);
+            }
+        }
+        self.drained = drained;
+        if self.node.reboot_requested() {
+            self.reboot(now_secs);
+        }
+        sample_micros
+    }
+
+    /// What a reset does: the node starts again (its hello goes out: a host is connected),
+    /// its gyro offset and clock setting gone, and the board's timer restarts from zero.
+    fn reboot(&mut self, now_secs: f64) {
+        self.hw.clock = BoardClock {
+            offset_secs: -now_secs,
+            ..self.hw.clock
         };
-        self.send(&reply, now_secs);
+        if let Some(node) = Self::power_on(&self.config, &mut self.hw) {
+            self.node = node;
+            self.bias_measured = false;
+            self.timer_phase = 0;
+            self.flush(now_secs);
+        }
     }
 
     /// This unit's constant sensor errors: accelerometer (m/s²), gyroscope (rad/s) and
     /// magnetometer (gauss), as drawn at power-on (for diagnostics against the truth).
     pub fn sensor_errors(&self) -> [crate::sensors::TriaxialErrors; 3] {
-        [self.accel.errors, self.gyro.errors, self.mag.errors]
+        [
+            self.hw.accel.errors,
+            self.hw.gyro.errors,
+            self.hw.mag.errors,
+        ]
     }
 
-    /// The gyro offset in use (from the last successful `CalibrateGyroBias`), rad/s.
+    /// The gyro bias the last accepted `CalibrateGyroBias` measured, rad/s: the rate the
+    /// sensor model gives for the count the node now takes as zero (the announced zero plus
+    /// its offset). Zero until a capture is accepted.
     pub fn gyro_offset_rad_s(&self) -> Vec3 {
-        self.gyro_offset_rad_s
-    }
-
-    /// The rate the fusion takes (offset removed), as gyro counts in the scales the hello
-    /// announces: what the firmware streams (its counts are after its offset, and convert
-    /// with those scales to what it fuses). The board model's own ADC conversion differs from
-    /// the nominal scales by a fraction of a count; expressing the fused rate in them keeps
-    /// a host's re-fusion of the stream within half a count of the board's input.
-    fn announced_gyro_counts(fused_rad_s: &Vec3) -> [u16; 3] {
-        let scales = RawScales::default();
-        let lsb = f64::from(scales.gyro_urad_s_per_lsb) * 1e-6;
-        let zero = f64::from(scales.gyro_zero_counts);
-        [0, 1, 2].map(|j| (fused_rad_s[j] / lsb + zero).round().clamp(0.0, 65_535.0) as u16)
+        if !self.bias_measured {
+            return Vec3::zeros();
+        }
+        let zero = i32::from(self.node.hello().scales.gyro_zero_counts);
+        let offset = self.node.gyro_offset_counts();
+        let counts = offset.map(|o| (zero + i32::from(o)).clamp(0, i32::from(u16::MAX)) as u16);
+        Lpy5150al::counts_to_rad_s(counts)
     }
 
     /// One sensor period at simulation time `now_secs` with the segment's true kinematics.
     /// Returns the truth of the sample if one was streamed.
     pub fn tick(&mut self, truth: &ImuTruth, now_secs: f64) -> Option<SampleTruth> {
-        let accel_counts = self
-            .accel
-            .sample_counts(truth.specific_force_in_sensor_m_s2);
-        let gyro_counts = self.gyro.sample_counts(truth.omega_in_sensor_rad_s);
-        let accel = Adxl345::counts_to_m_s2(accel_counts);
-        let raw_gyro = Lpy5150al::counts_to_rad_s(gyro_counts);
-        self.capture_bias(&raw_gyro, now_secs);
-        let gyro = raw_gyro - self.gyro_offset_rad_s;
-        let _ = self.fusion.update_imu(to_f32(&gyro), to_f32(&accel));
-        // Ticks without a magnetometer reading carry the firmware's marker for that.
-        let mut mag_counts = RawSample::MAG_NONE;
-        if self.ticks.is_multiple_of(MAG_DECIMATION) {
-            let mut field = self.earth_field_in_world;
-            for d in &self.config.disturbances {
-                if now_secs >= d.start_secs && now_secs < d.start_secs + d.duration_secs {
-                    field += d.field_in_world_gauss;
-                }
-            }
-            mag_counts = self
-                .mag
-                .sample_counts(truth.world_from_sensor.inverse() * field);
-            let _ = self
-                .fusion
-                .update_mag(to_f32(&Hmc5843::counts_to_gauss(mag_counts)));
+        self.hw.truth = *truth;
+        self.hw.now_secs = now_secs;
+        let mut streamed = false;
+        self.timer_phase += u32::from(self.hw.rate_hz);
+        while self.timer_phase >= u32::from(SENSOR_RATE_HZ) {
+            self.timer_phase -= u32::from(SENSOR_RATE_HZ);
+            streamed |= self.node.is_streaming();
+            self.node.tick(&mut self.hw);
         }
-        self.ticks += 1;
-
-        let (rate_hz, streams) = self.streaming?;
-        let decimation = (200 / u64::from(rate_hz.max(1))).max(1);
-        if !self.ticks.is_multiple_of(decimation) {
+        self.hw.sensor_periods += 1;
+        let sample_micros = self.flush(now_secs);
+        if !streamed {
             return None;
         }
-        let t_micros = self.board_micros(now_secs);
-        let q = self.fusion.world_from_sensor();
-        let estimate = Quaternion::from_wxyz([q.w, q.x, q.y, q.z]);
-        let flags_in = self.fusion.flags();
-        let flags = SampleFlags::EMPTY
-            .with(SampleFlags::REST, flags_in.rest)
-            .with(SampleFlags::MAG_DISTURBED, flags_in.mag_disturbed)
-            .with(SampleFlags::BIAS_CONVERGED, flags_in.bias_converged);
-        let seq = self.seq;
-        self.seq = self.seq.wrapping_add(1);
-        if streams.contains(Streams::ORIENTATION)
-            && let Ok(packed) = estimate.pack()
-        {
-            self.send(
-                &Message::Sample(Sample {
-                    seq,
-                    t_micros,
-                    world_from_sensor: packed,
-                    flags,
-                }),
-                now_secs,
-            );
-        }
-        if streams.contains(Streams::RAW) {
-            self.send(
-                &Message::RawSample(RawSample {
-                    seq,
-                    t_micros,
-                    accel: accel_counts,
-                    gyro: Self::announced_gyro_counts(&gyro),
-                    mag: mag_counts,
-                }),
-                now_secs,
-            );
-        }
-        if streams.contains(Streams::STATUS) && self.ticks.is_multiple_of(200) {
-            let status = Status {
-                t_micros,
-                battery_mv: 3900u16.saturating_sub((now_secs / 60.0) as u16),
-                temperature_centi_c: 3100,
-                bus_errors: 0,
-                overruns: 0,
-                dropped_samples: self.dropped,
-                rx_errors: self.rx_errors,
-            };
-            self.send(&Message::Status(status), now_secs);
-        }
+        let t_micros = match sample_micros {
+            Some(t) => t,
+            None => ubk_node::Hardware::now_micros(&mut self.hw),
+        };
+        let fusion = self.node.fusion();
         Some(SampleTruth {
             t_secs: now_secs,
             t_micros,
             world_from_sensor: truth.world_from_sensor,
-            estimate: q.into(),
-            estimate_6d: self.fusion.world_from_sensor_6d().into(),
+            estimate: fusion.world_from_sensor().into(),
+            estimate_6d: fusion.world_from_sensor_6d().into(),
         })
     }
 
@@ -479,10 +389,10 @@ impl VirtualBoard {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::clock::BoardClock;
     use crate::motion::{Motion, MotionScript};
     use crate::subject::{Subject, nominal_placements};
     use ubk_core::model::BodyModel;
+    use ubk_proto::{Ack, Nack, NackReason, RawSample, Sample};
 
     fn config(autostart: bool) -> BoardConfig {
         BoardConfig {
@@ -496,6 +406,35 @@ mod tests {
             autostart,
             fusion: FusionConfig::DEFAULT,
             per_sensor_errors: None,
+        }
+    }
+
+    fn send(board: &mut VirtualBoard, id: u8, action: Action, now_secs: f64) {
+        let mut buf = [0u8; MAX_FRAME_LEN];
+        let n = encode_frame(&Message::Command(Command { id, action }), &mut buf).unwrap();
+        board.receive(&buf[..n], now_secs);
+    }
+
+    fn replies(board: &mut VirtualBoard, now_secs: f64) -> Vec<Message> {
+        let mut out = Vec::new();
+        board.take_due(now_secs, &mut out);
+        let mut decoder = Decoder::new();
+        let mut msgs = Vec::new();
+        for o in &out {
+            let mut bytes = &o.bytes[..];
+            while let Some(m) = decoder.feed(&mut bytes) {
+                msgs.push(m.unwrap());
+            }
+        }
+        msgs
+    }
+
+    fn at_rest() -> ImuTruth {
+        ImuTruth {
+            world_from_sensor: Quat::identity(),
+            omega_in_sensor_rad_s: Vec3::zeros(),
+            specific_force_in_sensor_m_s2: Vec3::new(0.0, 0.0, 9.81),
+            position_in_world_m: Vec3::zeros(),
         }
     }
 
@@ -527,62 +466,106 @@ mod tests {
 
     #[test]
     fn answers_commands_and_streams_only_when_asked() {
-        let model = BodyModel::from_height(1.75).unwrap();
-        let subject = Subject::new(
-            model,
-            nominal_placements(&model),
-            Motion::new(MotionScript::ArmStill),
-        );
         let mut board = VirtualBoard::new(config(false)).unwrap();
-        let truth = subject.truth_at(0.0);
-        assert!(board.tick(&truth.imu[Segment::Torso], 0.0).is_none());
-        let mut buf = [0u8; MAX_FRAME_LEN];
-        let cmd = Message::Command(ubk_proto::Command {
-            id: 7,
-            action: Action::StartStreaming {
+        assert!(board.tick(&at_rest(), 0.0).is_none());
+        // Power-on says nothing: the hello goes out when a host connects.
+        assert!(replies(&mut board, 1.0).is_empty());
+        board.announce(0.0);
+        let hello = replies(&mut board, 1.0);
+        assert!(
+            matches!(hello[..], [Message::Hello(h)] if h.rate_hz == 0 && h.name.as_str() == "torso"),
+            "{hello:?}"
+        );
+        send(
+            &mut board,
+            7,
+            Action::StartStreaming {
                 rate_hz: 200,
                 streams: Streams::ORIENTATION,
             },
-        });
-        let n = encode_frame(&cmd, &mut buf).unwrap();
-        board.receive(&buf[..n], 0.0);
-        assert!(board.tick(&truth.imu[Segment::Torso], 0.005).is_some());
-        let mut out = Vec::new();
-        board.take_due(1.0, &mut out);
-        let mut decoder = Decoder::new();
-        let mut msgs = Vec::new();
-        for o in &out {
-            let mut bytes = &o.bytes[..];
-            while let Some(m) = decoder.feed(&mut bytes) {
-                msgs.push(m.unwrap());
-            }
-        }
+            0.0,
+        );
+        assert!(board.tick(&at_rest(), 0.005).is_some());
+        let msgs = replies(&mut board, 1.0);
         assert!(matches!(msgs[0], Message::Ack(Ack { command_id: 7, .. })));
         assert!(matches!(msgs[1], Message::Sample(_)));
     }
 
-    fn replies(board: &mut VirtualBoard, now_secs: f64) -> Vec<Message> {
-        let mut out = Vec::new();
-        board.take_due(now_secs, &mut out);
-        let mut decoder = Decoder::new();
-        let mut msgs = Vec::new();
-        for o in &out {
-            let mut bytes = &o.bytes[..];
-            while let Some(m) = decoder.feed(&mut bytes) {
-                msgs.push(m.unwrap());
+    #[test]
+    fn an_autostarting_board_streams_from_power_on_and_says_so() {
+        let mut board = VirtualBoard::new(config(true)).unwrap();
+        assert!(board.is_streaming());
+        assert!(board.tick(&at_rest(), 0.0).is_some());
+        board.announce(0.0);
+        let hello = replies(&mut board, 1.0).into_iter().find_map(|m| match m {
+            Message::Hello(h) => Some(h),
+            _ => None,
+        });
+        assert_eq!(
+            hello.map(|h| (h.rate_hz, h.streams)),
+            Some((200, Streams::ORIENTATION | Streams::STATUS))
+        );
+    }
+
+    /// The node ticks at the rate the host asked for, not the sensor's: one sample every
+    /// `200 / rate` sensor periods, a magnetometer reading every 20 ms, and the fusion's
+    /// period is the stream's.
+    #[test]
+    fn the_node_runs_at_the_rate_the_host_asks() {
+        for (rate_hz, samples, mag_every) in
+            [(200u16, 400usize, 4usize), (100, 200, 2), (40, 80, 1)]
+        {
+            let mut board = VirtualBoard::new(config(false)).unwrap();
+            send(
+                &mut board,
+                1,
+                Action::StartStreaming {
+                    rate_hz,
+                    streams: Streams::RAW,
+                },
+                0.0,
+            );
+            let mut streamed = 0;
+            for i in 0..400 {
+                let t = i as f64 * SENSOR_PERIOD_SECS;
+                streamed += usize::from(board.tick(&at_rest(), t).is_some());
             }
+            let raws: Vec<RawSample> = replies(&mut board, 10.0)
+                .into_iter()
+                .filter_map(|m| match m {
+                    Message::RawSample(r) => Some(r),
+                    _ => None,
+                })
+                .collect();
+            assert_eq!((streamed, raws.len()), (samples, samples), "{rate_hz} Hz");
+            // The board clock truncates to whole microseconds.
+            let period_us = 1_000_000 / u32::from(rate_hz);
+            assert!(
+                raws.windows(2)
+                    .all(|w| (w[1].t_micros - w[0].t_micros).abs_diff(period_us) <= 1),
+                "{rate_hz} Hz"
+            );
+            for (k, r) in raws.iter().enumerate() {
+                assert_eq!(
+                    r.mag_counts().is_some(),
+                    k % mag_every == 0,
+                    "{rate_hz} Hz #{k}"
+                );
+            }
+            assert_eq!(
+                board.node().fusion().sample_period_secs(),
+                ubk_proto::si::sample_period_secs(rate_hz)
+            );
         }
-        msgs
     }
 
     fn calibrate_bias(board: &mut VirtualBoard, id: u8, omega: Vec3) -> Vec<Message> {
-        let mut buf = [0u8; MAX_FRAME_LEN];
-        let cmd = Message::Command(ubk_proto::Command {
+        send(
+            board,
             id,
-            action: Action::CalibrateGyroBias { duration_ms: 1000 },
-        });
-        let n = encode_frame(&cmd, &mut buf).unwrap();
-        board.receive(&buf[..n], 0.0);
+            Action::CalibrateGyroBias { duration_ms: 1000 },
+            0.0,
+        );
         let mut q = Quat::identity();
         for i in 0..300 {
             let t = i as f64 * SENSOR_PERIOD_SECS;
@@ -601,6 +584,7 @@ mod tests {
     #[test]
     fn gyro_bias_calibration_measures_the_bias_at_rest_and_refuses_motion() {
         let mut board = VirtualBoard::new(config(false)).unwrap();
+        assert_eq!(board.gyro_offset_rad_s(), Vec3::zeros());
         let msgs = calibrate_bias(&mut board, 3, Vec3::zeros());
         assert!(
             msgs.iter()
@@ -609,7 +593,7 @@ mod tests {
         );
         // The measured offset is the sensor's residual zero-rate error (a fraction of a
         // degree per second for the realistic error level), and it is what the board's gyro
-        // reads at rest: the mean corrected reading is (nearly) zero.
+        // reads at rest: the mean corrected reading is within half an ADC count of zero.
         let offset = board.gyro_offset_rad_s();
         assert!(
             offset.norm() > 0.0 && offset.norm() < 2f64.to_radians(),
@@ -617,32 +601,25 @@ mod tests {
         );
         let mut sum = Vec3::zeros();
         for _ in 0..400 {
-            let raw = Lpy5150al::counts_to_rad_s(board.gyro.sample_counts(Vec3::zeros()));
+            let raw = Lpy5150al::counts_to_rad_s(board.hw.gyro.sample_counts(Vec3::zeros()));
             sum += raw - offset;
         }
-        assert!(
-            (sum / 400.0).norm() < 0.1f64.to_radians(),
-            "{:?}",
-            sum / 400.0
-        );
+        let mean = sum / 400.0;
+        assert!(mean.amax() < 0.5 * Lpy5150al::lsb_rad_s(), "{mean:?}");
 
         // Shaking during the window is refused and leaves the offset alone.
         let mut board2 = VirtualBoard::new(config(false)).unwrap();
-        let mut buf = [0u8; MAX_FRAME_LEN];
-        let cmd = Message::Command(ubk_proto::Command {
-            id: 5,
-            action: Action::CalibrateGyroBias { duration_ms: 500 },
-        });
-        let n = encode_frame(&cmd, &mut buf).unwrap();
-        board2.receive(&buf[..n], 0.0);
+        send(
+            &mut board2,
+            5,
+            Action::CalibrateGyroBias { duration_ms: 500 },
+            0.0,
+        );
         for i in 0..200 {
             let t = i as f64 * SENSOR_PERIOD_SECS;
-            let omega = Vec3::new((10.0 * t).sin(), 0.0, 0.0);
             let truth = ImuTruth {
-                world_from_sensor: Quat::identity(),
-                omega_in_sensor_rad_s: omega,
-                specific_force_in_sensor_m_s2: Vec3::new(0.0, 0.0, 9.81),
-                position_in_world_m: Vec3::zeros(),
+                omega_in_sensor_rad_s: Vec3::new((10.0 * t).sin(), 0.0, 0.0),
+                ..at_rest()
             };
             board2.tick(&truth, t);
         }
@@ -659,5 +636,69 @@ mod tests {
             "{msgs:?}"
         );
         assert_eq!(board2.gyro_offset_rad_s(), Vec3::zeros());
+    }
+
+    /// The raw stream is what the node fused, in the scales it announced: converted with
+    /// `ubk_proto::si` and fused on the host, it gives the board's orientations to the bit.
+    #[test]
+    fn the_raw_stream_fused_again_gives_the_board_orientations() {
+        let model = BodyModel::from_height(1.75).unwrap();
+        let subject = Subject::new(
+            model,
+            nominal_placements(&model),
+            Motion::new(MotionScript::ForearmRaise),
+        );
+        let mut board = VirtualBoard::new(BoardConfig {
+            segment: Segment::ForearmR,
+            ..config(false)
+        })
+        .unwrap();
+        board.announce(0.0);
+        send(
+            &mut board,
+            1,
+            Action::StartStreaming {
+                rate_hz: 200,
+                streams: Streams::ORIENTATION | Streams::RAW,
+            },
+            0.0,
+        );
+        for i in 0..2000 {
+            let t = i as f64 * SENSOR_PERIOD_SECS;
+            board.tick(&subject.truth_at(t).imu[Segment::ForearmR], t);
+        }
+        let msgs = replies(&mut board, 100.0);
+        let Some(Message::Hello(hello)) = msgs.first() else {
+            panic!("no hello first: {msgs:?}");
+        };
+        let si = ubk_proto::SiScales::new(&hello.scales);
+        let mut fusion = ubk_core::fusion::Fusion::new(
+            FusionConfig::DEFAULT,
+            ubk_proto::si::sample_period_secs(200),
+        )
+        .unwrap();
+        let mut board_samples: Vec<Sample> = Vec::new();
+        let mut compared = 0;
+        for m in &msgs {
+            match m {
+                Message::Sample(s) => board_samples.push(*s),
+                Message::RawSample(r) => {
+                    let gyro = si.gyro_rad_s(r.gyro);
+                    let _ = fusion.update_imu(gyro, si.accel_m_s2(r.accel));
+                    if let Some(mag) = r.mag_counts() {
+                        let _ = fusion.update_mag(si.mag_micro_tesla(mag));
+                    }
+                    let q = fusion.world_from_sensor();
+                    let packed = ubk_proto::Quaternion::from_wxyz([q.w, q.x, q.y, q.z])
+                        .pack()
+                        .unwrap();
+                    let s = board_samples.last().unwrap();
+                    assert_eq!((s.seq, s.world_from_sensor), (r.seq, packed));
+                    compared += 1;
+                }
+                _ => {}
+            }
+        }
+        assert_eq!(compared, 2000);
     }
 }

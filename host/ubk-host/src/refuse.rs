@@ -663,4 +663,120 @@ mod tests {
         );
         assert_eq!(reports.len(), 8);
     }
+
+    /// A simulated board (the firmware's node on the simulator's sensors and clock),
+    /// recorded from its first streamed sample: re-fused without correction, every one of
+    /// its orientations comes back to the bit, over 40 s of motion with magnetometer
+    /// readings (and a magnetic disturbance), after a gyro-bias capture at rest.
+    #[test]
+    fn a_simulated_board_is_reproduced_bit_for_bit() {
+        use ubk_core::model::{BodyModel, Segment};
+        use ubk_core::types::Vec3;
+        use ubk_proto::{Action, Command, msg_type};
+        use ubk_sim::board::{BoardConfig, MagDisturbance, SENSOR_PERIOD_SECS, VirtualBoard};
+        use ubk_sim::clock::BoardClock;
+        use ubk_sim::link::LinkFaultConfig;
+        use ubk_sim::motion::{Motion, MotionScript};
+        use ubk_sim::sensors::ErrorLevel;
+        use ubk_sim::subject::{Subject, nominal_placements};
+
+        let Ok(model) = BodyModel::from_height(1.75) else {
+            panic!("body model");
+        };
+        let subject = Subject::new(
+            model,
+            nominal_placements(&model),
+            Motion::new(MotionScript::ForearmRaise),
+        );
+        let Some(mut board) = VirtualBoard::new(BoardConfig {
+            index: 0,
+            segment: Segment::ForearmR,
+            errors: ErrorLevel::Realistic,
+            clock: BoardClock {
+                offset_secs: 1.3,
+                drift_ppm: 20.0,
+            },
+            link: LinkFaultConfig::PERFECT,
+            disturbances: vec![MagDisturbance {
+                start_secs: 20.0,
+                duration_secs: 2.0,
+                field_in_world_gauss: Vec3::new(0.08, -0.05, 0.03),
+            }],
+            seed: 5,
+            autostart: false,
+            fusion: FusionConfig::DEFAULT,
+            per_sensor_errors: None,
+        }) else {
+            panic!("virtual board");
+        };
+        let send = |board: &mut VirtualBoard, id: u8, action: Action, now_secs: f64| {
+            board.receive(&frame(&Message::Command(Command { id, action })), now_secs);
+        };
+        board.announce(0.0);
+        send(
+            &mut board,
+            1,
+            Action::StartStreaming {
+                rate_hz: RATE_HZ,
+                streams: Streams::ORIENTATION | Streams::RAW | Streams::STATUS,
+            },
+            0.0,
+        );
+        let duration = subject.motion().duration_secs();
+        let n = 8000;
+        for i in 0..n {
+            let t = i as f64 * SENSOR_PERIOD_SECS;
+            if i == 100 {
+                // Inside the script's first seconds at rest.
+                send(
+                    &mut board,
+                    2,
+                    Action::CalibrateGyroBias { duration_ms: 1500 },
+                    t,
+                );
+            }
+            board.tick(&subject.truth_at(t % duration).imu[Segment::ForearmR], t);
+        }
+        let mut due = Vec::new();
+        board.take_due(f64::INFINITY, &mut due);
+        let capture = Capture {
+            ports: vec!["sim".into()],
+            chunks: due
+                .into_iter()
+                .map(|o| Chunk {
+                    port: 0,
+                    arrival_secs: o.at_secs,
+                    bytes: o.bytes,
+                })
+                .collect(),
+            ..Capture::default()
+        };
+
+        // What the recording holds: the capture acknowledged, magnetometer readings.
+        let mut decoder = Decoder::new();
+        let (mut bias_acked, mut mag_readings) = (false, 0);
+        for c in &capture.chunks {
+            let mut bytes = c.bytes.as_slice();
+            while let Some(m) = decoder.feed(&mut bytes) {
+                match m {
+                    Ok(Message::Ack(a)) => {
+                        bias_acked |= a.command_type == msg_type::CALIBRATE_GYRO_BIAS;
+                    }
+                    Ok(Message::RawSample(r)) => {
+                        mag_readings += usize::from(r.mag_counts().is_some())
+                    }
+                    _ => {}
+                }
+            }
+        }
+        assert!(bias_acked);
+        assert_eq!(mag_readings, n / 4);
+        assert!(board.gyro_offset_rad_s() != Vec3::zeros());
+
+        let (_, reports) = refuse_capture(&capture, ScaleCorrection::None);
+        let r = &reports[0];
+        assert_eq!(r.raw_samples, n, "{r}");
+        assert_eq!((r.compared, r.identical), (n, n), "{r}");
+        assert_eq!(r.max_difference_deg, 0.0, "{r}");
+    }
 }
