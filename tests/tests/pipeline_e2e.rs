@@ -493,9 +493,10 @@ struct BiasRig {
 }
 
 /// Tremble of the moving board: a rotation about its own z axis of this amplitude (rad) and
-/// frequency (Hz): a peak rate of 3.1°/s, under the host's stillness limit (10°/s) but a
-/// spread of 6°/s between readings, twice what a board accepts as rest (3°/s).
-const TREMBLE: (f64, f64) = (0.33 * std::f64::consts::PI / 180.0, 1.5);
+/// frequency (Hz): a peak rate of 7.5°/s, under the host's stillness limit (10°/s) but a
+/// spread of 15°/s between readings (12–13 ADC counts), more than a board accepts as rest
+/// (`ubk_node::node::CALIBRATION_MAX_SPREAD_COUNTS`, 10 counts: 12°/s).
+const TREMBLE: (f64, f64) = (0.8 * std::f64::consts::PI / 180.0, 1.5);
 
 impl BiasRig {
     fn spawn(tag: &str, bias_rad_s: Vec<ubk_core::types::Vec3>, trembling: Option<usize>) -> Self {

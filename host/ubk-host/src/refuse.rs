@@ -27,10 +27,9 @@
 //!   raw counts), the two differ by the drift of that bias.
 //! - A recording without a board's hello (it is asked for when a recording starts) is
 //!   converted with the default scales ([`RawScales::default`]), which the report says.
-//! - The simulator's boards fuse their sensor model's own conversion at 200 Hz whatever the
-//!   stream rate, and stream that input re-expressed in the announced scales (within half a
-//!   count), so for them re-fusion is close to the board's, not identical: within 3.3° over
-//!   a 20 s take at 200 Hz, most of it the cold start.
+//! - The simulator's boards run the firmware's node ([`ubk_sim::board`]), so they are
+//!   reproduced like real ones: bit for bit when the recording holds their raw stream from
+//!   its start.
 
 use std::collections::{HashMap, HashSet};
 
