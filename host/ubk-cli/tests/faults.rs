@@ -607,15 +607,20 @@ fn check_reboot(tag: &str, take: &RebootTake, rebooted: &[usize]) {
     let reference = Csv::read(&reference_csv).unwrap();
     let main_t = main.times();
 
-    // After the restart: every joint within 0.5°, both wrists within 0.5 cm.
-    let after = compare(&main, &reference, restart_secs, f64::INFINITY);
+    // After the restart: every joint within 0.5°, both wrists within 0.5 cm, from 50 ms on.
+    // A rebooted board's filter starts cold at the host's StartStreaming, as the firmware's
+    // does, so its first orientations swing fast; there a solve on the take's time grid and
+    // one on the reference's (a few ms apart) differ by the swing between them, not by the
+    // reboot (as in ubk-host's tests/reboot.rs).
+    let settled_secs = restart_secs + 0.05;
+    let after = compare(&main, &reference, settled_secs, f64::INFINITY);
     after.judge("after the restart", &mut problems);
     // The reference also holds the other boards' records before the restart: count its
     // frames after it.
     let reference_after = reference
         .times()
         .iter()
-        .filter(|t| **t >= restart_secs)
+        .filter(|t| **t >= settled_secs)
         .count();
     if (after.compared as f64) < 0.8 * reference_after as f64 {
         problems.push(format!(
