@@ -14,6 +14,7 @@
 #![no_std]
 #![forbid(unsafe_code)]
 
+pub mod calibration;
 pub mod cobs;
 mod crc;
 mod decoder;
@@ -23,6 +24,7 @@ mod quat;
 pub mod si;
 mod wire;
 
+pub use calibration::{CalibrationError, CalibrationValues, SensorCalibration};
 pub use crc::{CRC16_INIT, CRC16_POLY, crc16};
 pub use decoder::{DecodeError, Decoder, DecoderStats};
 pub use frame::{
@@ -30,18 +32,18 @@ pub use frame::{
     encode_frame, encode_payload_frame, frame_len,
 };
 pub use message::{
-    Ack, Action, BoardId, Command, EncodeError, FirmwareVersion, Hello, MAX_PAYLOAD_LEN, Message,
-    MessageError, Nack, NackReason, Name, NameError, RawSample, RawScales, Sample, SampleFlags,
-    Sensors, Status, Streams, msg_type,
+    Ack, Action, BoardId, CalibrationParts, Command, EncodeError, FirmwareVersion, Hello,
+    MAX_PAYLOAD_LEN, Message, MessageError, Nack, NackReason, Name, NameError, RawSample,
+    RawScales, Sample, SampleFlags, Sensors, Status, Streams, msg_type,
 };
 pub use quat::{PACKED_QUATERNION_BITS, PackedQuaternion, Quaternion, QuaternionError};
-pub use si::SiScales;
+pub use si::{Converter, SiScales};
 
 /// The protocol version this crate speaks, sent in [`Hello::protocol_version`].
 ///
 /// Bumped on every change to the bytes of any existing message (field, order, length, type
 /// code, framing). A host must not interpret samples from a board with another version.
-pub const PROTOCOL_VERSION: u16 = 1;
+pub const PROTOCOL_VERSION: u16 = 2;
 
 /// Bytes of an orientation sample frame on the wire, framing included.
 pub const SAMPLE_FRAME_LEN: usize = 16;

@@ -7,6 +7,7 @@
 
 use core::fmt;
 
+use crate::calibration::{SENSOR_CALIBRATION_LEN, SensorCalibration};
 use crate::quat::PackedQuaternion;
 use crate::wire::{Cursor, Sink};
 
@@ -27,6 +28,8 @@ pub mod msg_type {
     pub const ACK: u8 = 0x05;
     /// [`super::Nack`].
     pub const NACK: u8 = 0x06;
+    /// [`super::Message::Calibration`].
+    pub const CALIBRATION: u8 = 0x07;
     /// [`super::Action::StartStreaming`].
     pub const START_STREAMING: u8 = 0x81;
     /// [`super::Action::StopStreaming`].
@@ -43,6 +46,14 @@ pub mod msg_type {
     pub const GET_INFO: u8 = 0x87;
     /// [`super::Action::Reboot`].
     pub const REBOOT: u8 = 0x88;
+    /// [`super::Action::ReadCalibration`].
+    pub const READ_CALIBRATION: u8 = 0x89;
+    /// [`super::Action::WriteCalibration`].
+    pub const WRITE_CALIBRATION: u8 = 0x8A;
+    /// [`super::Action::ClearCalibration`].
+    pub const CLEAR_CALIBRATION: u8 = 0x8B;
+    /// [`super::Action::StartCalibrationMotion`].
+    pub const START_CALIBRATION_MOTION: u8 = 0x8C;
 
     /// True for host → board types (top bit set).
     pub const fn is_command(ty: u8) -> bool {
@@ -237,7 +248,8 @@ bit_set! {
 }
 
 bit_set! {
-    /// Which sensors answered at start-up ([`Hello::sensors`]).
+    /// Which sensors answered at start-up, and the state of the board's calibration
+    /// ([`Hello::sensors`]; bits 3–7 since protocol version 2).
     Sensors {
         /// ADXL345 accelerometer.
         ACCEL = 0;
@@ -245,7 +257,59 @@ bit_set! {
         GYRO = 1;
         /// HMC5843 magnetometer.
         MAG = 2;
+        /// The board applies an accelerometer calibration.
+        ACCEL_CALIBRATED = 3;
+        /// The board applies a gyro calibration.
+        GYRO_CALIBRATED = 4;
+        /// The board applies a magnetometer calibration.
+        MAG_CALIBRATED = 5;
+        /// The calibration record stored on the board was refused at boot (wrong CRC,
+        /// magic or version, or invalid values): the board runs uncalibrated.
+        CALIBRATION_REFUSED = 6;
+        /// The board keeps its calibration in RAM only (no persistent storage, or it
+        /// failed): it is lost at power-off.
+        CALIBRATION_VOLATILE = 7;
     }
+}
+
+impl Sensors {
+    /// The sensor bits alone (0–2).
+    pub const PRESENT: Self = Self(0b111);
+
+    /// The sensors that answered (bits 0–2).
+    pub const fn present(self) -> Self {
+        Self(self.0 & Self::PRESENT.0)
+    }
+
+    /// The calibrated parts (bits 3–5).
+    pub const fn calibrated(self) -> CalibrationParts {
+        CalibrationParts((self.0 >> 3) & CalibrationParts::ALL.0)
+    }
+
+    /// `self` with the calibrated-parts bits (3–5) set to `parts`.
+    #[must_use]
+    pub const fn with_calibrated(self, parts: CalibrationParts) -> Self {
+        Self(
+            (self.0 & !(CalibrationParts::ALL.0 << 3)) | ((parts.0 & CalibrationParts::ALL.0) << 3),
+        )
+    }
+}
+
+bit_set! {
+    /// Which parts of a [`SensorCalibration`] are valid (same bit order as [`Sensors`]).
+    CalibrationParts {
+        /// Accelerometer offset and scale.
+        ACCEL = 0;
+        /// Gyro zero rate.
+        GYRO = 1;
+        /// Magnetometer hard and soft iron.
+        MAG = 2;
+    }
+}
+
+impl CalibrationParts {
+    /// Every part this protocol version defines.
+    pub const ALL: Self = Self(0b111);
 }
 
 bit_set! {
@@ -455,6 +519,9 @@ pub enum NackReason {
     SensorMissing,
     /// Code 7: not possible in the current state (e.g. set name while streaming).
     WrongState,
+    /// Code 8: the board could not write its non-volatile storage (the calibration it
+    /// applies is unchanged).
+    StorageFailed,
     /// Any other code, kept as received so newer boards can be reported.
     Other(u8),
 }
@@ -470,6 +537,7 @@ impl NackReason {
             Self::NotAtRest => 5,
             Self::SensorMissing => 6,
             Self::WrongState => 7,
+            Self::StorageFailed => 8,
             Self::Other(code) => code,
         }
     }
@@ -484,6 +552,7 @@ impl NackReason {
             5 => Self::NotAtRest,
             6 => Self::SensorMissing,
             7 => Self::WrongState,
+            8 => Self::StorageFailed,
             other => Self::Other(other),
         }
     }
@@ -499,6 +568,7 @@ impl fmt::Display for NackReason {
             Self::NotAtRest => f.write_str("board moved during calibration"),
             Self::SensorMissing => f.write_str("required sensor missing"),
             Self::WrongState => f.write_str("not possible in the current state"),
+            Self::StorageFailed => f.write_str("the board's storage could not be written"),
             Self::Other(code) => write!(f, "reason code {code}"),
         }
     }
@@ -551,6 +621,22 @@ pub enum Action {
     GetInfo,
     /// 0x88: stop streaming, ack, then reset into the idle (not streaming) state.
     Reboot,
+    /// 0x89: send the calibration the board applies (an [`Ack`], then a
+    /// [`Message::Calibration`]).
+    ReadCalibration,
+    /// 0x8A: check, store and apply a calibration; nacked with
+    /// [`NackReason::InvalidArgument`] if [`SensorCalibration::check`] refuses it, with
+    /// [`NackReason::StorageFailed`] if it could not be stored.
+    WriteCalibration(SensorCalibration),
+    /// 0x8B: erase the stored calibration and run uncalibrated.
+    ClearCalibration,
+    /// 0x8C: a calibration motion starts: the board blinks its LED for `duration_ms` while
+    /// the person turns it slowly in every direction (the host fits a calibration from the
+    /// raw stream). Acked at the start.
+    StartCalibrationMotion {
+        /// Motion time in ms.
+        duration_ms: u16,
+    },
 }
 
 impl Action {
@@ -565,6 +651,10 @@ impl Action {
             Self::SetTime { .. } => msg_type::SET_TIME,
             Self::GetInfo => msg_type::GET_INFO,
             Self::Reboot => msg_type::REBOOT,
+            Self::ReadCalibration => msg_type::READ_CALIBRATION,
+            Self::WriteCalibration(_) => msg_type::WRITE_CALIBRATION,
+            Self::ClearCalibration => msg_type::CLEAR_CALIBRATION,
+            Self::StartCalibrationMotion { .. } => msg_type::START_CALIBRATION_MOTION,
         }
     }
 }
@@ -585,6 +675,9 @@ pub enum Message {
     Ack(Ack),
     /// Board → host: [`Nack`].
     Nack(Nack),
+    /// Board → host, type 0x07: the calibration the board applies (after
+    /// [`Action::ReadCalibration`]'s [`Ack`]).
+    Calibration(SensorCalibration),
     /// Host → board: [`Command`].
     Command(Command),
 }
@@ -598,6 +691,7 @@ pub const fn body_len(msg_type: u8) -> Option<usize> {
         msg_type::STATUS => 16,
         msg_type::ACK => 6,
         msg_type::NACK => 3,
+        msg_type::CALIBRATION => SENSOR_CALIBRATION_LEN,
         msg_type::START_STREAMING => 4,
         msg_type::STOP_STREAMING => 1,
         msg_type::IDENTIFY => 3,
@@ -606,6 +700,9 @@ pub const fn body_len(msg_type: u8) -> Option<usize> {
         msg_type::SET_TIME => 5,
         msg_type::GET_INFO => 1,
         msg_type::REBOOT => 1,
+        msg_type::READ_CALIBRATION | msg_type::CLEAR_CALIBRATION => 1,
+        msg_type::WRITE_CALIBRATION => 1 + SENSOR_CALIBRATION_LEN,
+        msg_type::START_CALIBRATION_MOTION => 3,
         _ => return None,
     })
 }
@@ -620,6 +717,7 @@ impl Message {
             Self::Status(_) => msg_type::STATUS,
             Self::Ack(_) => msg_type::ACK,
             Self::Nack(_) => msg_type::NACK,
+            Self::Calibration(_) => msg_type::CALIBRATION,
             Self::Command(c) => c.action.msg_type(),
         }
     }
@@ -687,6 +785,7 @@ impl Message {
                 w.u8(n.command_type);
                 w.u8(n.reason.code());
             }
+            Self::Calibration(cal) => w.bytes(&cal.to_bytes()),
             Self::Command(c) => {
                 w.u8(c.id);
                 match c.action {
@@ -695,12 +794,18 @@ impl Message {
                         w.u8(streams.0);
                     }
                     Action::Identify { duration_ms }
-                    | Action::CalibrateGyroBias { duration_ms } => {
+                    | Action::CalibrateGyroBias { duration_ms }
+                    | Action::StartCalibrationMotion { duration_ms } => {
                         w.u16(duration_ms);
                     }
                     Action::SetName(name) => w.bytes(&name.to_wire()),
                     Action::SetTime { t_micros } => w.u32(t_micros),
-                    Action::StopStreaming | Action::GetInfo | Action::Reboot => {}
+                    Action::WriteCalibration(cal) => w.bytes(&cal.to_bytes()),
+                    Action::StopStreaming
+                    | Action::GetInfo
+                    | Action::Reboot
+                    | Action::ReadCalibration
+                    | Action::ClearCalibration => {}
                 }
             }
         }
@@ -781,6 +886,7 @@ impl Message {
                 command_type: r.u8(),
                 reason: NackReason::from_code(r.u8()),
             }),
+            msg_type::CALIBRATION => Self::Calibration(SensorCalibration::from_bytes(&r.array())),
             _ => {
                 let id = r.u8();
                 let action = match ty {
@@ -801,6 +907,14 @@ impl Message {
                     msg_type::SET_TIME => Action::SetTime { t_micros: r.u32() },
                     msg_type::GET_INFO => Action::GetInfo,
                     msg_type::REBOOT => Action::Reboot,
+                    msg_type::READ_CALIBRATION => Action::ReadCalibration,
+                    msg_type::WRITE_CALIBRATION => {
+                        Action::WriteCalibration(SensorCalibration::from_bytes(&r.array()))
+                    }
+                    msg_type::CLEAR_CALIBRATION => Action::ClearCalibration,
+                    msg_type::START_CALIBRATION_MOTION => Action::StartCalibrationMotion {
+                        duration_ms: r.u16(),
+                    },
                     other => return Err(MessageError::UnknownType(other)),
                 };
                 Self::Command(Command { id, action })

@@ -6,7 +6,8 @@
 //! operation, so a host that re-fuses a raw recording with them, at the period of
 //! [`sample_period_secs`], gets the board's bits.
 
-use crate::{RawSample, RawScales};
+use crate::calibration::{GYRO_ZERO_FRAC_BITS, OFFSET_FRAC_BITS, SCALE_FRAC_BITS};
+use crate::{CalibrationParts, RawSample, RawScales, SensorCalibration};
 
 /// Standard gravity (m/s²), the unit of the accelerometer's micro-g scale.
 pub const STANDARD_GRAVITY_M_S2: f32 = 9.806_65;
@@ -66,6 +67,110 @@ impl SiScales {
     }
 }
 
+/// Raw counts → SI with a board's [`SensorCalibration`] applied, exactly as the firmware
+/// converts them before fusion (the host's re-fusion uses the same to get the same bits).
+///
+/// A part the calibration does not mark valid converts as [`SiScales`] does, bit for bit.
+/// For the valid parts, the difference from the calibration's offset is formed exactly in
+/// integers (the counts scaled to the offset's fixed point), converted to `f32` once, then:
+///
+/// * gyro: `d · (gyro_rad_s_per_lsb · 2⁻⁸)`, `d = 256 · (count − nominal zero) − zero_q8`;
+/// * accelerometer: `d · k`, `d = 16 · count − offset_q4`,
+///   `k = ((1 + scale_q14 · 2⁻¹⁴) · accel_m_s2_per_lsb) · 2⁻⁴` per axis;
+/// * magnetometer: `(K₀ · d₀ + K₁ · d₁) + K₂ · d₂` per row, `d = 16 · count − offset_q4`,
+///   `K = (M · mag_micro_tesla_per_lsb) · 2⁻⁴` entry by entry;
+///
+/// every operation one correctly rounded `f32` multiplication or addition (no fused
+/// multiply-add), the factors computed once in [`Converter::new`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Converter {
+    si: SiScales,
+    calibration: SensorCalibration,
+    gyro_rad_s_per_q8: f32,
+    accel_factor: [f32; 3],
+    mag_matrix: [[f32; 3]; 3],
+}
+
+impl Converter {
+    /// The conversion of a board announcing `scales` and applying `calibration`.
+    pub fn new(scales: &RawScales, calibration: &SensorCalibration) -> Self {
+        let si = SiScales::new(scales);
+        let q = |bits: u32| 1.0 / (1u32 << bits) as f32;
+        let accel_factor = calibration.accel_scale_q14.map(|s| {
+            (1.0 + f32::from(s) * q(SCALE_FRAC_BITS)) * si.accel_m_s2_per_lsb * q(OFFSET_FRAC_BITS)
+        });
+        let mag_matrix = calibration.soft_iron_q14().map(|row| {
+            row.map(|m| {
+                (m as f32 * q(SCALE_FRAC_BITS)) * si.mag_micro_tesla_per_lsb * q(OFFSET_FRAC_BITS)
+            })
+        });
+        Self {
+            gyro_rad_s_per_q8: si.gyro_rad_s_per_lsb * q(GYRO_ZERO_FRAC_BITS),
+            accel_factor,
+            mag_matrix,
+            si,
+            calibration: *calibration,
+        }
+    }
+
+    /// Without calibration: converts as [`SiScales`].
+    pub fn uncalibrated(scales: &RawScales) -> Self {
+        Self::new(scales, &SensorCalibration::NONE)
+    }
+
+    /// The nominal factors.
+    pub fn scales(&self) -> &SiScales {
+        &self.si
+    }
+
+    /// The calibration applied.
+    pub fn calibration(&self) -> &SensorCalibration {
+        &self.calibration
+    }
+
+    fn applies(&self, part: CalibrationParts) -> bool {
+        self.calibration.parts.contains(part)
+    }
+
+    /// Gyro ADC counts → angular rate, rad/s, sensor axes.
+    pub fn gyro_rad_s(&self, raw: [u16; 3]) -> [f32; 3] {
+        if !self.applies(CalibrationParts::GYRO) {
+            return self.si.gyro_rad_s(raw);
+        }
+        let zero = i32::from(self.si.gyro_zero_counts);
+        let mut out = [0.0; 3];
+        for ((o, &c), &z) in out.iter_mut().zip(&raw).zip(&self.calibration.gyro_zero_q8) {
+            let d = ((i32::from(c) - zero) << GYRO_ZERO_FRAC_BITS) - i32::from(z);
+            *o = d as f32 * self.gyro_rad_s_per_q8;
+        }
+        out
+    }
+
+    /// Accelerometer counts → specific force, m/s², sensor axes.
+    pub fn accel_m_s2(&self, raw: [i16; 3]) -> [f32; 3] {
+        if !self.applies(CalibrationParts::ACCEL) {
+            return self.si.accel_m_s2(raw);
+        }
+        let d = offset_diff(raw, self.calibration.accel_offset_q4);
+        [0, 1, 2].map(|i| d[i] * self.accel_factor[i])
+    }
+
+    /// Magnetometer counts → µT, sensor axes.
+    pub fn mag_micro_tesla(&self, raw: [i16; 3]) -> [f32; 3] {
+        if !self.applies(CalibrationParts::MAG) {
+            return self.si.mag_micro_tesla(raw);
+        }
+        let d = offset_diff(raw, self.calibration.mag_offset_q4);
+        self.mag_matrix
+            .map(|k| (k[0] * d[0] + k[1] * d[1]) + k[2] * d[2])
+    }
+}
+
+/// `16 · count − offset_q4` per axis, exact (|·| < 2^20), as `f32`.
+fn offset_diff(raw: [i16; 3], offset_q4: [i16; 3]) -> [f32; 3] {
+    [0, 1, 2].map(|i| ((i32::from(raw[i]) << OFFSET_FRAC_BITS) - i32::from(offset_q4[i])) as f32)
+}
+
 impl RawSample {
     /// The magnetometer field of a sample without a (usable) magnetometer reading: the
     /// firmware reads the HMC5843 slower than it samples, and marks the others with this.
@@ -107,6 +212,70 @@ mod tests {
             [0.0; 3]
         );
         assert_eq!(sample_period_secs(200), 0.005);
+    }
+
+    #[test]
+    fn an_empty_calibration_converts_as_the_nominal_scales() {
+        let scales = RawScales::default();
+        let si = SiScales::new(&scales);
+        // Every part's fields set, but no part marked valid.
+        let ignored = SensorCalibration {
+            gyro_zero_q8: [300, -20, 5],
+            accel_offset_q4: [16, 0, -40],
+            accel_scale_q14: [100, 0, 0],
+            mag_offset_q4: [800, 0, 0],
+            mag_soft_iron_q14: [1000, 0, 0, 50, 0, 0],
+            ..SensorCalibration::NONE
+        };
+        for conv in [
+            Converter::uncalibrated(&scales),
+            Converter::new(&scales, &ignored),
+        ] {
+            for (g, a, m) in [([1526, 1600, 0], [0, -5, 256], [13, -400, 2047])] {
+                assert_eq!(
+                    conv.gyro_rad_s(g).map(f32::to_bits),
+                    si.gyro_rad_s(g).map(f32::to_bits)
+                );
+                assert_eq!(
+                    conv.accel_m_s2(a).map(f32::to_bits),
+                    si.accel_m_s2(a).map(f32::to_bits)
+                );
+                assert_eq!(
+                    conv.mag_micro_tesla(m).map(f32::to_bits),
+                    si.mag_micro_tesla(m).map(f32::to_bits)
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn a_calibration_is_applied_part_by_part() {
+        let scales = RawScales::default();
+        let si = SiScales::new(&scales);
+        let cal = SensorCalibration {
+            parts: CalibrationParts::ALL,
+            // Zero rate 1526.5, 1525.75, 1526.
+            gyro_zero_q8: [128, -64, 0],
+            // Offset 1 count on x; scale 1.5 on z.
+            accel_offset_q4: [16, 0, 0],
+            accel_scale_q14: [0, 0, 8192],
+            // Hard iron (10, 0, 0) counts; soft iron: xx 2, xy 0.25.
+            mag_offset_q4: [160, 0, 0],
+            mag_soft_iron_q14: [16384, 0, 0, 4096, 0, 0],
+        };
+        let conv = Converter::new(&scales, &cal);
+        let lsb = si.gyro_rad_s_per_lsb;
+        let g = conv.gyro_rad_s([1527, 1526, 1526]);
+        assert_eq!(g, [0.5 * lsb, 0.25 * lsb, 0.0]);
+        let a = conv.accel_m_s2([11, 0, 256]);
+        assert!((a[0] - 10.0 * si.accel_m_s2_per_lsb).abs() < 1e-6);
+        assert!((a[2] - 384.0 * si.accel_m_s2_per_lsb).abs() < 1e-5);
+        let m = conv.mag_micro_tesla([20, 40, 0]);
+        let k = si.mag_micro_tesla_per_lsb;
+        // M · (10, 40, 0) = (2·10 + 0.25·40, 0.25·10 + 40, 0).
+        assert!((m[0] - 30.0 * k).abs() < 1e-5, "{m:?}");
+        assert!((m[1] - 42.5 * k).abs() < 1e-5, "{m:?}");
+        assert_eq!(m[2], 0.0);
     }
 
     #[test]

@@ -12,6 +12,18 @@ fn name(s: &str) -> Name {
     Name::new(s).unwrap()
 }
 
+/// The calibration of the calibration vectors: every part valid.
+fn calibration() -> SensorCalibration {
+    SensorCalibration {
+        parts: CalibrationParts::ALL,
+        gyro_zero_q8: [128, -64, 0],
+        accel_offset_q4: [16, -32, 0],
+        accel_scale_q14: [164, -82, 0],
+        mag_offset_q4: [1600, -640, 4800],
+        mag_soft_iron_q14: [1638, -819, 0, 82, -41, 0],
+    }
+}
+
 fn vectors() -> Vec<(&'static str, Message, &'static str)> {
     vec![
         (
@@ -53,14 +65,14 @@ fn vectors() -> Vec<(&'static str, Message, &'static str)> {
                 board_id: BoardId([
                     0x10, 0x20, 0x30, 0x40, 0x50, 0x60, 0x70, 0x80, 0x90, 0xA0, 0xB0, 0xC0,
                 ]),
-                sensors: Sensors::ACCEL | Sensors::GYRO | Sensors::MAG,
+                sensors: Sensors::ACCEL | Sensors::GYRO | Sensors::MAG | Sensors::GYRO_CALIBRATED,
                 rate_hz: 0,
                 max_rate_hz: 400,
                 streams: Streams::EMPTY,
                 scales: RawScales::default(),
                 name: name("forearm-L"),
             }),
-            "03 01 01 01 10 01 02 10 20 30 40 50 60 70 80 90 a0 b0 c0 07 01 03 90 01 05 3c 0f 04 52 01 0e f6 05 14 05 66 6f 72 65 61 72 6d 2d 4c 01 01 01 01 01 01 03 3e 95 00",
+            "03 01 02 01 10 01 02 10 20 30 40 50 60 70 80 90 a0 b0 c0 17 01 03 90 01 05 3c 0f 04 52 01 0e f6 05 14 05 66 6f 72 65 61 72 6d 2d 4c 01 01 01 01 01 01 03 76 86 00",
         ),
         (
             "raw sample",
@@ -172,6 +184,45 @@ fn vectors() -> Vec<(&'static str, Message, &'static str)> {
                 action: Action::Reboot,
             }),
             "02 88 03 3e 8f 00",
+        ),
+        (
+            "calibration",
+            Message::Calibration(calibration()),
+            "04 07 07 80 03 c0 ff 01 02 10 03 e0 ff 01 02 a4 03 ae ff 01 0b 40 06 80 fd c0 12 66 06 cd fc 01 02 52 03 d7 ff 01 03 1d 59 00",
+        ),
+        (
+            "read calibration",
+            Message::Command(Command {
+                id: 8,
+                action: Action::ReadCalibration,
+            }),
+            "05 89 08 07 3d 00",
+        ),
+        (
+            "write calibration",
+            Message::Command(Command {
+                id: 9,
+                action: Action::WriteCalibration(calibration()),
+            }),
+            "05 8a 09 07 80 03 c0 ff 01 02 10 03 e0 ff 01 02 a4 03 ae ff 01 0b 40 06 80 fd c0 12 66 06 cd fc 01 02 52 03 d7 ff 01 03 18 d1 00",
+        ),
+        (
+            "clear calibration",
+            Message::Command(Command {
+                id: 10,
+                action: Action::ClearCalibration,
+            }),
+            "05 8b 0a 27 7b 00",
+        ),
+        (
+            "start calibration motion",
+            Message::Command(Command {
+                id: 11,
+                action: Action::StartCalibrationMotion {
+                    duration_ms: 20_000,
+                },
+            }),
+            "07 8c 0b 20 4e d7 49 00",
         ),
     ]
 }

@@ -109,6 +109,34 @@ fn unknown_types_and_bad_names_are_typed_errors() {
     assert_eq!(Name::new("hand-R").unwrap().as_str(), "hand-R");
 }
 
+proptest! {
+    /// Every calibration's bytes give it back, and a host quantising physical values gets
+    /// one that a board accepts.
+    #[test]
+    fn calibrations_roundtrip_and_quantised_values_pass_the_board_check(
+        cal in strategies::calibration(),
+        zero in proptest::array::uniform3(1400.0f32..1650.0),
+        offset in proptest::array::uniform3(-500.0f32..500.0),
+        scale in proptest::array::uniform3(0.8f32..1.2),
+        off_diagonal in proptest::array::uniform3(-0.1f32..0.1),
+    ) {
+        prop_assert_eq!(SensorCalibration::from_bytes(&cal.to_bytes()), cal);
+        let m = [
+            [scale[0], off_diagonal[0], off_diagonal[1]],
+            [off_diagonal[0], scale[1], off_diagonal[2]],
+            [off_diagonal[1], off_diagonal[2], scale[2]],
+        ];
+        let values = CalibrationValues {
+            gyro_zero_counts: Some(zero),
+            accel: Some((offset, scale)),
+            mag: Some((offset, m)),
+        };
+        let quantised = SensorCalibration::from_values(&values, 1526).unwrap();
+        prop_assert_eq!(quantised.check(), Ok(()));
+        prop_assert_eq!(quantised.parts, CalibrationParts::ALL);
+    }
+}
+
 #[test]
 fn nack_reasons_roundtrip_by_code() {
     for code in 0..=255u8 {

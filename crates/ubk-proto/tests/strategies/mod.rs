@@ -88,6 +88,12 @@ pub fn status() -> impl Strategy<Value = Status> {
     })
 }
 
+/// Any calibration bytes: the wire carries whatever a board or host sends (boards check it).
+pub fn calibration() -> impl Strategy<Value = SensorCalibration> {
+    any::<[u8; calibration::SENSOR_CALIBRATION_LEN]>()
+        .prop_map(|bytes| SensorCalibration::from_bytes(&bytes))
+}
+
 pub fn action() -> impl Strategy<Value = Action> {
     prop_oneof![
         (any::<u16>(), any::<u8>()).prop_map(|(rate_hz, s)| Action::StartStreaming {
@@ -101,6 +107,10 @@ pub fn action() -> impl Strategy<Value = Action> {
         any::<u32>().prop_map(|t_micros| Action::SetTime { t_micros }),
         Just(Action::GetInfo),
         Just(Action::Reboot),
+        Just(Action::ReadCalibration),
+        calibration().prop_map(Action::WriteCalibration),
+        Just(Action::ClearCalibration),
+        any::<u16>().prop_map(|duration_ms| Action::StartCalibrationMotion { duration_ms }),
     ]
 }
 
@@ -120,6 +130,7 @@ pub fn message() -> impl Strategy<Value = Message> {
             command_type: ty,
             reason: NackReason::from_code(r)
         })),
+        calibration().prop_map(Message::Calibration),
         (any::<u8>(), action()).prop_map(|(id, action)| Message::Command(Command { id, action })),
     ]
 }
