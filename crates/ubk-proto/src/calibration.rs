@@ -148,8 +148,8 @@ impl SensorCalibration {
             cal.parts = cal.parts | CalibrationParts::ACCEL;
         }
         if let Some((offset, m)) = values.mag {
-            for axis in 0..3 {
-                cal.mag_offset_q4[axis] = quantize(offset[axis], OFFSET_FRAC_BITS)?;
+            for (q, o) in cal.mag_offset_q4.iter_mut().zip(offset) {
+                *q = quantize(o, OFFSET_FRAC_BITS)?;
             }
             let entries = [
                 m[0][0] - 1.0,

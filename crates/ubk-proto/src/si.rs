@@ -231,7 +231,10 @@ mod tests {
             Converter::uncalibrated(&scales),
             Converter::new(&scales, &ignored),
         ] {
-            for (g, a, m) in [([1526, 1600, 0], [0, -5, 256], [13, -400, 2047])] {
+            for (g, a, m) in [
+                ([1526, 1600, 0], [0, -5, 256], [13, -400, 2047]),
+                ([0, 4095, 1525], [-300, 17, -256], [-2048, 1, 0]),
+            ] {
                 assert_eq!(
                     conv.gyro_rad_s(g).map(f32::to_bits),
                     si.gyro_rad_s(g).map(f32::to_bits)
