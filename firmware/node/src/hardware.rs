@@ -1,5 +1,7 @@
 //! What the application needs from a board.
 
+use crate::calibration_store::{RECORD_LEN, StorageFault};
+
 /// One of the board's sensors.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Sensor {
@@ -60,4 +62,22 @@ pub trait Hardware {
 
     /// A free-running microsecond clock (wrapping).
     fn now_micros(&mut self) -> u32;
+
+    /// The stored calibration record ([`crate::calibration_store`]), read at boot by
+    /// [`crate::Node::boot`]. The default: no storage (a calibration lasts until reset, and
+    /// the hello says so).
+    fn load_calibration(&mut self) -> Result<[u8; RECORD_LEN], StorageFault> {
+        Err(StorageFault::NoStorage)
+    }
+
+    /// Replaces the stored record by `record` (erase and program; may take tens of ms).
+    fn store_calibration(&mut self, record: &[u8; RECORD_LEN]) -> Result<(), StorageFault> {
+        let _ = record;
+        Err(StorageFault::NoStorage)
+    }
+
+    /// Erases the stored record.
+    fn erase_calibration(&mut self) -> Result<(), StorageFault> {
+        Err(StorageFault::NoStorage)
+    }
 }

@@ -14,6 +14,7 @@
 //! |---|---|
 //! | [`hardware`] | the board interface: sensors, rate, LED, clock |
 //! | [`convert`] | raw counts → SI, the one conversion firmware and host share |
+//! | [`calibration_store`] | the stored sensor calibration record and the storage faults |
 //! | [`node`] | the state machine: streaming, commands, sensor faults and retries |
 //! | [`tx_queue`] | a byte ring for outgoing frames |
 //! | [`replay`] | the raw-sample file format the QEMU board replays |
@@ -24,12 +25,14 @@
 #[macro_use]
 extern crate std;
 
+pub mod calibration_store;
 pub mod convert;
 pub mod hardware;
 pub mod node;
 pub mod replay;
 pub mod tx_queue;
 
+pub use calibration_store::StorageFault;
 pub use hardware::{Hardware, Sensor, SensorFault};
 pub use node::{Node, NodeConfig};
 

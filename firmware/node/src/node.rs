@@ -16,9 +16,10 @@ use ubk_proto::{
     Streams, encode_frame, msg_type,
 };
 
-use crate::convert::{MAG_NONE, SiScales, mag_is_overflow};
+use crate::convert::{MAG_NONE, mag_is_overflow};
 use crate::hardware::{Hardware, Sensor};
 use crate::tx_queue::TxQueue;
+use ubk_proto::Converter;
 
 /// Bytes of frames that can wait for the UART: 16 orientation samples with their raw
 /// samples, or ~45 ms at 115 200 baud.
@@ -86,7 +87,11 @@ fn bump(c: &mut u16) {
 #[derive(Debug)]
 pub struct Node {
     cfg: NodeConfig,
-    si: SiScales,
+    /// Counts → SI with the board's sensor calibration applied (see [`calibration`]).
+    conv: Converter,
+    /// The calibration state bits of the hello (refused record, volatile storage).
+    calibration_flags: Sensors,
+    motion_ticks_left: u32,
     fusion: Fusion,
     rate_hz: u16,
     streaming: bool,
@@ -98,7 +103,6 @@ pub struct Node {
     counters: Counters,
     frames: FrameDecoder,
     tx: TxQueue<TX_QUEUE_LEN>,
-    gyro_offset_counts: [i16; 3],
     calibration: Option<Calibration>,
     identify_ticks_left: u32,
     time_offset_micros: u32,
@@ -106,12 +110,21 @@ pub struct Node {
 }
 
 impl Node {
-    /// The application for a board described by `cfg`. Queues the hello.
+    /// The application for a board described by `cfg`, uncalibrated (a board with
+    /// calibration storage starts with [`Node::boot`]). Queues the hello.
     pub fn new(cfg: NodeConfig) -> Result<Self, FusionError> {
+        let mut node = Self::idle(cfg)?;
+        node.send_hello();
+        Ok(node)
+    }
+
+    fn idle(cfg: NodeConfig) -> Result<Self, FusionError> {
         let rate = cfg.idle_rate_hz.clamp(1, cfg.max_rate_hz.max(1));
         let fusion = Fusion::new(cfg.fusion, sample_period_secs(rate))?;
-        let mut node = Self {
-            si: SiScales::new(&cfg.scales),
+        Ok(Self {
+            conv: Converter::uncalibrated(&cfg.scales),
+            calibration_flags: Sensors::CALIBRATION_VOLATILE,
+            motion_ticks_left: 0,
             fusion,
             rate_hz: rate,
             streaming: false,
@@ -123,15 +136,12 @@ impl Node {
             counters: Counters::default(),
             frames: FrameDecoder::new(),
             tx: TxQueue::new(),
-            gyro_offset_counts: [0; 3],
             calibration: None,
             identify_ticks_left: 0,
             time_offset_micros: 0,
             reboot_requested: false,
             cfg,
-        };
-        node.send_hello();
-        Ok(node)
+        })
     }
 
     /// The bytes waiting for the UART: drain them with [`TxQueue::drain`].
@@ -179,6 +189,7 @@ impl Node {
         let t_micros = self.board_time(hw);
         self.retry_missing(hw);
         self.identify_step(hw);
+        self.motion_ticks_left = self.motion_ticks_left.saturating_sub(1);
         if !self.streaming && self.calibration.is_none() {
             return;
         }
@@ -189,19 +200,22 @@ impl Node {
         if let Some(raw) = gyro {
             self.calibration_step(raw, hw);
         }
-        let gyro = gyro.map(|raw| self.corrected_gyro(raw));
 
+        // The calibration is applied in the conversion; the raw stream keeps the counts.
         if let Some(g) = gyro {
-            let gyro_rad_s = self.si.gyro_rad_s(g);
+            let gyro_rad_s = self.conv.gyro_rad_s(g);
             let result = match accel {
-                Some(a) => self.fusion.update_imu(gyro_rad_s, self.si.accel_m_s2(a)),
+                Some(a) => self.fusion.update_imu(gyro_rad_s, self.conv.accel_m_s2(a)),
                 None => self.fusion.update_gyro(gyro_rad_s),
             };
             if result.is_err() {
                 bump(&mut self.counters.rejected_samples);
             }
             if let Some(m) = mag.filter(|m| !mag_is_overflow(m))
-                && self.fusion.update_mag(self.si.mag_micro_tesla(m)).is_err()
+                && self
+                    .fusion
+                    .update_mag(self.conv.mag_micro_tesla(m))
+                    .is_err()
             {
                 bump(&mut self.counters.rejected_samples);
             }
@@ -297,7 +311,7 @@ impl Node {
                 if duration_ms == 0 || duration_ms > MAX_COMMAND_DURATION_MS {
                     return self.nack(c.id, ty, NackReason::InvalidArgument);
                 }
-                if self.calibration.is_some() {
+                if self.calibration.is_some() || self.calibration_motion_in_progress() {
                     return self.nack(c.id, ty, NackReason::Busy);
                 }
                 if !self.present.contains(Sensors::GYRO) {
@@ -326,6 +340,10 @@ impl Node {
                 self.ack(c.id, ty, hw);
                 self.reboot_requested = true;
             }
+            Action::ReadCalibration
+            | Action::WriteCalibration(_)
+            | Action::ClearCalibration
+            | Action::StartCalibrationMotion { .. } => self.handle_calibration(c, hw),
         }
     }
 
@@ -396,14 +414,6 @@ impl Node {
         }
     }
 
-    fn corrected_gyro(&self, raw: [u16; 3]) -> [u16; 3] {
-        let mut out = [0u16; 3];
-        for (o, (&r, &off)) in out.iter_mut().zip(raw.iter().zip(&self.gyro_offset_counts)) {
-            *o = (i32::from(r) - i32::from(off)).clamp(0, i32::from(u16::MAX)) as u16;
-        }
-        out
-    }
-
     fn calibration_step(&mut self, raw: [u16; 3], hw: &mut impl Hardware) {
         let Some(cal) = self.calibration.as_mut() else {
             return;
@@ -426,14 +436,7 @@ impl Node {
         if !still || cal.samples == 0 {
             self.nack(cal.command_id, ty, NackReason::NotAtRest);
         } else {
-            let zero = i32::from(self.si.gyro_zero_counts);
-            let n = cal.samples;
-            for axis in 0..3 {
-                let mean = ((cal.sum[axis] + n / 2) / n) as i32;
-                self.gyro_offset_counts[axis] =
-                    (mean - zero).clamp(i32::from(i16::MIN), i32::from(i16::MAX)) as i16;
-            }
-            self.ack(cal.command_id, ty, hw);
+            self.finish_gyro_bias(cal.command_id, cal.sum, cal.samples, hw);
         }
         if !self.streaming {
             let idle = self.cfg.idle_rate_hz.clamp(1, self.cfg.max_rate_hz.max(1));
@@ -473,7 +476,7 @@ impl Node {
                 seq,
                 t_micros,
                 accel: accel.unwrap_or([0; 3]),
-                gyro: gyro.unwrap_or([self.si.gyro_zero_counts; 3]),
+                gyro: gyro.unwrap_or([self.conv.scales().gyro_zero_counts; 3]),
                 mag: mag.unwrap_or(MAG_NONE),
             }));
         }
@@ -503,7 +506,10 @@ impl Node {
             protocol_version: PROTOCOL_VERSION,
             firmware: crate::FIRMWARE_VERSION,
             board_id: self.cfg.board_id,
-            sensors: self.present,
+            sensors: self
+                .present
+                .with_calibrated(self.conv.calibration().parts)
+                .with(self.calibration_flags, true),
             rate_hz: if self.streaming { self.rate_hz } else { 0 },
             max_rate_hz: self.cfg.max_rate_hz,
             streams: self.streams,
@@ -549,5 +555,6 @@ impl Node {
     }
 }
 
+mod calibration;
 #[cfg(test)]
 mod tests;

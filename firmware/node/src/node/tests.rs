@@ -2,6 +2,7 @@
 
 use super::*;
 use crate::SensorFault;
+use crate::convert::SiScales;
 use std::vec::Vec;
 use ubk_proto::{Decoder, Message};
 
@@ -366,7 +367,7 @@ fn a_failing_sensor_is_reported_retried_and_streaming_goes_on() {
         _ => None,
     });
     assert_eq!(
-        hello.map(|h| h.sensors),
+        hello.map(|h| h.sensors.present()),
         Some(Sensors::ACCEL | Sensors::GYRO | Sensors::MAG)
     );
 }
@@ -402,12 +403,14 @@ fn gyro_bias_calibration_needs_rest() {
     );
     assert_eq!(nacks(&msgs), [(3, NackReason::Busy)]);
     node.tick(&mut board);
-    // From now on the raw stream carries corrected counts.
+    // The raw stream keeps the counts as read; the zero rate is in the calibration.
     let raw = drain(&mut node).into_iter().find_map(|m| match m {
         Message::RawSample(r) => Some(r.gyro),
         _ => None,
     });
-    assert_eq!(raw, Some([1526; 3]));
+    assert_eq!(raw, Some([1530, 1520, 1526]));
+    assert_eq!(node.calibration().gyro_zero_q8, [4 * 256, -6 * 256, 0]);
+    assert_eq!(node.calibration().parts, ubk_proto::CalibrationParts::GYRO);
 
     // Moving: rejected.
     send(
@@ -435,3 +438,5 @@ fn a_full_tx_queue_drops_samples_and_counts_them() {
     let msgs = drain(&mut node);
     assert!(msgs.len() < 200);
 }
+
+mod calibration;
