@@ -2,9 +2,10 @@
 //! raw sensor stream ([`ubk_proto::RawSample`], recorded with `ubk record --raw`).
 //!
 //! The host runs the firmware's own filter ([`ubk_core::fusion`], default configuration) on
-//! the firmware's own conversion of the counts ([`ubk_proto::si`]) at the period the board
-//! fused with, so that without a correction it reproduces the board's orientation bits
-//! (the firmware's QEMU test checks that). What re-fusion adds is a correction the board
+//! the firmware's own conversion of the counts ([`ubk_proto::si::Converter`], with the
+//! board's sensor calibration as recorded) at the period the board fused with, so that
+//! without a correction it reproduces the board's orientation bits (the firmware's QEMU
+//! test checks that). What re-fusion adds is a correction the board
 //! did not have: each gyro's scale errors, measured from the recording's own readings
 //! ([`ubk_core::fusion::scale`]; the motion must turn each board briskly about each of its
 //! axes for a while, e.g. a minute of varied arm swings and turns).
@@ -23,8 +24,13 @@
 //!   count): such a sample is fused as zero rotation, where the board skipped it.
 //! - The re-fused filter starts cold at the first recorded sample, while the board's has
 //!   been running since it started streaming: until the host's has learned the gyro bias
-//!   (at rest, or not at all if the board's `CalibrateGyroBias` already took it out of the
-//!   raw counts), the two differ by the drift of that bias.
+//!   (at rest, or not at all if the board's calibration already takes it out), the two
+//!   differ by the drift of that bias.
+//! - The raw counts are the sensors' as read; the board's sensor calibration is applied
+//!   from the [`Message::Calibration`]s in the recording (the recorder asks for one when a
+//!   recording starts): each raw sample with the last one before it, the samples before
+//!   the first with the first. A board whose hello announces a calibration that the
+//!   recording does not hold is re-fused uncalibrated, which the report says.
 //! - A recording without a board's hello (it is asked for when a recording starts) is
 //!   converted with the default scales ([`RawScales::default`]), which the report says.
 //! - The simulator's boards fuse their sensor model's own conversion at 200 Hz whatever the
@@ -39,8 +45,8 @@ use ubk_core::fusion::scale::{self, GyroScale, GyroScaleEstimator};
 use ubk_core::fusion::{Fusion, FusionConfig};
 use ubk_proto::si::sample_period_secs;
 use ubk_proto::{
-    Decoder, MAX_FRAME_LEN, Message, PackedQuaternion, Quaternion, RawSample, RawScales, Sample,
-    SampleFlags, SiScales, encode_frame,
+    CalibrationParts, Converter, Decoder, MAX_FRAME_LEN, Message, PackedQuaternion, Quaternion,
+    RawSample, RawScales, Sample, SampleFlags, SensorCalibration, encode_frame,
 };
 
 /// The longest run of lost samples bridged by holding the last gyro reading (samples).
@@ -67,6 +73,11 @@ pub struct PortRefusion {
     pub rate_hz: Option<u16>,
     /// The board's hello (its raw scales) was in the recording; if not, defaults were used.
     pub scales_announced: bool,
+    /// The board's sensor calibrations in the recording ([`Message::Calibration`]).
+    pub calibrations_recorded: usize,
+    /// The board's hello announced calibrated sensors but the recording holds no
+    /// calibration: re-fused uncalibrated, so not the board's orientations.
+    pub calibration_missing: bool,
     /// Samples missing from the raw stream, bridged by holding the gyro.
     pub bridged_samples: u64,
     /// Longer gaps after which the filter started again.
@@ -100,6 +111,11 @@ impl core::fmt::Display for PortRefusion {
         )?;
         if !self.scales_announced {
             f.write_str(", no hello recorded (default raw scales)")?;
+        }
+        if self.calibration_missing {
+            f.write_str(
+                ", the board's sensor calibration is not in the recording (re-fused uncalibrated)",
+            )?;
         }
         if self.bridged_samples > 0 || self.restarts > 0 {
             write!(
@@ -145,6 +161,10 @@ struct PortStream {
     /// The board's own orientation samples: chunk index, (seq, board time), orientation.
     board_samples: Vec<(usize, (u8, u32), PackedQuaternion)>,
     scales: Option<RawScales>,
+    /// The recorded calibrations, each with the number of raw samples before it.
+    calibrations: Vec<(usize, SensorCalibration)>,
+    /// A hello announced calibrated sensors.
+    calibration_announced: bool,
 }
 
 /// Re-fuses every port of `capture` that has a raw stream; returns the new capture and what
@@ -237,7 +257,10 @@ fn read_streams(capture: &Capture) -> Vec<PortStream> {
                 }
                 Ok(Message::Hello(h)) => {
                     stream.scales.get_or_insert(h.scales);
+                    stream.calibration_announced |=
+                        h.sensors.calibrated() != CalibrationParts::EMPTY;
                 }
+                Ok(Message::Calibration(c)) => stream.calibrations.push((stream.raws.len(), c)),
                 _ => {}
             }
         }
@@ -269,7 +292,7 @@ struct SiReading {
     mag_ut: Option<[f32; 3]>,
 }
 
-fn to_si(si: &SiScales, raw: &RawSample) -> SiReading {
+fn to_si(si: &Converter, raw: &RawSample) -> SiReading {
     SiReading {
         gyro_rad_s: si.gyro_rad_s(raw.gyro),
         accel_m_s2: raw.accel_counts().map(|a| si.accel_m_s2(a)),
@@ -289,6 +312,8 @@ fn refuse_port(
         raw_samples: stream.raws.len(),
         rate_hz: stream_rate_hz(&stream.raws),
         scales_announced: stream.scales.is_some(),
+        calibrations_recorded: stream.calibrations.len(),
+        calibration_missing: stream.calibration_announced && stream.calibrations.is_empty(),
         bridged_samples: 0,
         restarts: 0,
         scale_asked: correction == ScaleCorrection::Estimate,
@@ -302,8 +327,25 @@ fn refuse_port(
         return (report, frames);
     };
     let period = sample_period_secs(rate_hz);
-    let si = SiScales::new(&stream.scales.unwrap_or_default());
-    let readings: Vec<SiReading> = stream.raws.iter().map(|r| to_si(&si, &r.raw)).collect();
+    let scales = stream.scales.unwrap_or_default();
+    let mut calibrations = stream.calibrations.iter().peekable();
+    let mut conv = Converter::new(
+        &scales,
+        calibrations
+            .peek()
+            .map_or(&SensorCalibration::NONE, |(_, c)| c),
+    );
+    let readings: Vec<SiReading> = stream
+        .raws
+        .iter()
+        .enumerate()
+        .map(|(i, r)| {
+            while let Some((_, c)) = calibrations.next_if(|(before, _)| *before <= i) {
+                conv = Converter::new(&scales, c);
+            }
+            to_si(&conv, &r.raw)
+        })
+        .collect();
 
     if correction == ScaleCorrection::Estimate {
         report.gyro_scale = estimate_scale(&readings, period);
@@ -449,11 +491,15 @@ mod tests {
     }
 
     fn hello() -> Message {
+        hello_with(Sensors::ACCEL | Sensors::GYRO | Sensors::MAG)
+    }
+
+    fn hello_with(sensors: Sensors) -> Message {
         Message::Hello(Hello {
             protocol_version: ubk_proto::PROTOCOL_VERSION,
             firmware: FirmwareVersion::default(),
             board_id: BoardId::default(),
-            sensors: Sensors::ACCEL | Sensors::GYRO | Sensors::MAG,
+            sensors,
             rate_hz: RATE_HZ,
             max_rate_hz: 1000,
             streams: Streams::ORIENTATION | Streams::RAW,
@@ -466,8 +512,18 @@ mod tests {
     /// board's own samples (fused as the firmware fuses) and raw samples, port 0; the gyro
     /// reads `1 / (1 + correction)` of the truth. Port 1 streams orientations only.
     fn board_capture(secs: f64, correction: [f64; 3], drop: &[usize]) -> Capture {
+        board_capture_calibrated(secs, correction, drop, &SensorCalibration::NONE)
+    }
+
+    /// As [`board_capture`], the board fusing with `calibration` applied (not recorded).
+    fn board_capture_calibrated(
+        secs: f64,
+        correction: [f64; 3],
+        drop: &[usize],
+        calibration: &SensorCalibration,
+    ) -> Capture {
         let dt = 1.0 / f64::from(RATE_HZ);
-        let si = SiScales::new(&SCALES);
+        let si = Converter::new(&SCALES, calibration);
         let Ok(mut fusion) = Fusion::new(FusionConfig::DEFAULT, sample_period_secs(RATE_HZ)) else {
             panic!("default config rejected");
         };
@@ -584,6 +640,59 @@ mod tests {
         assert_eq!(reports[1].raw_samples, 0);
         assert_eq!(samples_of(&refused, 1), samples_of(&capture, 1));
         assert_eq!(refused.chunks.len(), capture.chunks.len());
+    }
+
+    fn calibration() -> SensorCalibration {
+        SensorCalibration {
+            parts: CalibrationParts::ALL,
+            gyro_zero_q8: [900, -1300, 77],
+            accel_offset_q4: [50, -30, 120],
+            accel_scale_q14: [300, -200, 100],
+            mag_offset_q4: [400, -250, 90],
+            mag_soft_iron_q14: [1500, -900, 600, 300, -200, 100],
+        }
+    }
+
+    #[test]
+    fn the_recorded_board_calibration_is_applied_and_its_absence_reported() {
+        let mut capture = board_capture_calibrated(5.0, [0.0; 3], &[], &calibration());
+        // The recorder's read arrives a little after the recording started.
+        let announced = Sensors::ACCEL | Sensors::GYRO | Sensors::MAG;
+        let announced = announced.with_calibrated(CalibrationParts::ALL);
+        capture.chunks[0].bytes = frame(&hello_with(announced));
+        let mut without = capture.clone();
+        capture.chunks.insert(
+            31,
+            Chunk {
+                port: 0,
+                arrival_secs: 0.1,
+                bytes: frame(&Message::Calibration(calibration())),
+            },
+        );
+        let (_, reports) = refuse_capture(&capture, ScaleCorrection::None);
+        let r = &reports[0];
+        assert_eq!((r.compared, r.identical), (1000, 1000), "{r}");
+        assert_eq!((r.calibrations_recorded, r.calibration_missing), (1, false));
+
+        // Without it: uncalibrated, said so, and not the board's.
+        let (_, reports) = refuse_capture(&without, ScaleCorrection::None);
+        let r = &reports[0];
+        assert!(r.calibration_missing);
+        assert!(r.identical < 1000, "{r}");
+        assert!(
+            r.to_string()
+                .contains("calibration is not in the recording")
+        );
+
+        // A calibration recorded that the board did not apply is not the board's either.
+        without.chunks.push(Chunk {
+            port: 0,
+            arrival_secs: 9.0,
+            bytes: frame(&Message::Calibration(SensorCalibration::NONE)),
+        });
+        let (_, reports) = refuse_capture(&without, ScaleCorrection::None);
+        assert!(reports[0].identical < 1000);
+        assert!(!reports[0].calibration_missing);
     }
 
     #[test]

@@ -23,6 +23,7 @@
 #![no_main]
 
 mod bus_recovery;
+mod calibration_flash;
 mod delay;
 
 use core::cell::RefCell;
@@ -50,7 +51,10 @@ use ubk_drivers::lpy5150al::{GyroChannels, Lpy5150al};
 use ubk_node::{Hardware, Node, NodeConfig, Sensor, SensorFault};
 use ubk_proto::{BoardId, Name, Sensors};
 
+use crate::calibration_flash::CalibrationFlash;
 use crate::delay::CycleDelay;
+use ubk_node::StorageFault;
+use ubk_node::calibration_store::RECORD_LEN;
 
 const SYSCLK_HZ: u32 = 72_000_000;
 /// SysTick runs from HCLK / 8.
@@ -189,6 +193,7 @@ struct BluePill {
     mag_divider: u16,
     mag_phase: u16,
     rate_changed: bool,
+    calibration: CalibrationFlash,
 }
 
 impl BluePill {
@@ -267,6 +272,18 @@ impl Hardware for BluePill {
 
     fn now_micros(&mut self) -> u32 {
         MICROS.load(Ordering::Relaxed)
+    }
+
+    fn load_calibration(&mut self) -> Result<[u8; RECORD_LEN], StorageFault> {
+        self.calibration.load()
+    }
+
+    fn store_calibration(&mut self, record: &[u8; RECORD_LEN]) -> Result<(), StorageFault> {
+        self.calibration.store(record)
+    }
+
+    fn erase_calibration(&mut self) -> Result<(), StorageFault> {
+        self.calibration.erase()
     }
 }
 
@@ -381,6 +398,7 @@ fn main() -> ! {
         mag_divider: 1,
         mag_phase: 0,
         rate_changed: false,
+        calibration: CalibrationFlash::new(flash),
     };
     let mut sensors = Sensors::GYRO;
     if board.init_accel(IDLE_RATE_HZ) {
@@ -401,7 +419,9 @@ fn main() -> ! {
         scales: ubk_node::convert::board_scales(),
         fusion: FusionConfig::DEFAULT,
     };
-    let Ok(mut node) = Node::new(cfg) else { halt() };
+    let Ok(mut node) = Node::boot(cfg, &mut board) else {
+        halt()
+    };
 
     let (mut tx, mut rx) = link.split();
     rx.listen();

@@ -6,6 +6,9 @@
 //! through UART0 and commands arrive on it. The board waits for a `StartStreaming` before
 //! it replays; when the replay is over it drains UART0 and exits QEMU with status 0.
 //!
+//! Its sensor calibration lives in RAM that survives a soft reset ([`calibration_ram`]), so
+//! a calibration written before a `Reboot` is loaded again after it.
+//!
 //! At the end it writes the stack's high-water mark in bytes, as decimal text, to
 //! `ubk-stack.txt` (the RAM figure of `ubk bench firmware`).
 //!
@@ -18,6 +21,7 @@
 #![no_std]
 #![no_main]
 
+mod calibration_ram;
 mod replay;
 mod semihost;
 mod stack;
@@ -87,7 +91,7 @@ fn main() -> ! {
         scales: ubk_node::convert::board_scales(),
         fusion: FusionConfig::DEFAULT,
     };
-    let Ok(mut node) = Node::new(cfg) else {
+    let Ok(mut node) = Node::boot(cfg, &mut board) else {
         fail("fusion configuration rejected\n")
     };
     let quat_file = File::open(b"ubk-quat.bin\0", true);

@@ -1,7 +1,8 @@
 //! The replayed sensors: one record of the replay file per sample tick.
 
+use ubk_node::calibration_store::RECORD_LEN as CALIBRATION_RECORD_LEN;
 use ubk_node::replay::{self, Header, RECORD_LEN, Record};
-use ubk_node::{Hardware, Sensor, SensorFault};
+use ubk_node::{Hardware, Sensor, SensorFault, StorageFault};
 
 use crate::semihost::File;
 
@@ -119,5 +120,20 @@ impl Hardware for ReplayBoard {
 
     fn now_micros(&mut self) -> u32 {
         self.micros
+    }
+
+    fn load_calibration(&mut self) -> Result<[u8; CALIBRATION_RECORD_LEN], StorageFault> {
+        crate::calibration_ram::load()
+    }
+
+    fn store_calibration(
+        &mut self,
+        record: &[u8; CALIBRATION_RECORD_LEN],
+    ) -> Result<(), StorageFault> {
+        crate::calibration_ram::store(record)
+    }
+
+    fn erase_calibration(&mut self) -> Result<(), StorageFault> {
+        crate::calibration_ram::erase()
     }
 }

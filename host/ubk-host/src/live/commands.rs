@@ -69,14 +69,16 @@ impl BoardCommands {
         }
     }
 
-    /// Asks every connected board for its hello, so that a recording that starts now holds
-    /// one per board: the raw stream's scales are in it (offline re-fusion reads them).
+    /// Asks every connected board for its hello and its sensor calibration, so that a
+    /// recording that starts now holds both per board: the raw stream's scales and the
+    /// calibration the board applies to it (offline re-fusion reads them).
     pub(super) fn ask_for_hellos(&mut self, ingest: &Ingest) {
         for port in 0..self.queues.len() {
             if ingest.ports().get(port).is_some_and(|p| p.open) {
-                // A full queue only costs this hello: re-fusion then assumes the default
-                // scales.
+                // A full queue only costs this hello or calibration: re-fusion then assumes
+                // the default scales, or says that the calibration is missing.
                 self.send(port, Action::GetInfo);
+                self.send(port, Action::ReadCalibration);
             }
         }
     }
