@@ -193,13 +193,10 @@ impl SensorCalibration {
     }
 
     /// The soft-iron matrix `M` (identity added), row major, in 2⁻¹⁴.
-    pub fn soft_iron_q14(&self) -> [[i64; 3]; 3] {
-        let [xx, yy, zz, xy, xz, yz] = self.mag_soft_iron_q14.map(i64::from);
-        [
-            [ONE_Q14 + xx, xy, xz],
-            [xy, ONE_Q14 + yy, yz],
-            [xz, yz, ONE_Q14 + zz],
-        ]
+    pub fn soft_iron_q14(&self) -> [[i32; 3]; 3] {
+        const ONE: i32 = 1 << SCALE_FRAC_BITS;
+        let [xx, yy, zz, xy, xz, yz] = self.mag_soft_iron_q14.map(i32::from);
+        [[ONE + xx, xy, xz], [xy, ONE + yy, yz], [xz, yz, ONE + zz]]
     }
 
     /// Whether a board accepts this calibration: known part bits; for the valid parts,
@@ -221,7 +218,7 @@ impl SensorCalibration {
             return Err(CalibrationError::BadScale);
         }
         if self.parts.contains(CalibrationParts::MAG) {
-            let m = self.soft_iron_q14();
+            let m = self.soft_iron_q14().map(|row| row.map(i64::from));
             let off = (MAX_SOFT_IRON_OFF_DIAGONAL * ONE_Q14 as f32) as i64;
             let diagonal_ok = (0..3).all(|i| in_scale(m[i][i]));
             let off_ok = [m[0][1], m[0][2], m[1][2]].iter().all(|v| v.abs() <= off);

@@ -130,12 +130,15 @@ impl Node {
         hw: &mut impl Hardware,
     ) {
         let ty = ubk_proto::msg_type::CALIBRATE_GYRO_BIAS;
-        let n = u64::from(samples.max(1));
-        let zero = i64::from(self.conv.scales().gyro_zero_counts) << 8;
+        let n = samples.max(1);
+        let zero = i32::from(self.conv.scales().gyro_zero_counts) << 8;
         let mut calibration = *self.calibration();
         for (q, &s) in calibration.gyro_zero_q8.iter_mut().zip(&sum) {
-            let mean_q8 = ((u64::from(s) << 8) + n / 2) / n;
-            *q = (mean_q8 as i64 - zero).clamp(i64::from(i16::MIN), i64::from(i16::MAX)) as i16;
+            // Whole counts and the rounded 1/256 remainder apart, in u32 (a sum of up to
+            // 60 s at 1 kHz of 12-bit counts shifted by 8 would not fit; a u64 division
+            // costs ~0.9 KiB of flash). remainder · 256 < 60 001 · 256 < 2^24.
+            let mean_q8 = ((s / n) << 8) + ((s % n) * 256 + n / 2) / n;
+            *q = (mean_q8 as i32 - zero).clamp(i32::from(i16::MIN), i32::from(i16::MAX)) as i16;
         }
         calibration.parts = calibration.parts | CalibrationParts::GYRO;
         match self.store_and_apply(Some(&calibration), hw) {
