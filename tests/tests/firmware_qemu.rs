@@ -1,7 +1,8 @@
 //! The QEMU board streams what the host expects (issue 5): the firmware, built for the
 //! Cortex-M3 and run on QEMU's lm3s6965evb, replays raw sensor counts, and its orientations
 //! must be bit-identical to `ubk_core::fusion` run here over the same counts; its commands
-//! must be answered.
+//! must be answered; and it keeps a sensor calibration written to it across a reset, and
+//! fuses with it as the host's re-fusion of the recorded bytes does.
 //!
 //! Needs `qemu-system-arm` and the QEMU board's release ELF, so it is `#[ignore]`d in the
 //! plain workspace run; `firmware/scripts/ci.sh` builds the ELF and runs it with
@@ -31,8 +32,8 @@ use ubk_node::convert::{MAG_NONE, SiScales, board_scales, mag_is_overflow};
 use ubk_node::node::sample_period_secs;
 use ubk_node::replay::{self, Header, Record, SiSample, Synthetic};
 use ubk_proto::{
-    Action, Command, Decoder, MAX_FRAME_LEN, Message, NackReason, Quaternion, Streams,
-    encode_frame, encode_payload_frame, msg_type,
+    Action, CalibrationParts, Command, Decoder, Hello, MAX_FRAME_LEN, Message, NackReason,
+    Quaternion, SensorCalibration, Sensors, Streams, encode_frame, encode_payload_frame, msg_type,
 };
 
 const RATE_HZ: u16 = 200;
@@ -463,6 +464,257 @@ fn qemu_board_streams_host_identical_orientations_and_answers_commands() {
         messages.len(),
         output_len,
         wall.as_secs_f64()
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// A QEMU board driven interactively: commands go to UART0 as the test goes (so that those
+/// after a reset reach the restarted board, not the one about to reset), and its output is
+/// decoded as it arrives.
+struct LiveQemu {
+    child: std::process::Child,
+    stdin: Option<std::process::ChildStdin>,
+    output: std::sync::mpsc::Receiver<Vec<u8>>,
+    decoder: Decoder,
+    /// Every byte from UART0 so far.
+    bytes: Vec<u8>,
+    /// Decoded, not yet looked at.
+    pending: std::collections::VecDeque<Message>,
+    /// Everything looked at, for the failure message.
+    seen: Vec<Message>,
+}
+
+impl LiveQemu {
+    fn start(elf: &Path, dir: &Path, replay: &[u8]) -> Self {
+        std::fs::write(dir.join("ubk-replay.bin"), replay).expect("replay");
+        let mut child = Process::new("timeout")
+            .arg("300")
+            .arg("qemu-system-arm")
+            .args(["-cpu", "cortex-m3", "-machine", "lm3s6965evb"])
+            .args(["-display", "none"])
+            .args(["-icount", "shift=0,align=off,sleep=off"])
+            .args(["-semihosting-config", "enable=on,target=native"])
+            .args(["-serial", "stdio", "-kernel"])
+            .arg(elf)
+            .current_dir(dir)
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::inherit())
+            .spawn()
+            .expect("run qemu-system-arm (apt-get install qemu-system-arm)");
+        let stdin = child.stdin.take();
+        let mut stdout = child.stdout.take().expect("QEMU's stdout");
+        let (tx, output) = std::sync::mpsc::channel();
+        std::thread::spawn(move || {
+            use std::io::Read;
+            let mut buf = [0u8; 4096];
+            while let Ok(n) = stdout.read(&mut buf) {
+                if n == 0 || tx.send(buf[..n].to_vec()).is_err() {
+                    break;
+                }
+            }
+        });
+        Self {
+            child,
+            stdin,
+            output,
+            decoder: Decoder::new(),
+            bytes: Vec::new(),
+            pending: Default::default(),
+            seen: Vec::new(),
+        }
+    }
+
+    fn send(&mut self, id: u8, action: Action) {
+        let bytes = frame(&Message::Command(Command { id, action }));
+        let stdin = self.stdin.as_mut().expect("QEMU's stdin");
+        stdin.write_all(&bytes).expect("write to QEMU");
+        stdin.flush().expect("flush to QEMU");
+    }
+
+    /// The next message from the board (fails after 60 s of silence).
+    fn next(&mut self) -> Message {
+        loop {
+            if let Some(m) = self.pending.pop_front() {
+                self.seen.push(m);
+                return m;
+            }
+            let chunk = self
+                .output
+                .recv_timeout(std::time::Duration::from_secs(60))
+                .unwrap_or_else(|e| {
+                    panic!(
+                        "no answer from the QEMU board ({e}); so far: {:?}",
+                        self.seen
+                    )
+                });
+            self.bytes.extend_from_slice(&chunk);
+            self.pending.extend(decode(&mut self.decoder, &chunk));
+        }
+    }
+
+    /// Skips messages until `pick` takes one.
+    fn until<T>(&mut self, mut pick: impl FnMut(&Message) -> Option<T>) -> T {
+        loop {
+            if let Some(v) = pick(&self.next()) {
+                return v;
+            }
+        }
+    }
+
+    fn ack(&mut self, id: u8, ty: u8) {
+        self.until(|m| match m {
+            Message::Ack(a) if a.command_id == id => {
+                assert_eq!(a.command_type, ty, "ack of {id}");
+                Some(())
+            }
+            Message::Nack(n) if n.command_id == id => panic!("command {id} refused: {n:?}"),
+            _ => None,
+        });
+    }
+
+    fn hello(&mut self) -> Hello {
+        self.until(|m| match m {
+            Message::Hello(h) => Some(*h),
+            _ => None,
+        })
+    }
+
+    /// ReadCalibration: its Ack, then the calibration right after it.
+    fn read_calibration(&mut self, id: u8) -> SensorCalibration {
+        self.send(id, Action::ReadCalibration);
+        self.ack(id, msg_type::READ_CALIBRATION);
+        match self.next() {
+            Message::Calibration(c) => c,
+            other => panic!("a Calibration after the ack of {id}, not {other:?}"),
+        }
+    }
+
+    /// Waits for QEMU to exit (the replay over) and returns all of UART0's bytes.
+    fn finish(mut self) -> Vec<u8> {
+        drop(self.stdin.take());
+        let status = self.child.wait().expect("wait for QEMU");
+        while let Ok(chunk) = self.output.recv_timeout(std::time::Duration::from_secs(10)) {
+            self.bytes.extend_from_slice(&chunk);
+        }
+        assert!(status.success(), "QEMU run failed ({status})");
+        self.bytes
+    }
+}
+
+#[test]
+#[ignore = "needs qemu-system-arm and the QEMU board ELF: run by firmware/scripts/ci.sh"]
+fn qemu_board_keeps_its_calibration_across_a_reset_and_fuses_with_it() {
+    const TEST: &str = "qemu_board_keeps_its_calibration_across_a_reset_and_fuses_with_it";
+    if !qemu_or_skip(TEST) {
+        return;
+    }
+    let elf = elf_path();
+    assert!(elf.exists(), "no firmware ELF at {}", elf.display());
+    let samples: Vec<SiSample> = Synthetic::new(RATE_HZ)
+        .take(2 * usize::from(RATE_HZ))
+        .collect();
+    let records = replay_records(&samples);
+    let calibration = SensorCalibration {
+        parts: CalibrationParts::ALL,
+        gyro_zero_q8: [300, -200, 77],
+        accel_offset_q4: [40, -24, 64],
+        accel_scale_q14: [160, -120, 80],
+        mag_offset_q4: [320, -160, 240],
+        mag_soft_iron_q14: [800, -600, 400, 200, -100, 50],
+    };
+    let dir = temp_dir("calibration");
+    let mut board = LiveQemu::start(&elf, &dir, &replay_file(&records));
+
+    // A fresh board: nothing stored, nothing refused, storage that survives a reset.
+    let sensors = board.hello().sensors;
+    assert_eq!(sensors.calibrated(), CalibrationParts::EMPTY);
+    assert!(
+        !sensors.contains(Sensors::CALIBRATION_REFUSED)
+            && !sensors.contains(Sensors::CALIBRATION_VOLATILE)
+    );
+    assert_eq!(board.read_calibration(1), SensorCalibration::NONE);
+
+    board.send(2, Action::WriteCalibration(calibration));
+    board.ack(2, msg_type::WRITE_CALIBRATION);
+    assert_eq!(board.read_calibration(3), calibration);
+
+    // A soft reset (SYSRESETREQ): the boot hello says calibrated, and it reads back equal.
+    board.send(4, Action::Reboot);
+    board.ack(4, msg_type::REBOOT);
+    assert_eq!(board.hello().sensors.calibrated(), CalibrationParts::ALL);
+    assert_eq!(board.read_calibration(5), calibration);
+
+    // Cleared, and still cleared after another reset.
+    board.send(6, Action::ClearCalibration);
+    board.ack(6, msg_type::CLEAR_CALIBRATION);
+    assert_eq!(board.read_calibration(7), SensorCalibration::NONE);
+    board.send(8, Action::Reboot);
+    board.ack(8, msg_type::REBOOT);
+    assert_eq!(board.hello().sensors.calibrated(), CalibrationParts::EMPTY);
+    assert_eq!(board.read_calibration(9), SensorCalibration::NONE);
+
+    // Written again and streamed: a recording that reads the calibration at its start.
+    board.send(10, Action::WriteCalibration(calibration));
+    board.ack(10, msg_type::WRITE_CALIBRATION);
+    assert_eq!(board.read_calibration(11), calibration);
+    board.send(
+        12,
+        Action::StartStreaming {
+            rate_hz: RATE_HZ,
+            streams: Streams::ORIENTATION | Streams::RAW,
+        },
+    );
+    board.ack(12, msg_type::START_STREAMING);
+    let stdout = board.finish();
+
+    // The host's re-fusion of the recorded bytes, with the recorded calibration, gives the
+    // board's samples bit for bit; the uncalibrated fusion does not.
+    let capture = Capture {
+        ports: vec!["qemu".into()],
+        chunks: stdout
+            .split_inclusive(|b| *b == 0)
+            .map(|bytes| Chunk {
+                port: 0,
+                arrival_secs: 0.0,
+                bytes: bytes.to_vec(),
+            })
+            .collect(),
+        ..Capture::default()
+    };
+    let (_, reports) = refuse_capture(&capture, ScaleCorrection::None);
+    let report = &reports[0];
+    assert_eq!(
+        (
+            report.compared,
+            report.identical,
+            report.calibration_missing
+        ),
+        (records.len(), records.len(), false),
+        "{report}"
+    );
+    let on_wire: Vec<_> = decode(&mut Decoder::new(), &stdout)
+        .into_iter()
+        .filter_map(|m| match m {
+            Message::Sample(s) => Some(s.world_from_sensor),
+            _ => None,
+        })
+        .collect();
+    let uncalibrated: Vec<_> = host_fusion(&records)
+        .iter()
+        .map(|q| Quaternion::from_wxyz(*q).pack().expect("unit quaternion"))
+        .collect();
+    assert_eq!(on_wire.len(), records.len());
+    assert_ne!(
+        on_wire.last(),
+        uncalibrated.last(),
+        "the calibration changed nothing"
+    );
+    println!(
+        "firmware_qemu: calibration written, read back, kept across a soft reset, cleared \
+         (and kept cleared across another); {} samples fused with it, identical to the \
+         host's re-fusion of the recorded bytes",
+        records.len()
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
