@@ -118,6 +118,9 @@ impl Node {
         Ok(node)
     }
 
+    // Inlined into `new` and `boot`: a call would hold one more copy of the node (≈1.3 KiB)
+    // on the stack while it is moved out.
+    #[inline(always)]
     fn idle(cfg: NodeConfig) -> Result<Self, FusionError> {
         let rate = cfg.idle_rate_hz.clamp(1, cfg.max_rate_hz.max(1));
         let fusion = Fusion::new(cfg.fusion, sample_period_secs(rate))?;
