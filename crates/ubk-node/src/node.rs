@@ -177,12 +177,6 @@ impl Node {
         &self.fusion
     }
 
-    /// The gyro offset from the last accepted bias calibration, ADC counts, subtracted from
-    /// every reading (zero until one is accepted).
-    pub fn gyro_offset_counts(&self) -> [i16; 3] {
-        self.gyro_offset_counts
-    }
-
     /// True once a `Reboot` was acknowledged: the board drains [`tx`](Self::tx) and resets.
     pub fn reboot_requested(&self) -> bool {
         self.reboot_requested
@@ -358,6 +352,12 @@ impl Node {
 
     fn set_rate(&mut self, rate_hz: u16, hw: &mut impl Hardware) {
         if rate_hz != self.rate_hz {
+            // The identify and calibration-motion countdowns are durations: keep their time
+            // left at the new tick rate (a host starts the raw stream during a motion).
+            let rescale =
+                |ticks: u32| (ticks * u32::from(rate_hz)).div_ceil(u32::from(self.rate_hz.max(1)));
+            self.identify_ticks_left = rescale(self.identify_ticks_left);
+            self.motion_ticks_left = rescale(self.motion_ticks_left);
             self.rate_hz = rate_hz;
             hw.set_sample_rate(rate_hz);
         }

@@ -13,15 +13,17 @@ mod hardware;
 
 use crate::clock::BoardClock;
 use crate::link::{Delivery, LinkFaultConfig, LinkFaults};
+use crate::motion::Tumble;
 use crate::rng::SimRng;
 use crate::sensors::{Adxl345, ErrorLevel, Hmc5843, Lpy5150al, earth_field_in_world};
-use crate::subject::ImuTruth;
+use crate::subject::{ImuTruth, tumble_truth_at};
 use hardware::SimHardware;
 use std::collections::VecDeque;
 use ubk_core::fusion::FusionConfig;
 use ubk_core::model::Segment;
 use ubk_core::types::{Quat, Vec3};
 use ubk_node::{Node, NodeConfig};
+use ubk_proto::calibration::SensorCalibration;
 use ubk_proto::{
     Action, BoardId, Command, Decoder, Hello, MAX_FRAME_LEN, Message, Name, RawScales, Sensors,
     Streams, encode_frame, msg_type,
@@ -118,6 +120,9 @@ pub struct VirtualBoard {
     /// A `CalibrateGyroBias` was accepted since power-on.
     bias_measured: bool,
     outbox: VecDeque<Outgoing>,
+    /// The tumble the virtual person gives this board while its node says a calibration
+    /// motion is in progress: its start (simulation time) and where the hand holds it.
+    tumble: Option<(Tumble, f64, Vec3)>,
 }
 
 /// The raw scales of the simulated parts, as the protocol's integers (the real board rounds
@@ -183,21 +188,26 @@ impl VirtualBoard {
             drained: Vec::new(),
             bias_measured: false,
             outbox: VecDeque::new(),
+            tumble: None,
             config,
         })
     }
 
     /// A freshly started node on `hw`, streaming already if the board autostarts.
     fn power_on(config: &BoardConfig, hw: &mut SimHardware) -> Option<Node> {
-        let mut node = Node::new(NodeConfig {
-            board_id: board_id(config),
-            name: Name::new(config.segment.name()).unwrap_or_default(),
-            max_rate_hz: SENSOR_RATE_HZ,
-            idle_rate_hz: IDLE_RATE_HZ,
-            sensors: Sensors::ACCEL | Sensors::GYRO | Sensors::MAG,
-            scales: sensor_scales(),
-            fusion: config.fusion,
-        })
+        // Booted as the real boards are: with the calibration stored on the board.
+        let mut node = Node::boot(
+            NodeConfig {
+                board_id: board_id(config),
+                name: Name::new(config.segment.name()).unwrap_or_default(),
+                max_rate_hz: SENSOR_RATE_HZ,
+                idle_rate_hz: IDLE_RATE_HZ,
+                sensors: Sensors::ACCEL | Sensors::GYRO | Sensors::MAG,
+                scales: sensor_scales(),
+                fusion: config.fusion,
+            },
+            hw,
+        )
         .ok()?;
         hw.rate_hz = node.rate_hz();
         if config.autostart {
@@ -213,6 +223,17 @@ impl VirtualBoard {
             );
         }
         Some(node)
+    }
+
+    /// Stores `calibration` in the board's storage and powers it on again, as a board the
+    /// user calibrated earlier: it boots applying it. Meant right after [`VirtualBoard::new`]
+    /// (a running board's host would see it reboot); `None` if the node refuses to start.
+    pub fn preload_calibration(&mut self, calibration: &SensorCalibration) -> Option<()> {
+        self.hw.stored_calibration = ubk_node::calibration_store::encode_record(calibration);
+        let mut node = Self::power_on(&self.config, &mut self.hw)?;
+        node.tx().drain(|_| true);
+        self.node = node;
+        Some(())
     }
 
     /// The board's configuration.
@@ -322,6 +343,11 @@ impl VirtualBoard {
         }
     }
 
+    /// This unit's magnetometer hard and soft iron (before any user calibration).
+    pub fn mag_iron_errors(&self) -> crate::sensors::IronErrors {
+        self.hw.mag.iron
+    }
+
     /// This unit's constant sensor errors: accelerometer (m/s²), gyroscope (rad/s) and
     /// magnetometer (gauss), as drawn at power-on (for diagnostics against the truth).
     pub fn sensor_errors(&self) -> [crate::sensors::TriaxialErrors; 3] {
@@ -339,15 +365,20 @@ impl VirtualBoard {
         if !self.bias_measured {
             return Vec3::zeros();
         }
-        let zero = i32::from(self.node.hello().scales.gyro_zero_counts);
-        let offset = self.node.gyro_offset_counts();
-        let counts = offset.map(|o| (zero + i32::from(o)).clamp(0, i32::from(u16::MAX)) as u16);
-        Lpy5150al::counts_to_rad_s(counts)
+        let nominal = self.node.hello().scales.gyro_zero_counts;
+        let Some(zero) = self.node.calibration().values(nominal).gyro_zero_counts else {
+            return Vec3::zeros();
+        };
+        // The rate at the (fractional) count the node now takes as zero.
+        let lsb = Lpy5150al::lsb_rad_s();
+        let at_nominal = Lpy5150al::counts_to_rad_s([nominal; 3]);
+        Vec3::from_fn(|i, _| at_nominal[i] + (f64::from(zero[i]) - f64::from(nominal)) * lsb)
     }
 
     /// One sensor period at simulation time `now_secs` with the segment's true kinematics.
     /// Returns the truth of the sample if one was streamed.
     pub fn tick(&mut self, truth: &ImuTruth, now_secs: f64) -> Option<SampleTruth> {
+        let truth = &self.follow_calibration_motion(truth, now_secs);
         self.hw.truth = *truth;
         self.hw.now_secs = now_secs;
         let mut streamed = false;
@@ -374,6 +405,27 @@ impl VirtualBoard {
             estimate: fusion.world_from_sensor().into(),
             estimate_6d: fusion.world_from_sensor_6d().into(),
         })
+    }
+
+    /// The truth the board feels: its segment's, or, while its node asks for a calibration
+    /// motion, the tumble a person gives it in their hand (taken off the segment where it
+    /// sat, put back when the motion ends).
+    fn follow_calibration_motion(&mut self, segment: &ImuTruth, now_secs: f64) -> ImuTruth {
+        if !self.node.calibration_motion_in_progress() {
+            self.tumble = None;
+            return *segment;
+        }
+        let (tumble, start_secs, held_at) = self.tumble.get_or_insert_with(|| {
+            let rate_hz = f64::from(self.hw.rate_hz.max(1));
+            let secs = f64::from(self.node.calibration_motion_ticks_left()) / rate_hz;
+            let seed = self.config.seed ^ now_secs.to_bits();
+            (
+                Tumble::with_duration(seed, secs),
+                now_secs,
+                segment.position_in_world_m,
+            )
+        });
+        tumble_truth_at(tumble, now_secs - *start_secs, *held_at)
     }
 
     /// Removes and returns the frames that have reached the host by `now_secs`.

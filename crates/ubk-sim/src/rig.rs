@@ -19,6 +19,7 @@ use std::time::{Duration, Instant};
 use ubk_core::fusion::FusionConfig;
 use ubk_core::model::{BodyModel, Segment};
 use ubk_core::types::Vec3;
+use ubk_proto::calibration::SensorCalibration;
 
 /// The default deviation of a subject's T-pose from the ideal, degrees rms per joint angle
 /// (flexion, abduction, axial rotation; elbow flexion half-normal). An assumption, not a
@@ -58,6 +59,10 @@ pub struct RigConfig {
     /// How far the subject holds the static calibration pose from the ideal one, degrees
     /// per joint ([`Subject::with_calibration_pose_error`]); 0 by default.
     pub calibration_pose_error_deg: f64,
+    /// Sensor calibrations stored on the boards before the run, in [`Segment::ALL`] order
+    /// (`None` or missing: the board's storage is empty), as `ubk calibrate-boards` leaves
+    /// them.
+    pub board_calibrations: Vec<Option<SensorCalibration>>,
 }
 
 impl RigConfig {
@@ -77,6 +82,7 @@ impl RigConfig {
             t_pose_prefix: false,
             t_pose_imprecision_deg: T_POSE_IMPRECISION_DEG,
             calibration_pose_error_deg: 0.0,
+            board_calibrations: Vec::new(),
         }
     }
 }
@@ -134,6 +140,11 @@ impl Rig {
                 fusion: config.fusion,
                 per_sensor_errors: config.per_sensor_errors,
             })?);
+            if let (Some(board), Some(Some(cal))) =
+                (boards.last_mut(), config.board_calibrations.get(i))
+            {
+                board.preload_calibration(cal)?;
+            }
         }
         Some(Self {
             subject,

@@ -49,6 +49,12 @@ impl Node {
         self.motion_ticks_left > 0
     }
 
+    /// Sample-timer ticks left of the calibration motion in progress (0: none), at the tick
+    /// rate it started at ([`Node::rate_hz`], or the idle rate while not streaming).
+    pub fn calibration_motion_ticks_left(&self) -> u32 {
+        self.motion_ticks_left
+    }
+
     fn apply_calibration(&mut self, calibration: &SensorCalibration) {
         self.conv = Converter::new(&self.cfg.scales, calibration);
     }

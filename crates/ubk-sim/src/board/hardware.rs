@@ -6,6 +6,7 @@ use crate::clock::BoardClock;
 use crate::sensors::{Adxl345, Hmc5843, Lpy5150al};
 use crate::subject::ImuTruth;
 use ubk_core::types::{Quat, Vec3};
+use ubk_node::calibration_store::{RECORD_LEN, StorageFault};
 use ubk_node::{Hardware, Sensor, SensorFault};
 
 /// Simulated sensors read at the truth of the current sensor period, and the board clock at
@@ -30,6 +31,9 @@ pub(super) struct SimHardware {
     pub(super) rate_hz: u16,
     /// The status LED.
     pub(super) led: bool,
+    /// The board's calibration storage, like the blue pill's flash page (erased: all 0xFF).
+    /// It survives the node's reboots; a new board starts erased.
+    pub(super) stored_calibration: [u8; RECORD_LEN],
 }
 
 impl SimHardware {
@@ -58,6 +62,7 @@ impl SimHardware {
             last_mag_conversion: None,
             rate_hz: 0,
             led: false,
+            stored_calibration: [0xFF; RECORD_LEN],
         }
     }
 
@@ -111,5 +116,19 @@ impl Hardware for SimHardware {
     fn now_micros(&mut self) -> u32 {
         // The firmware's 32-bit microsecond timer wraps.
         (self.clock.board_micros(self.now_secs) & 0xFFFF_FFFF) as u32
+    }
+
+    fn load_calibration(&mut self) -> Result<[u8; RECORD_LEN], StorageFault> {
+        Ok(self.stored_calibration)
+    }
+
+    fn store_calibration(&mut self, record: &[u8; RECORD_LEN]) -> Result<(), StorageFault> {
+        self.stored_calibration = *record;
+        Ok(())
+    }
+
+    fn erase_calibration(&mut self) -> Result<(), StorageFault> {
+        self.stored_calibration = [0xFF; RECORD_LEN];
+        Ok(())
     }
 }

@@ -20,6 +20,8 @@ pub mod accel;
 pub mod from_raw;
 pub mod gyro;
 pub mod mag;
+pub mod simulated;
+pub mod tumble_run;
 
 use nalgebra::Vector3;
 

@@ -425,3 +425,37 @@ fn gyro_bias_calibration_stores_a_fractional_zero_rate() {
     let conv = Converter::new(&crate::convert::board_scales(), &stored);
     assert_eq!(conv.gyro_rad_s([1526, 1525, 1530])[2], 0.0);
 }
+
+#[test]
+fn a_calibration_motion_keeps_its_duration_when_streaming_starts_during_it() {
+    let mut node = Node::new(config()).unwrap();
+    let mut board = FakeBoard::still();
+    drain(&mut node);
+    // Started idle (50 Hz): 2 s are 100 ticks. Half a second in, the host starts the raw
+    // stream at 200 Hz: the 1.5 s left are 300 ticks at the new rate, not 75.
+    send(
+        &mut node,
+        &mut board,
+        4,
+        Action::StartCalibrationMotion { duration_ms: 2000 },
+    );
+    for _ in 0..25 {
+        node.tick(&mut board);
+    }
+    send(
+        &mut node,
+        &mut board,
+        5,
+        Action::StartStreaming {
+            rate_hz: 200,
+            streams: Streams::RAW,
+        },
+    );
+    assert_eq!(node.calibration_motion_ticks_left(), 300);
+    for _ in 0..299 {
+        node.tick(&mut board);
+    }
+    assert!(node.calibration_motion_in_progress());
+    node.tick(&mut board);
+    assert!(!node.calibration_motion_in_progress());
+}

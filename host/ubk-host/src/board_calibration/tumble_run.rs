@@ -1,0 +1,346 @@
+//! The board-calibration procedure as a state machine, independent of the port under it.
+//!
+//! One run per board: ask who it is ([`Action::GetInfo`]), read the calibration it applies
+//! now, tell it a calibration motion starts ([`Action::StartCalibrationMotion`]: the board
+//! blinks, a simulated subject tumbles it) and stream its raw counts while the person turns
+//! it, fit ([`fit_tumble`]), write the result ([`Action::WriteCalibration`]) and read it back.
+//! A fit that is refused, a board that refuses the write, or a read-back that differs ends
+//! the run as failed with the reason, and the board keeps the calibration it had.
+//!
+//! The caller feeds every decoded [`Message`] to [`TumbleRun::on_message`], calls
+//! [`TumbleRun::poll`] regularly (it returns the frames to write: commands, and the same
+//! command again when its answer is late) and reads [`TumbleRun::phase`]. Times are seconds
+//! on any monotonic clock, so the run is tested without a port or a clock.
+
+use super::from_raw::{BoardFit, fit_tumble};
+use crate::command_id::CommandIds;
+use crate::serial::command_frame;
+use ubk_proto::calibration::{CalibrationValues, SensorCalibration};
+use ubk_proto::{Action, Hello, Message, RawSample, Sensors, Streams};
+
+/// How long the person turns the board, seconds, unless told otherwise.
+pub const DEFAULT_MOTION_SECS: f64 = 20.0;
+/// The stream rate during the tumble, Hz.
+pub const TUMBLE_RATE_HZ: u16 = 200;
+/// A command without its answer after this long is sent again, seconds.
+pub const ANSWER_TIMEOUT_SECS: f64 = 1.0;
+/// Sends of one command before the run gives up.
+pub const MAX_SENDS: u32 = 5;
+/// The oldest protocol version that keeps a calibration.
+pub const MIN_PROTOCOL_VERSION: u16 = 2;
+
+/// Where a run is.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Phase {
+    /// Asking the board for its hello.
+    Identify,
+    /// Reading the calibration the board applies now.
+    ReadBefore,
+    /// Telling the board the motion starts.
+    StartMotion,
+    /// The person turns the board; raw samples are collected until `until_secs`.
+    Collecting {
+        /// When the motion ends.
+        until_secs: f64,
+    },
+    /// Writing the fitted calibration.
+    Writing,
+    /// Reading it back.
+    Verifying,
+    /// Stored and read back equal.
+    Done(Box<TumbleReport>),
+    /// Ended without a new calibration; the board keeps the one it had.
+    Failed(String),
+}
+
+/// What a finished run found and stored.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TumbleReport {
+    /// The board's hello at the start.
+    pub hello: Hello,
+    /// The calibration the board applied before.
+    pub before: SensorCalibration,
+    /// The fit.
+    pub fit: BoardFit,
+    /// What the board stores and applies now.
+    pub written: SensorCalibration,
+    /// The board keeps it in RAM only (lost at power-off).
+    pub volatile: bool,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Pending {
+    id: u8,
+    action: Action,
+    sent_at_secs: f64,
+    sends: u32,
+}
+
+/// One board's calibration run (see the module docs).
+#[derive(Debug, Clone)]
+pub struct TumbleRun {
+    phase: Phase,
+    motion_secs: f64,
+    ids: CommandIds,
+    pending: Option<Pending>,
+    /// Frames queued by a transition, handed out by the next [`TumbleRun::poll`].
+    outbox: Vec<Vec<u8>>,
+    hello: Option<Hello>,
+    before: Option<SensorCalibration>,
+    samples: Vec<RawSample>,
+    fit: Option<BoardFit>,
+    written: Option<SensorCalibration>,
+}
+
+impl TumbleRun {
+    /// A run whose motion lasts `motion_secs` (clamped to 10–60 s).
+    pub fn new(motion_secs: f64) -> Self {
+        let motion_secs = if motion_secs.is_finite() {
+            motion_secs.clamp(10.0, 60.0)
+        } else {
+            DEFAULT_MOTION_SECS
+        };
+        Self {
+            phase: Phase::Identify,
+            motion_secs,
+            ids: CommandIds::default(),
+            pending: None,
+            outbox: Vec::new(),
+            hello: None,
+            before: None,
+            samples: Vec::new(),
+            fit: None,
+            written: None,
+        }
+    }
+
+    /// Where the run is.
+    pub fn phase(&self) -> &Phase {
+        &self.phase
+    }
+
+    /// The run has ended (done or failed).
+    pub fn is_finished(&self) -> bool {
+        matches!(self.phase, Phase::Done(_) | Phase::Failed(_))
+    }
+
+    /// The motion's progress 0–1 (0 before it starts, 1 after).
+    pub fn motion_progress(&self, now_secs: f64) -> f64 {
+        match self.phase {
+            Phase::Identify | Phase::ReadBefore | Phase::StartMotion => 0.0,
+            Phase::Collecting { until_secs } => {
+                (1.0 - (until_secs - now_secs) / self.motion_secs).clamp(0.0, 1.0)
+            }
+            _ => 1.0,
+        }
+    }
+
+    /// Raw samples collected so far.
+    pub fn samples_collected(&self) -> usize {
+        self.samples.len()
+    }
+
+    /// Ends the run as failed (the port closed, the user cancelled). The board keeps the
+    /// calibration it had; its raw stream is asked to stop.
+    pub fn abort(&mut self, reason: impl Into<String>) {
+        if !self.is_finished() {
+            if matches!(self.phase, Phase::Collecting { .. }) {
+                self.queue_untracked(Action::StopStreaming);
+            }
+            self.pending = None;
+            self.phase = Phase::Failed(reason.into());
+        }
+    }
+
+    /// The frames to write now: the next command, or the last one again when its answer is
+    /// late. Moves on to the fit when the motion's time is up.
+    pub fn poll(&mut self, now_secs: f64) -> Vec<Vec<u8>> {
+        if self.phase == Phase::Identify && self.pending.is_none() {
+            self.send(Action::GetInfo, now_secs);
+        }
+        if let Phase::Collecting { until_secs } = self.phase
+            && now_secs >= until_secs
+        {
+            self.finish_motion(now_secs);
+        }
+        if let Some(p) = &mut self.pending
+            && now_secs - p.sent_at_secs >= ANSWER_TIMEOUT_SECS
+        {
+            if p.sends >= MAX_SENDS {
+                let what = action_name(&p.action);
+                self.pending = None;
+                self.phase = Phase::Failed(format!(
+                    "no answer to {what} after {MAX_SENDS} tries: is the board connected and powered?"
+                ));
+            } else {
+                p.sends += 1;
+                p.sent_at_secs = now_secs;
+                self.outbox.push(command_frame(p.id, p.action));
+            }
+        }
+        std::mem::take(&mut self.outbox)
+    }
+
+    /// Takes one message from the board.
+    pub fn on_message(&mut self, message: &Message, now_secs: f64) {
+        match (&self.phase, message) {
+            (Phase::Identify, Message::Hello(hello)) => {
+                if hello.protocol_version < MIN_PROTOCOL_VERSION {
+                    self.phase = Phase::Failed(format!(
+                        "the board speaks protocol {} and cannot keep a calibration: flash firmware of protocol {MIN_PROTOCOL_VERSION} or later (see firmware/README.md)",
+                        hello.protocol_version
+                    ));
+                    return;
+                }
+                if !hello.sensors.contains(Sensors::MAG) || !hello.sensors.contains(Sensors::ACCEL)
+                {
+                    self.phase = Phase::Failed(
+                        "the board's magnetometer or accelerometer did not answer at start-up: power-cycle it and check its hello (`ubk record` shows the sensors)".into(),
+                    );
+                    return;
+                }
+                self.hello = Some(*hello);
+                self.phase = Phase::ReadBefore;
+                self.send(Action::ReadCalibration, now_secs);
+            }
+            (Phase::ReadBefore, Message::Calibration(cal)) => {
+                self.before = Some(*cal);
+                self.phase = Phase::StartMotion;
+                self.send(
+                    Action::StartCalibrationMotion {
+                        duration_ms: (self.motion_secs * 1000.0).round() as u16,
+                    },
+                    now_secs,
+                );
+            }
+            (Phase::StartMotion, Message::Ack(ack)) if self.answers(ack.command_id) => {
+                self.pending = None;
+                self.samples.clear();
+                self.queue_untracked(Action::StartStreaming {
+                    rate_hz: TUMBLE_RATE_HZ,
+                    streams: Streams::RAW,
+                });
+                self.phase = Phase::Collecting {
+                    until_secs: now_secs + self.motion_secs,
+                };
+            }
+            (Phase::Collecting { .. }, Message::RawSample(s)) => self.samples.push(*s),
+            (Phase::Writing, Message::Ack(ack)) if self.answers(ack.command_id) => {
+                self.phase = Phase::Verifying;
+                self.send(Action::ReadCalibration, now_secs);
+            }
+            (Phase::Verifying, Message::Calibration(cal)) => self.verify(cal),
+            (_, Message::Nack(nack)) if self.answers(nack.command_id) => {
+                let what = self
+                    .pending
+                    .map(|p| action_name(&p.action))
+                    .unwrap_or("a command");
+                self.pending = None;
+                self.phase = Phase::Failed(format!(
+                    "the board refused {what}: {}; its calibration is unchanged",
+                    nack.reason
+                ));
+            }
+            // Answers to the reads arrive as Ack then Calibration: the Calibration settles it.
+            _ => {}
+        }
+    }
+
+    fn answers(&self, id: u8) -> bool {
+        self.pending.is_some_and(|p| p.id == id)
+    }
+
+    fn send(&mut self, action: Action, now_secs: f64) {
+        let id = self.ids.take();
+        self.pending = Some(Pending {
+            id,
+            action,
+            sent_at_secs: now_secs,
+            sends: 1,
+        });
+        self.outbox.push(command_frame(id, action));
+    }
+
+    /// A command whose answer nothing waits for (a lost one is harmless or resent by the
+    /// next step).
+    fn queue_untracked(&mut self, action: Action) {
+        let id = self.ids.take();
+        self.outbox.push(command_frame(id, action));
+    }
+
+    fn finish_motion(&mut self, now_secs: f64) {
+        self.queue_untracked(Action::StopStreaming);
+        let Some(hello) = self.hello else {
+            self.phase = Phase::Failed("no hello from the board".into());
+            return;
+        };
+        let fit = match fit_tumble(&self.samples, &hello.scales, f64::from(TUMBLE_RATE_HZ)) {
+            Ok(fit) => fit,
+            Err(e) => {
+                self.phase = Phase::Failed(format!("{e}; the board's calibration is unchanged"));
+                return;
+            }
+        };
+        let before = self.before.unwrap_or(SensorCalibration::NONE);
+        let zero = hello.scales.gyro_zero_counts;
+        let f32s = |v: &nalgebra::Vector3<f64>| [v.x as f32, v.y as f32, v.z as f32];
+        let m = fit.mag.soft_iron;
+        let values = CalibrationValues {
+            // Without a quiet enough still moment the board keeps the zero rate it had.
+            gyro_zero_counts: fit
+                .gyro
+                .map(|g| f32s(&g.zero_counts))
+                .or(before.values(zero).gyro_zero_counts),
+            accel: Some((f32s(&fit.accel.offset_counts), f32s(&fit.accel.scale))),
+            mag: Some((
+                f32s(&fit.mag.offset_counts),
+                [0, 1, 2].map(|r| [0, 1, 2].map(|c| m[(r, c)] as f32)),
+            )),
+        };
+        match SensorCalibration::from_values(&values, zero) {
+            Ok(cal) => {
+                self.fit = Some(fit);
+                self.written = Some(cal);
+                self.phase = Phase::Writing;
+                self.send(Action::WriteCalibration(cal), now_secs);
+            }
+            Err(e) => {
+                self.phase = Phase::Failed(format!(
+                    "the fitted calibration cannot be stored ({e}): the sensors are far outside their specification; the board's calibration is unchanged"
+                ));
+            }
+        }
+    }
+
+    fn verify(&mut self, read_back: &SensorCalibration) {
+        self.pending = None;
+        let (Some(hello), Some(fit), Some(written)) = (self.hello, self.fit, self.written) else {
+            self.phase = Phase::Failed("internal: verify without a write".into());
+            return;
+        };
+        if *read_back != written {
+            self.phase = Phase::Failed(
+                "the calibration read back differs from the one written: the board's storage may be failing; run again".into(),
+            );
+            return;
+        }
+        self.phase = Phase::Done(Box::new(TumbleReport {
+            hello,
+            before: self.before.unwrap_or(SensorCalibration::NONE),
+            fit,
+            written,
+            // The hello at the start tells whether this board has persistent storage.
+            volatile: hello.sensors.contains(Sensors::CALIBRATION_VOLATILE),
+        }));
+    }
+}
+
+fn action_name(action: &Action) -> &'static str {
+    match action {
+        Action::GetInfo => "GetInfo",
+        Action::ReadCalibration => "ReadCalibration",
+        Action::WriteCalibration(_) => "WriteCalibration",
+        Action::StartCalibrationMotion { .. } => "StartCalibrationMotion",
+        _ => "a command",
+    }
+}
