@@ -1,12 +1,15 @@
 //! The tracker's state and the logic the panels call. Drawing lives in [`crate::ui`].
 
+use crate::bench::Bench;
 use crate::export::ExportJob;
 use crate::history::{History, Sample};
+use crate::messages::MessageLog;
 use crate::moveid::{MoveDetector, swap_assignments};
 use crate::session::{BodyFrame, Message, PortAssignment, SessionManager, SourceConfig, UiWaker};
 use crate::settings::{Settings, SourceKind};
 use crate::wizard::{CalibWizard, WizardAction};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::AtomicBool;
 use std::sync::{Arc, Mutex};
 use ubk_core::model::{BodyModel, Segment};
 use ubk_sim::motion::MotionScript;
@@ -21,12 +24,12 @@ pub struct RunOptions {
 }
 
 /// The control panel's tabs.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
 pub enum Tab {
     /// Choose and control the source.
-    #[default]
     Source,
-    /// Boards and their segments.
+    /// Boards and their segments (the first screen: what is connected, and what to do).
+    #[default]
     Sensors,
     /// The calibration wizard.
     Calibration,
@@ -87,7 +90,7 @@ mod tests {
         );
         s.source = SourceKind::Replay;
         assert!(source_config(&s).is_err(), "no file chosen");
-        s.replay_path = "take.ubkcap".into();
+        s.replay_path = "take.ubkrec".into();
         assert!(matches!(
             source_config(&s),
             Ok((
@@ -99,17 +102,6 @@ mod tests {
             ))
         ));
     }
-
-    #[test]
-    fn bench_summary_takes_median_and_p99() {
-        let v: Vec<f64> = (1..=100).map(f64::from).collect();
-        let (m, p) = median_p99(&v);
-        assert!(
-            (m - 50.0).abs() <= 1.0 && (p - 99.0).abs() <= 1.0,
-            "{m} {p}"
-        );
-        assert!(median_p99(&[]).0.is_nan());
-    }
 }
 
 /// The longest a frame waits after new data arrived (about one 60 Hz refresh). Without
@@ -117,53 +109,14 @@ mod tests {
 /// rasteriser allows; with it, this changes nothing.
 const DATA_REPAINT_AFTER: std::time::Duration = std::time::Duration::from_millis(16);
 
-/// How long messages stay on screen, seconds.
-const MESSAGE_SECS: f64 = 12.0;
+/// Frames up to this long after a replay's duration still belong to it, seconds.
+const REPLAY_END_SLACK_SECS: f64 = 0.05;
 
-/// Frame-time samples of a `--bench-frames` run.
-#[derive(Debug, Clone, Default)]
-pub struct Bench {
-    /// Frames wanted.
-    pub target: u32,
-    /// Frames that had data, skipped before measuring (warm-up).
-    pub warmup_left: u32,
-    /// Measured frame times, ms.
-    pub frame_ms: Vec<f64>,
-    /// Time spent in the tracker's own code per frame (poll, layout, scene), ms.
-    pub ui_ms: Vec<f64>,
-    /// Wall-clock time from one frame's start to the next one's, ms: the whole frame,
-    /// including the buffer swap (where a software rasteriser does its pixel work).
-    pub interval_ms: Vec<f64>,
-    /// When the previous frame started.
-    pub last_frame_start: Option<std::time::Instant>,
-    /// Solved body frames received while measuring.
-    pub body_frames: u64,
-    /// UI clock when measuring began.
-    pub started_secs: Option<f64>,
-    /// The JSON has been printed.
-    pub done: bool,
-}
+/// How long an ended replay keeps repainting on data after a seek or play, seconds.
+const REPLAY_GRACE_SECS: f64 = 1.0;
 
-impl Bench {
-    /// `(median, p99)` of the measured frame times, ms.
-    pub fn summary(&self) -> (f64, f64) {
-        median_p99(&self.frame_ms)
-    }
-}
-
-/// `(median, p99)` of `values` (NaN when empty).
-pub fn median_p99(values: &[f64]) -> (f64, f64) {
-    {
-        let mut v = values.to_vec();
-        v.sort_by(f64::total_cmp);
-        let pick = |q: f64| {
-            v.get(((v.len() as f64 - 1.0) * q).round() as usize)
-                .copied()
-                .unwrap_or(f64::NAN)
-        };
-        (pick(0.5), pick(0.99))
-    }
-}
+/// How long a source's first frames are left out of the plots, seconds.
+pub const SETTLE_SECS: f64 = 0.5;
 
 /// The tracker application.
 pub struct TrackerApp {
@@ -185,8 +138,8 @@ pub struct TrackerApp {
     pub export: Option<ExportJob>,
     /// The last recording finished in this run (offered for replay and export).
     pub last_recording: Option<PathBuf>,
-    /// Messages shown in the window, with the UI time they arrived.
-    pub messages: Vec<(f64, Message)>,
+    /// Messages shown in the window.
+    pub messages: MessageLog,
     /// Serial ports found by the last listing (filled off the UI thread).
     pub ports_found: Arc<Mutex<Option<Vec<String>>>>,
     /// Solved frames received since the session started.
@@ -210,6 +163,12 @@ pub struct TrackerApp {
     /// A replay waits (paused) for its boards to be listed: the fallback segments by board
     /// index, as they were when the last recording was made (see `prepare_replay`).
     pending_replay: Option<Vec<Option<Segment>>>,
+    /// Until this UI time, an ended replay still repaints on data: the user has just sought
+    /// or pressed play, and the status saying so may be a moment old.
+    replay_grace_until_secs: f64,
+    ctx: egui::Context,
+    /// Frames before this time (session clock) are settling: not plotted.
+    settle_until_secs: Option<f64>,
     /// Board segments when the running recording started, by board index.
     recorded_segments: Vec<Option<Segment>>,
     io_results: Arc<Mutex<Vec<IoResult>>>,
@@ -233,25 +192,24 @@ impl TrackerApp {
         // (and the threads' other news) coalesce into at most one frame per display refresh.
         let waker: UiWaker =
             Arc::new(move || repaint_ctx.request_repaint_after(DATA_REPAINT_AFTER));
-        let bench = options.bench_frames.map(|n| Bench {
-            target: n,
-            warmup_left: 30,
-            ..Default::default()
-        });
+        let bench = options.bench_frames.map(Bench::new);
+        // A source that never ends (a data wake is muted only when a replay has ended).
+        let data_wakes_muted = Arc::new(AtomicBool::new(false));
+        let settings_tab = settings.tab;
         let mut app = Self {
             model: match settings.body.to_model() {
                 Ok(m) => m,
                 Err(_) => BodyModel::from_height(1.75)?,
             },
             settings,
-            sessions: SessionManager::new(Arc::clone(&waker)),
+            sessions: SessionManager::new(Arc::clone(&waker), Arc::clone(&data_wakes_muted)),
             latest: None,
             history: History::default(),
             wizard: CalibWizard::default(),
             move_detector: None,
             export: None,
             last_recording: None,
-            messages: Vec::new(),
+            messages: MessageLog::default(),
             ports_found: Arc::new(Mutex::new(None)),
             frames_received: 0,
             options,
@@ -259,10 +217,13 @@ impl TrackerApp {
             view_rect: None,
             view_rect_printed: false,
             now_secs: 0.0,
-            tab: Tab::Sensors,
+            tab: settings_tab,
             stream: crate::stream::StreamSwitch::default(),
             scene_cache: crate::scene::SceneCache::default(),
             pending_replay: None,
+            replay_grace_until_secs: 0.0,
+            ctx: ctx.clone(),
+            settle_until_secs: None,
             recorded_segments: Vec::new(),
             io_results: Arc::new(Mutex::new(Vec::new())),
             waker,
@@ -272,12 +233,14 @@ impl TrackerApp {
         Ok(app)
     }
 
+    /// The egui context the tracker runs in.
+    pub fn ctx(&self) -> egui::Context {
+        self.ctx.clone()
+    }
+
     /// Shows a message in the window.
     pub fn push_message(&mut self, m: Message) {
-        self.messages.push((self.now_secs, m));
-        if self.messages.len() > 50 {
-            self.messages.remove(0);
-        }
+        self.messages.push(m, self.now_secs);
     }
 
     /// The session configuration the settings describe, and a label for it.
@@ -302,7 +265,12 @@ impl TrackerApp {
                 self.model = model;
                 self.pending_replay = matches!(config, SourceConfig::Replay { .. })
                     .then(|| self.recorded_segments.clone());
-                self.sessions.switch(config, model, label);
+                let streams = if self.settings.record_raw {
+                    ubk_host::serial::DEFAULT_STREAMS | ubk_proto::Streams::RAW
+                } else {
+                    ubk_host::serial::DEFAULT_STREAMS
+                };
+                self.sessions.switch(config, model, streams, label);
             }
             Err(e) => self.push_message(Message::error(e)),
         }
@@ -337,7 +305,8 @@ impl TrackerApp {
     /// frame before drawing.
     pub fn tick(&mut self, now_secs: f64) {
         self.now_secs = now_secs;
-        let polled = self.sessions.poll();
+        let mut polled = self.sessions.poll();
+        self.follow_replay_end(&mut polled.frames);
         if polled.started {
             self.history.clear();
             self.latest = None;
@@ -359,14 +328,20 @@ impl TrackerApp {
         if let Some(done) = polled.recording_finished {
             self.last_recording = Some(done.path);
         }
+        if polled.started {
+            self.settle_until_secs = None;
+        }
+        let settled = self.drop_settling_frames(&mut polled.frames);
         self.frames_received += polled.frames.len() as u64;
         if let Some(b) = self.bench.as_mut()
             && b.started_secs.is_some()
         {
             b.body_frames += polled.frames.len() as u64;
         }
-        for f in &polled.frames {
+        for f in &polled.frames[settled..] {
             self.history.push(Sample::of(f));
+        }
+        for f in &polled.frames {
             if let Some(d) = self.move_detector.as_mut() {
                 d.push(f);
             }
@@ -404,9 +379,47 @@ impl TrackerApp {
                 Err(e) => Message::error(format!("Export failed: {e}")),
             });
         }
-        let now = self.now_secs;
-        self.messages
-            .retain(|(t, m)| m.is_error || now - t < MESSAGE_SECS);
+        self.messages.expire(self.now_secs);
+        if let Some(at) = self.messages.next_expiry_secs() {
+            // The line goes away on its own, without waiting for input.
+            let wait = (at - self.now_secs).max(0.0) + 0.05;
+            self.ctx
+                .request_repaint_after(std::time::Duration::from_secs_f64(wait));
+        }
+    }
+
+    /// An ended replay: its worker keeps solving past the end (holding the last samples), so
+    /// frames after the recording's duration are dropped (the clock, the frame counter and
+    /// the plots stop), and its data no longer wakes the window (idle is idle).
+    fn follow_replay_end(&mut self, frames: &mut Vec<BodyFrame>) {
+        let status = self.sessions.session().and_then(|s| s.replay());
+        let ended = status.is_some_and(|r| r.finished);
+        if let Some(r) = status {
+            frames.retain(|f| f.t_secs <= r.duration_secs + REPLAY_END_SLACK_SECS);
+        }
+        self.sessions
+            .set_data_wakes_muted(ended && self.now_secs >= self.replay_grace_until_secs);
+    }
+
+    /// Lets an ended replay repaint on data for a moment (after a seek or play: the status
+    /// that says it is running again may lag).
+    pub fn replay_control_used(&mut self) {
+        self.replay_grace_until_secs = self.now_secs + REPLAY_GRACE_SECS;
+        self.sessions.set_data_wakes_muted(false);
+    }
+
+    /// A source's first frames come before the boards' fusion has settled (the trunk's axial
+    /// rotation starts anywhere in ±180°): they are drawn in the 3D view but left out of the
+    /// plots, whose autoscale they would stretch for the whole window. Returns how many of
+    /// `frames` (oldest first) are still settling.
+    fn drop_settling_frames(&mut self, frames: &mut [BodyFrame]) -> usize {
+        let Some(first) = frames.first() else {
+            return 0;
+        };
+        let until = *self
+            .settle_until_secs
+            .get_or_insert(first.t_secs + SETTLE_SECS);
+        frames.iter().take_while(|f| f.t_secs < until).count()
     }
 
     /// A replay starts paused until its boards are listed. The recording's header carries
@@ -476,12 +489,30 @@ impl TrackerApp {
         }
     }
 
-    /// Starts recording to the configured file.
+    /// Starts recording to the configured file, or to the next free number after it when
+    /// that file exists (a recording never replaces another).
     pub fn start_recording(&mut self) {
+        let wanted = crate::files::absolute(&self.settings.record_path());
+        let Some(path) = crate::files::next_free_path(&wanted) else {
+            self.push_message(Message::error(format!(
+                "Not recording: {} and every numbered name after it exist; choose another \
+                 file name in Record / export",
+                wanted.display()
+            )));
+            return;
+        };
         if let Some(s) = self.sessions.session() {
             self.recorded_segments = s.boards().iter().map(|b| b.segment).collect();
         }
-        self.sessions.start_recording(self.settings.record_path());
+        self.sessions.start_recording(path);
+    }
+
+    /// Where an export to the configured destination goes: the destination, made absolute,
+    /// or the next free number after it when that file exists (an export never replaces a
+    /// file silently).
+    pub fn export_destination(&self) -> Option<PathBuf> {
+        let wanted = crate::files::absolute(Path::new(self.settings.export_path.trim()));
+        crate::files::next_free_path(&wanted)
     }
 
     /// Stops the recording.
@@ -501,7 +532,13 @@ impl TrackerApp {
         if self.export.is_some() {
             return;
         }
-        let out = PathBuf::from(self.settings.export_path.trim());
+        let Some(out) = self.export_destination() else {
+            self.push_message(Message::error(format!(
+                "Export: {} and every numbered name after it exist; choose another file name",
+                self.settings.export_path.trim()
+            )));
+            return;
+        };
         let segments = self.recorded_segments.clone();
         match ExportJob::spawn(
             recording,
@@ -513,66 +550,6 @@ impl TrackerApp {
             Ok(job) => self.export = Some(job),
             Err(e) => self.push_message(Message::error(format!("Export: {e}"))),
         }
-    }
-
-    /// Records one frame time for `--bench-frames`; true when the run is complete.
-    pub fn bench_frame(&mut self, cpu_secs: Option<f32>) -> bool {
-        let has_data = self.latest.is_some();
-        let now = self.now_secs;
-        let Some(b) = self.bench.as_mut() else {
-            return false;
-        };
-        if b.done {
-            return true;
-        }
-        if !has_data {
-            return false;
-        }
-        if b.warmup_left > 0 {
-            b.warmup_left -= 1;
-            return false;
-        }
-        if b.started_secs.is_none() {
-            b.started_secs = Some(now);
-            return false;
-        }
-        if let Some(s) = cpu_secs {
-            b.frame_ms.push(f64::from(s) * 1000.0);
-        }
-        if b.frame_ms.len() as u32 >= b.target {
-            b.done = true;
-            let (median, p99) = b.summary();
-            let (ui_median, ui_p99) = median_p99(&b.ui_ms);
-            let (interval_median, interval_p99) = median_p99(&b.interval_ms);
-            let elapsed = now - b.started_secs.unwrap_or(now);
-            let fps = if elapsed > 0.0 {
-                b.frame_ms.len() as f64 / elapsed
-            } else {
-                0.0
-            };
-            let body_hz = if elapsed > 0.0 {
-                b.body_frames as f64 / elapsed
-            } else {
-                0.0
-            };
-            println!(
-                "frames measured: {}, display fps {fps:.1}, body frames/s {body_hz:.1}",
-                b.frame_ms.len()
-            );
-            println!("tracker code per frame: median {ui_median:.3} ms, p99 {ui_p99:.3} ms");
-            println!(
-                "frame (eframe cpu_usage, all but the swap): median {median:.3} ms, p99 {p99:.3} ms"
-            );
-            println!(
-                "frame interval (wall clock, with the swap): median {interval_median:.3} ms, p99 {interval_p99:.3} ms"
-            );
-            println!(
-                "{{\"frames\":{},\"frame_ms_median\":{median:.3},\"frame_ms_p99\":{p99:.3},\"frame_interval_ms_median\":{interval_median:.3},\"frame_interval_ms_p99\":{interval_p99:.3},\"ui_ms_median\":{ui_median:.3},\"fps\":{fps:.1},\"body_frames_per_s\":{body_hz:.1}}}",
-                b.frame_ms.len()
-            );
-            return true;
-        }
-        false
     }
 }
 

@@ -47,6 +47,24 @@ pub enum BodyFileError {
 }
 
 impl BodyDims {
+    /// Every length multiplied by `factor` (the height already being the new one): a height
+    /// change carries the user's proportions over. A factor that is not a positive number
+    /// changes nothing.
+    pub fn scaled_to(&self, factor: f64) -> Self {
+        if !(factor.is_finite() && factor > 0.0) {
+            return *self;
+        }
+        Self {
+            height_m: self.height_m,
+            shoulder_width_m: self.shoulder_width_m * factor,
+            torso_len_m: self.torso_len_m * factor,
+            pelvis_len_m: self.pelvis_len_m * factor,
+            upper_arm_len_m: self.upper_arm_len_m * factor,
+            forearm_len_m: self.forearm_len_m * factor,
+            hand_len_m: self.hand_len_m * factor,
+        }
+    }
+
     /// The lengths `BodyModel::from_height` would use (Drillis & Contini ratios).
     pub fn from_height(height_m: f64) -> Self {
         let h = height_m;

@@ -40,8 +40,9 @@ impl Default for OrbitCamera {
         Self {
             yaw_rad: 0.6,
             pitch_rad: 0.25,
-            distance_m: 2.3,
-            target_in_world: [0.0, 0.0, 0.2],
+            // Framed for the arms raised too: the hands reach about 1.2 m above the pelvis.
+            distance_m: 2.9,
+            target_in_world: [0.0, 0.0, 0.3],
             fov_y_rad: 0.8,
         }
     }

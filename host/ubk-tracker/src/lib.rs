@@ -6,11 +6,15 @@
 //! identification, the body dimensions) are modules of their own with their own tests.
 
 pub mod app;
+pub mod bench;
 pub mod body;
 pub mod camera;
 pub mod export;
+pub mod files;
 pub mod history;
+pub mod messages;
 pub mod moveid;
+pub mod plot_style;
 pub mod scene;
 pub mod session;
 pub mod settings;
@@ -27,6 +31,7 @@ impl TrackerApp {
         let now = ui.input(|i| i.time);
         self.tick(now);
         ui::app_ui(self, ui);
+        self.settings.tab = self.tab;
     }
 }
 
@@ -53,10 +58,12 @@ impl eframe::App for TrackerApp {
         }
         if self.bench.is_some() {
             let cpu = frame.info().cpu_usage;
-            if self.bench_frame(cpu) {
-                ui.ctx().send_viewport_cmd(egui::ViewportCommand::Close);
-            } else {
-                ui.ctx().request_repaint();
+            match self.bench_frame(cpu) {
+                bench::BenchAction::Close => {
+                    ui.ctx().send_viewport_cmd(egui::ViewportCommand::Close);
+                }
+                bench::BenchAction::RepaintNow => ui.ctx().request_repaint(),
+                bench::BenchAction::Normal => {}
             }
         }
     }
@@ -68,5 +75,11 @@ impl eframe::App for TrackerApp {
 
     fn save(&mut self, storage: &mut dyn eframe::Storage) {
         eframe::set_value(storage, SETTINGS_KEY, &self.settings);
+    }
+
+    fn on_exit(&mut self, _gl: Option<&eframe::glow::Context>) {
+        // Stop the source here, not on a thread the exiting process would not wait for: a
+        // simulator's boards and their temporary folder go with it.
+        self.sessions.stop_now();
     }
 }

@@ -9,6 +9,7 @@ pub use ubk_host::pipeline::BodyFrame;
 
 use std::path::PathBuf;
 use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::{Receiver, Sender, TryRecvError, channel};
 use ubk_core::model::BodyModel;
 
@@ -71,11 +72,14 @@ pub struct SessionManager {
     done_tx: Sender<Done>,
     done_rx: Receiver<Done>,
     waker: UiWaker,
+    /// While set, the sessions' data does not wake the UI (an ended replay keeps solving).
+    data_wakes_muted: Arc<AtomicBool>,
 }
 
 impl SessionManager {
-    /// A manager with no session; `waker` is installed in every session it starts.
-    pub fn new(waker: UiWaker) -> Self {
+    /// A manager with no session; `waker` is installed in every session it starts, and
+    /// does nothing while `data_wakes_muted` is set.
+    pub fn new(waker: UiWaker, data_wakes_muted: Arc<AtomicBool>) -> Self {
         let (done_tx, done_rx) = channel();
         Self {
             session: None,
@@ -84,6 +88,26 @@ impl SessionManager {
             done_tx,
             done_rx,
             waker,
+            data_wakes_muted,
+        }
+    }
+
+    /// Mutes (or unmutes) the session's data wakes: see [`SessionManager::new`].
+    pub fn set_data_wakes_muted(&self, muted: bool) {
+        self.data_wakes_muted.store(muted, Ordering::Relaxed);
+    }
+
+    /// True while the session's data does not wake the UI.
+    pub fn data_wakes_muted(&self) -> bool {
+        self.data_wakes_muted.load(Ordering::Relaxed)
+    }
+
+    /// Stops the running session and waits for it (when the window closes).
+    pub fn stop_now(&mut self) {
+        self.generation += 1;
+        self.starting = None;
+        if let Some(s) = self.session.take() {
+            drop(s);
         }
     }
 
@@ -97,21 +121,34 @@ impl SessionManager {
         self.starting.as_deref()
     }
 
-    /// Stops the current session (in the background) and starts `config`.
-    pub fn switch(&mut self, config: SourceConfig, model: BodyModel, label: String) {
+    /// Stops the current session (in the background) and starts `config`, asking live
+    /// boards for `streams`.
+    pub fn switch(
+        &mut self,
+        config: SourceConfig,
+        model: BodyModel,
+        streams: ubk_proto::Streams,
+        label: String,
+    ) {
         self.generation += 1;
         let generation = self.generation;
         let old = self.session.take();
         self.starting = Some(label);
         let tx = self.done_tx.clone();
         let waker = Arc::clone(&self.waker);
+        let muted = Arc::clone(&self.data_wakes_muted);
+        muted.store(false, Ordering::Relaxed);
         std::thread::spawn(move || {
             // Stopping joins the old session's threads: never on the UI thread.
             drop(old);
-            let result = LiveSession::start(config, model);
+            let result = LiveSession::start_with_streams(config, model, streams);
             if let Ok(s) = &result {
                 let w = Arc::clone(&waker);
-                s.set_waker(Box::new(move || w()));
+                s.set_waker(Box::new(move || {
+                    if !muted.load(Ordering::Relaxed) {
+                        w();
+                    }
+                }));
             }
             let _ = tx.send(Done::Started(generation, Box::new(result)));
             waker();

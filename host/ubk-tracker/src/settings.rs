@@ -1,6 +1,7 @@
 //! Settings saved between runs (eframe storage). Every field has a default, so a settings
 //! blob from an older version still loads.
 
+use crate::app::Tab;
 use crate::body::BodyDims;
 use crate::camera::OrbitCamera;
 use serde::{Deserialize, Serialize};
@@ -67,6 +68,13 @@ pub struct Settings {
     pub calib_countdown_secs: f64,
     /// The 3D view's camera.
     pub camera: OrbitCamera,
+    /// Ask live boards for their raw sensor stream too, so a recording can be re-fused
+    /// offline (`ubk solve --refuse`), as `ubk record --raw` does.
+    pub record_raw: bool,
+    /// The control panel's open tab.
+    pub tab: Tab,
+    /// The first-screen guidance was closed.
+    pub guide_dismissed: bool,
 }
 
 impl Default for Settings {
@@ -82,13 +90,16 @@ impl Default for Settings {
             body: BodyDims::default(),
             body_file: "body-model.toml".into(),
             record_dir: "recordings".into(),
-            record_name: "session.ubkcap".into(),
+            record_name: format!("session.{}", crate::files::RECORDING_EXTENSION),
             export_path: "session.csv".into(),
             plot_window_secs: 10.0,
             plotted_angles: vec![true; 7],
             calib_hold_secs: 2.0,
             calib_countdown_secs: 3.0,
             camera: OrbitCamera::default(),
+            record_raw: false,
+            tab: Tab::default(),
+            guide_dismissed: false,
         }
     }
 }

@@ -29,7 +29,7 @@ fn step_until(
         assert!(
             start.elapsed().as_secs_f64() < secs,
             "timed out waiting for {what}; messages: {:?}; frames {}; replay {:?}; boards {:?}",
-            h.state().messages,
+            h.state().messages.lines(),
             h.state().frames_received,
             h.state().sessions.session().and_then(|s| s.replay()),
             h.state().sessions.session().map(|s| s.boards())
@@ -73,11 +73,7 @@ fn starts_on_the_simulator_and_the_joints_move() {
         "a rate per board"
     );
     assert!(h.query_by_label("Pause plots").is_some());
-    assert!(
-        !h.state().messages.iter().any(|(_, m)| m.is_error),
-        "{:?}",
-        h.state().messages
-    );
+    assert!(!h.state().messages.has_error(), "{:?}", h.state().messages);
 }
 
 #[test]
@@ -134,7 +130,7 @@ fn record_then_replay_then_export_the_file() {
     let dir = temp_dir("record");
     let settings = Settings {
         record_dir: dir.display().to_string(),
-        record_name: "take1.ubkcap".into(),
+        record_name: "take1.ubkrec".into(),
         export_path: dir.join("take1.csv").display().to_string(),
         ..Settings::default()
     };
@@ -153,7 +149,7 @@ fn record_then_replay_then_export_the_file() {
     step_until(&mut h, 30.0, "the recording to finish", |a| {
         a.last_recording.is_some()
     });
-    let file = dir.join("take1.ubkcap");
+    let file = dir.join("take1.ubkrec");
     assert_eq!(h.state().last_recording.as_deref(), Some(file.as_path()));
     assert!(std::fs::metadata(&file).unwrap().len() > 10_000);
     // The recording's header keeps which board was on which segment.
@@ -185,15 +181,11 @@ fn record_then_replay_then_export_the_file() {
     h.get_by_label("Record / export").click();
     h.step();
 
-    h.get_by_label_contains("Export /").click();
+    h.get_by_label_contains("Export take1").click();
     h.step();
     step_until(&mut h, 120.0, "the export", |a| a.export.is_none());
     let csv = std::fs::read_to_string(dir.join("take1.csv")).unwrap();
     assert!(csv.lines().count() > 10, "{csv:.200}");
-    assert!(
-        !h.state().messages.iter().any(|(_, m)| m.is_error),
-        "{:?}",
-        h.state().messages
-    );
+    assert!(!h.state().messages.has_error(), "{:?}", h.state().messages);
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -73,22 +73,38 @@ pub(super) fn open(
                 std::process::id(),
                 SESSION_COUNTER.fetch_add(1, Ordering::Relaxed)
             ));
-            let r = PtyRig::spawn(RigConfig::realistic(script, seed), &dir)?;
+            let r = match PtyRig::spawn(RigConfig::realistic(script, seed), &dir) {
+                Ok(r) => r,
+                Err(e) => {
+                    let _ = std::fs::remove_dir_all(&dir);
+                    return Err(e.into());
+                }
+            };
             sim_paths = r.paths().to_vec();
             let ports: Vec<_> = sim_paths
                 .iter()
                 .zip(Segment::ALL)
                 .map(|(p, s)| (p.clone(), Some(s)))
                 .collect();
-            rig = Some(r);
-            let feed = spawn_serial(
+            let first_reader = threads.len();
+            let feed = match spawn_serial(
                 &ports,
                 SIMULATOR_BAUD,
                 streams,
                 stop,
                 threads,
                 &mut commands,
-            )?;
+            ) {
+                Ok(feed) => feed,
+                Err(e) => {
+                    drop(r);
+                    let _ = std::fs::remove_dir_all(&dir);
+                    return Err(e);
+                }
+            };
+            rig = Some(r);
+            let readers: Vec<JoinHandle<()>> = threads.drain(first_reader..).collect();
+            threads.push(remove_dir_after(readers, dir)?);
             (feed, names(&ports))
         }
         SourceConfig::Serial { ports, baud } => {
@@ -120,6 +136,22 @@ pub(super) fn open(
         rig,
         sim_paths,
     })
+}
+
+/// A thread that waits for the simulator's readers (they end when the session stops) and
+/// then removes the rig's temporary folder of links, which would otherwise stay behind.
+fn remove_dir_after(
+    readers: Vec<JoinHandle<()>>,
+    dir: PathBuf,
+) -> Result<JoinHandle<()>, LiveError> {
+    Ok(std::thread::Builder::new()
+        .name("ubk-sim-cleanup".into())
+        .spawn(move || {
+            for r in readers {
+                let _ = r.join();
+            }
+            let _ = std::fs::remove_dir_all(&dir);
+        })?)
 }
 
 fn names(ports: &[(PathBuf, Option<Segment>)]) -> Vec<(String, Option<Segment>)> {

@@ -7,41 +7,51 @@ use crate::session::Message;
 pub(super) fn body_ui(app: &mut TrackerApp, ui: &mut egui::Ui) {
     let dims = &mut app.settings.body;
     let mut changed = false;
+    // A finished edit (drag released, value typed) reaches the body at once.
+    let mut commit = false;
     ui.horizontal(|ui| {
         let l = ui.label("Height");
-        changed |= ui
+        let before = dims.height_m;
+        let height = ui
             .add(
                 egui::DragValue::new(&mut dims.height_m)
                     .range(0.5..=2.8)
                     .speed(0.01)
                     .suffix(" m"),
             )
-            .labelled_by(l.id)
-            .changed();
+            .labelled_by(l.id);
+        if height.changed() && before > 0.0 {
+            // The lengths follow the height, keeping any proportions the user set.
+            *dims = dims.scaled_to(dims.height_m / before);
+            changed = true;
+        }
+        commit |= committed(&height);
         if ui.button("Lengths from height").clicked() {
             *dims = BodyDims::from_height(dims.height_m);
             changed = true;
+            commit = true;
         }
     });
     egui::Grid::new("lengths").num_columns(2).show(ui, |ui| {
         for (label, v) in [
             ("Shoulder width", &mut dims.shoulder_width_m),
-            ("Torso (waist → shoulders)", &mut dims.torso_len_m),
-            ("Pelvis (hips → waist)", &mut dims.pelvis_len_m),
+            ("Torso (waist to shoulders)", &mut dims.torso_len_m),
+            ("Pelvis (hips to waist)", &mut dims.pelvis_len_m),
             ("Upper arm", &mut dims.upper_arm_len_m),
             ("Forearm", &mut dims.forearm_len_m),
             ("Hand", &mut dims.hand_len_m),
         ] {
             let l = ui.label(label);
-            changed |= ui
+            let r = ui
                 .add(
                     egui::DragValue::new(v)
                         .range(0.0..=1.5)
                         .speed(0.002)
                         .suffix(" m"),
                 )
-                .labelled_by(l.id)
-                .changed();
+                .labelled_by(l.id);
+            changed |= r.changed();
+            commit |= committed(&r);
             ui.end_row();
         }
     });
@@ -61,9 +71,20 @@ pub(super) fn body_ui(app: &mut TrackerApp, ui: &mut egui::Ui) {
             app.apply_source();
         }
     });
-    if changed && let Err(e) = app.settings.body.to_model() {
-        ui.colored_label(egui::Color32::LIGHT_RED, e.to_string());
+    match app.settings.body.to_model() {
+        Err(e) if changed || commit => {
+            ui.colored_label(egui::Color32::LIGHT_RED, e.to_string());
+        }
+        Ok(_) if commit => app.apply_source(),
+        _ => {}
     }
+    ui.weak("A change restarts the source with the new body (a calibration is redone).");
+}
+
+/// True when an edit of `r` is finished: the drag was released, or a typed value or a
+/// click changed it (not on every step of a drag, which would restart the source each time).
+fn committed(r: &egui::Response) -> bool {
+    r.drag_stopped() || (r.changed() && !r.dragged())
 }
 
 /// Writes the body-model TOML on a background thread.

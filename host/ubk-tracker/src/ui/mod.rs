@@ -34,11 +34,25 @@ pub fn install_style(ctx: &egui::Context) {
 /// Draws the whole window.
 pub fn app_ui(app: &mut TrackerApp, ui: &mut egui::Ui) {
     egui::Panel::top("top").show(ui, |ui| top_bar_ui(app, ui));
-    egui::Panel::bottom("messages").show(ui, |ui| messages_ui(app, ui));
+    // A fixed height: a new message never moves the view and plots under the cursor.
+    // Each row is a button's height (an error has its dismiss button), plus the frame.
+    let row_h = ui
+        .spacing()
+        .interact_size
+        .y
+        .max(ui.text_style_height(&egui::TextStyle::Body))
+        + ui.spacing().item_spacing.y;
+    egui::Panel::bottom("messages")
+        .exact_size(row_h * (crate::messages::SHOWN_LINES as f32 + 1.0) + 16.0)
+        .show(ui, |ui| messages_ui(app, ui));
     egui::Panel::left("controls")
         .resizable(true)
-        .default_size(360.0)
+        .default_size(CONTROLS_WIDTH)
+        .max_size(CONTROLS_MAX_WIDTH)
         .show(ui, |ui| {
+            if !app.settings.guide_dismissed {
+                guide_ui(app, ui);
+            }
             ui.horizontal_wrapped(|ui| {
                 for tab in Tab::ALL {
                     ui.selectable_value(&mut app.tab, tab, tab.label());
@@ -79,6 +93,14 @@ fn top_bar_ui(app: &mut TrackerApp, ui: &mut egui::Ui) {
             if let Some(f) = &app.latest {
                 ui.label(format!("t = {:.1} s", f.t_secs));
             }
+            if app
+                .sessions
+                .session()
+                .and_then(|s| s.replay())
+                .is_some_and(|r| r.finished)
+            {
+                ui.label(RichText::new("replay ended").strong());
+            }
         } else {
             ui.label(RichText::new("no source running").color(Color32::LIGHT_RED));
         }
@@ -94,20 +116,62 @@ fn top_bar_ui(app: &mut TrackerApp, ui: &mut egui::Ui) {
     });
 }
 
+/// The control panel's width at first, and at most (a wide row, such as a serial port's,
+/// wraps or scrolls instead of widening the panel for good), points.
+const CONTROLS_WIDTH: f32 = 360.0;
+const CONTROLS_MAX_WIDTH: f32 = 520.0;
+
+/// What to do first, until closed.
+fn guide_ui(app: &mut TrackerApp, ui: &mut egui::Ui) {
+    egui::Frame::group(ui.style()).show(ui, |ui| {
+        ui.horizontal(|ui| {
+            ui.strong("Getting started");
+            if ui.small_button("Close").clicked() {
+                app.settings.guide_dismissed = true;
+            }
+        });
+        ui.label(
+            "1. Source: the simulator runs at start; choose Serial ports for real boards, or a \
+             recording to replay.",
+        );
+        ui.label("2. Sensors: check each board is on its segment (Move this sensor finds one).");
+        ui.label("3. Calibration: stand in the N-pose and hold still.");
+        ui.label("4. Record / export: record, replay, export CSV, OpenSim or BVH.");
+        ui.weak("3D view: drag to orbit, right-drag to pan, scroll to zoom.");
+    });
+    ui.add_space(4.0);
+}
+
 fn messages_ui(app: &mut TrackerApp, ui: &mut egui::Ui) {
     ui.horizontal(|ui| {
         if app.messages.is_empty() {
             ui.weak("No messages.");
-        } else if ui.small_button("Clear").clicked() {
+        } else if ui.small_button("Clear all").clicked() {
             app.messages.clear();
         }
     });
-    for (_, m) in app.messages.iter().rev().take(3) {
-        let colour = if m.is_error {
+    let lines = app.messages.lines();
+    let first = lines.len().saturating_sub(crate::messages::SHOWN_LINES);
+    let mut dismiss = None;
+    for (i, line) in lines.iter().enumerate().skip(first).rev() {
+        let colour = if line.message.is_error {
             Color32::from_rgb(255, 110, 100)
         } else {
             ui.visuals().text_color()
         };
-        ui.label(RichText::new(&m.text).color(colour));
+        ui.horizontal(|ui| {
+            if line.message.is_error
+                && ui
+                    .small_button("x")
+                    .on_hover_text("Dismiss this message")
+                    .clicked()
+            {
+                dismiss = Some(i);
+            }
+            ui.add(egui::Label::new(RichText::new(line.display_text()).color(colour)).truncate());
+        });
+    }
+    if let Some(i) = dismiss {
+        app.messages.dismiss(i);
     }
 }

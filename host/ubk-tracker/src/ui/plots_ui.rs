@@ -1,21 +1,39 @@
 //! Plots: clinical joint angles, and the wrist positions x, y, z over time (the paper's
-//! Fig. 4 and 5). A rolling window, pause, and hover values (egui_plot's own).
+//! Fig. 4 and 5). A rolling window, pause, and hover values.
 
 use crate::app::TrackerApp;
 use crate::history::CLINICAL_LABELS;
-use egui::Color32;
-use egui_plot::{Legend, Line, LineStyle, Plot};
+use crate::plot_style::{ANGLE_COLOURS, WRAP_JUMP_DEG, WRIST_COLOURS, split_at_jumps};
+use egui::TextStyle;
+use egui::containers::menu::{MenuButton, MenuConfig};
+use egui_plot::{Corner, HoverPosition, Legend, Line, LineStyle, Plot, PlotPoint};
 
 /// Points drawn per line per physical pixel of plot width: the history is decimated to
 /// this, so a line costs the same to tessellate and paint whatever the window length (motion
 /// data sampled at 200 Hz has no detail finer than a couple of pixels at plot scale).
 const POINTS_PER_PIXEL: f32 = 0.5;
 
-const AXIS_COLOURS: [Color32; 3] = [
-    Color32::from_rgb(230, 80, 80),
-    Color32::from_rgb(80, 200, 90),
-    Color32::from_rgb(90, 140, 240),
-];
+/// The legend: small text on a see-through background, out of the way in a corner.
+fn legend() -> Legend {
+    Legend::default()
+        .text_style(TextStyle::Small)
+        .background_alpha(0.5)
+        .position(Corner::LeftTop)
+        .follow_insertion_order(true)
+}
+
+/// The hover text: the line's name, how long ago, and its value with `unit`.
+fn hover_label(pos: &HoverPosition<'_>, unit: &str) -> Option<String> {
+    let text = |p: &PlotPoint| format!("{:.1} s: {:.1} {unit}", p.x, p.y);
+    Some(match pos {
+        HoverPosition::NearDataPoint {
+            plot_name,
+            position,
+            ..
+        } => format!("{plot_name}\n{}", text(position)),
+        HoverPosition::Elsewhere { position } => text(position),
+    })
+}
 
 pub(super) fn plots_ui(app: &mut TrackerApp, ui: &mut egui::Ui) {
     app.settings
@@ -35,14 +53,19 @@ pub(super) fn plots_ui(app: &mut TrackerApp, ui: &mut egui::Ui) {
                 .suffix(" s")
                 .text("window"),
         );
-        ui.menu_button("Angles…", |ui| {
-            for (i, name) in CLINICAL_LABELS.iter().enumerate() {
-                ui.checkbox(&mut app.settings.plotted_angles[i], *name);
-            }
-        });
+        // Stays open while angles are ticked: choosing several is one visit.
+        MenuButton::new("Angles…")
+            .config(MenuConfig::new().close_behavior(egui::PopupCloseBehavior::CloseOnClickOutside))
+            .ui(ui, |ui| {
+                for (i, name) in CLINICAL_LABELS.iter().enumerate() {
+                    ui.checkbox(&mut app.settings.plotted_angles[i], *name);
+                }
+            });
         if let Some(s) = app.history.latest() {
-            let [x, y, z] = s.wrist_cm[0];
-            ui.weak(format!("wrist R {x:.1} {y:.1} {z:.1} cm"));
+            for (side, name) in [(0, "R"), (1, "L")] {
+                let [x, y, z] = s.wrist_cm[side];
+                ui.weak(format!("wrist {name}: x {x:.1}  y {y:.1}  z {z:.1} cm"));
+            }
         }
     });
     let window = app.settings.plot_window_secs;
@@ -51,43 +74,58 @@ pub(super) fn plots_ui(app: &mut TrackerApp, ui: &mut egui::Ui) {
     let plot_w = w * 0.5 - 6.0;
     let max_points =
         (plot_w * ui.ctx().pixels_per_point() * POINTS_PER_PIXEL).clamp(50.0, 2000.0) as usize;
+    // Time is drawn as seconds before the newest sample (0 = now): small numbers whose
+    // labels fit several to a window, where session times (t = 1234.5 s) fit one.
+    let newest = app.history.latest().map_or(0.0, |s| s.t_secs);
+    let relative = |pts: Vec<[f64; 2]>| -> Vec<[f64; 2]> {
+        pts.into_iter().map(|[t, v]| [t - newest, v]).collect()
+    };
     ui.horizontal(|ui| {
         Plot::new("angles")
             .height(h)
             .width(plot_w)
-            .legend(Legend::default())
+            .legend(legend())
             .y_axis_label("deg")
-            .x_axis_label("s")
+            .x_axis_label("s before now")
+            .include_x(-window)
+            .include_x(0.0)
+            .label_formatter(|pos| hover_label(pos, "°"))
             .allow_scroll(false)
             .show(ui, |plot| {
                 for (i, name) in CLINICAL_LABELS.iter().enumerate() {
-                    if app.settings.plotted_angles[i] {
-                        let pts = app.history.series(window, max_points, |s| s.angles_deg[i]);
-                        plot.line(Line::new(*name, pts));
+                    if !app.settings.plotted_angles[i] {
+                        continue;
+                    }
+                    let pts = relative(app.history.series(window, max_points, |s| s.angles_deg[i]));
+                    // Runs of a wrapping angle share the name, hence one legend entry.
+                    for (k, run) in split_at_jumps(&pts, WRAP_JUMP_DEG).into_iter().enumerate() {
+                        plot.line(Line::new(*name, run).id((*name, k)).color(ANGLE_COLOURS[i]));
                     }
                 }
             });
         Plot::new("wrists")
             .height(h)
             .width(plot_w)
-            .legend(Legend::default())
+            .legend(legend())
             .y_axis_label("cm")
-            .x_axis_label("s")
+            .x_axis_label("s before now")
+            .include_x(-window)
+            .include_x(0.0)
+            .label_formatter(|pos| hover_label(pos, "cm"))
             .allow_scroll(false)
             .show(ui, |plot| {
                 for (side, name, style) in [
                     (0, "R", LineStyle::Solid),
                     (1, "L", LineStyle::dashed_loose()),
                 ] {
-                    for (axis, (label, colour)) in
-                        ["x", "y", "z"].iter().zip(AXIS_COLOURS).enumerate()
-                    {
-                        let pts = app
-                            .history
-                            .series(window, max_points, |s| s.wrist_cm[side][axis]);
+                    for (axis, label) in ["x", "y", "z"].iter().enumerate() {
+                        let pts = relative(
+                            app.history
+                                .series(window, max_points, |s| s.wrist_cm[side][axis]),
+                        );
                         plot.line(
                             Line::new(format!("wrist {name} {label}"), pts)
-                                .color(colour)
+                                .color(WRIST_COLOURS[side][axis])
                                 .style(style),
                         );
                     }

@@ -11,16 +11,26 @@ pub(super) fn sensors_ui(app: &mut TrackerApp, ui: &mut egui::Ui) {
         return;
     };
     let boards = session.boards();
+    let replay = session.replay();
     if boards.is_empty() {
         ui.weak("waiting for boards…");
     }
+    // At the top: below six boards' figures it fell off the bottom of the panel.
+    if replay.is_none() {
+        move_this_sensor_ui(app, ui);
+        ui.separator();
+    }
     let mut assign = None;
     for (i, b) in boards.iter().enumerate() {
-        let (text, colour) = match b.link {
-            LinkState::Ok => ("ok", Color32::from_rgb(110, 210, 110)),
-            LinkState::Silent => ("silent", Color32::from_rgb(230, 190, 80)),
-            LinkState::Lost => ("LOST", Color32::from_rgb(255, 90, 80)),
-            LinkState::Connecting => ("connecting", Color32::GRAY),
+        // A replay's boards are the recording's: their ports (often a simulator's temporary
+        // ones) are gone, and "silent" after the end means only that the file is over.
+        let (text, colour) = match (b.link, replay) {
+            (_, Some(r)) if r.finished => ("replay ended", Color32::GRAY),
+            (_, Some(_)) => ("replayed", Color32::from_rgb(110, 210, 110)),
+            (LinkState::Ok, None) => ("ok", Color32::from_rgb(110, 210, 110)),
+            (LinkState::Silent, None) => ("silent", Color32::from_rgb(230, 190, 80)),
+            (LinkState::Lost, None) => ("LOST", Color32::from_rgb(255, 90, 80)),
+            (LinkState::Connecting, None) => ("connecting", Color32::GRAY),
         };
         ui.group(|ui| {
             ui.horizontal(|ui| {
@@ -72,14 +82,20 @@ pub(super) fn sensors_ui(app: &mut TrackerApp, ui: &mut egui::Ui) {
                     RichText::new("magnetic disturbance").color(Color32::from_rgb(230, 190, 80)),
                 );
             }
-            ui.weak(&b.port);
+            if replay.is_some() {
+                let name = std::path::Path::new(&b.port)
+                    .file_name()
+                    .map_or_else(|| b.port.clone(), |n| n.to_string_lossy().into_owned());
+                ui.weak(format!("recorded from {name}"))
+                    .on_hover_text(b.port.clone());
+            } else {
+                ui.weak(&b.port);
+            }
         });
     }
     if let Some((board, segment)) = assign {
         app.assign(board, segment);
     }
-    ui.separator();
-    move_this_sensor_ui(app, ui);
 }
 
 fn move_this_sensor_ui(app: &mut TrackerApp, ui: &mut egui::Ui) {

@@ -45,10 +45,10 @@ fn serial_ui(app: &mut TrackerApp, ui: &mut egui::Ui) {
         .lock()
         .map(|p| p.clone())
         .unwrap_or_default();
-    ui.horizontal(|ui| {
+    ui.horizontal_wrapped(|ui| {
         match &found {
             Some(list) if list.is_empty() => ui.weak("no serial ports found"),
-            Some(list) => ui.label(format!("{} port(s) found", list.len())),
+            Some(list) => ui.label(ports_found_text(list)),
             None => ui.weak("listing ports…"),
         };
         if ui.small_button("Refresh").clicked() {
@@ -61,13 +61,14 @@ fn serial_ui(app: &mut TrackerApp, ui: &mut egui::Ui) {
             let label = ui.label("Port");
             ui.add(
                 egui::TextEdit::singleline(&mut p.path)
-                    .desired_width(110.0)
+                    .desired_width(100.0)
                     .hint_text("/dev/rfcomm0"),
             )
             .labelled_by(label.id);
+            // An empty selection: the combo box draws its own arrow (the font has no "▼").
             egui::ComboBox::new(("port_list", i), "")
-                .selected_text("▼")
-                .width(20.0)
+                .selected_text("")
+                .width(16.0)
                 .show_ui(ui, |ui| {
                     for name in found.iter().flatten() {
                         ui.selectable_value(&mut p.path, name.clone(), name);
@@ -83,7 +84,18 @@ fn serial_ui(app: &mut TrackerApp, ui: &mut egui::Ui) {
         app.settings.ports.remove(i);
     }
     if ui.button("Add port").clicked() {
-        app.settings.ports.push(PortChoice::default());
+        // The next port found that is not chosen yet, else an empty row to type into.
+        let chosen: Vec<String> = app.settings.ports.iter().map(|p| p.path.clone()).collect();
+        let next = found
+            .iter()
+            .flatten()
+            .find(|n| !chosen.contains(n))
+            .cloned()
+            .unwrap_or_default();
+        app.settings.ports.push(PortChoice {
+            path: next,
+            segment: None,
+        });
     }
     egui::ComboBox::from_label("Baud")
         .selected_text(app.settings.baud.to_string())
@@ -129,10 +141,24 @@ fn replay_ui(app: &mut TrackerApp, ui: &mut egui::Ui) {
     let Some(status) = session.replay() else {
         return;
     };
+    let mut used = false;
     ui.horizontal(|ui| {
-        let label = if status.paused { "Play" } else { "Pause" };
-        if ui.button(label).clicked() {
-            session.set_paused(!status.paused);
+        if status.finished {
+            if ui
+                .button("Play again")
+                .on_hover_text("From the start")
+                .clicked()
+            {
+                session.seek(0.0);
+                session.set_paused(false);
+                used = true;
+            }
+        } else {
+            let label = if status.paused { "Play" } else { "Pause" };
+            if ui.button(label).clicked() {
+                session.set_paused(!status.paused);
+                used = true;
+            }
         }
         if ui
             .button("Rewind")
@@ -140,6 +166,7 @@ fn replay_ui(app: &mut TrackerApp, ui: &mut egui::Ui) {
             .clicked()
         {
             session.seek(0.0);
+            used = true;
         }
     });
     let mut pos = status.position_secs;
@@ -150,6 +177,7 @@ fn replay_ui(app: &mut TrackerApp, ui: &mut egui::Ui) {
     );
     if seek.changed() {
         session.seek(pos);
+        used = true;
     }
     let mut speed = status.speed;
     if ui
@@ -167,4 +195,13 @@ fn replay_ui(app: &mut TrackerApp, ui: &mut egui::Ui) {
     if status.finished {
         ui.weak("end of the recording");
     }
+    if used {
+        app.replay_control_used();
+    }
+}
+
+/// "2 ports found: /dev/ttyUSB0, /dev/rfcomm0".
+fn ports_found_text(list: &[String]) -> String {
+    let noun = if list.len() == 1 { "port" } else { "ports" };
+    format!("{} {noun} found: {}", list.len(), list.join(", "))
 }
