@@ -10,26 +10,45 @@ use ubk_tracker::app::{RunOptions, Tab, TrackerApp};
 use ubk_tracker::session::Message;
 use ubk_tracker::settings::Settings;
 
-fn harness(settings: Settings) -> Harness<'static, TrackerApp> {
-    let ctx = egui::Context::default();
-    let app = TrackerApp::new(&ctx, settings, RunOptions::default()).unwrap();
-    Harness::builder()
+type H = Harness<'static, Option<TrackerApp>>;
+
+/// A harness whose app runs in the harness's own context (so the session's wakes reach the
+/// context that is checked for repaint requests).
+fn harness(settings: Settings) -> H {
+    let mut h = Harness::builder()
         .with_size(egui::vec2(1280.0, 800.0))
-        .build_ui_state(|ui, app: &mut TrackerApp| app.show(ui), app)
+        .build_ui_state(
+            move |ui, app: &mut Option<TrackerApp>| {
+                if app.is_none() {
+                    *app = Some(
+                        TrackerApp::new(ui.ctx(), settings.clone(), RunOptions::default()).unwrap(),
+                    );
+                }
+                if let Some(a) = app {
+                    a.show(ui);
+                }
+            },
+            None,
+        );
+    h.step();
+    h
 }
 
-fn step_until(
-    h: &mut Harness<'static, TrackerApp>,
-    secs: f64,
-    what: &str,
-    done: impl Fn(&TrackerApp) -> bool,
-) {
+fn app(h: &H) -> &TrackerApp {
+    h.state().as_ref().unwrap()
+}
+
+fn app_mut(h: &mut H) -> &mut TrackerApp {
+    h.state_mut().as_mut().unwrap()
+}
+
+fn step_until(h: &mut H, secs: f64, what: &str, done: impl Fn(&TrackerApp) -> bool) {
     let start = Instant::now();
-    while !done(h.state()) {
+    while !done(app(h)) {
         assert!(
             start.elapsed().as_secs_f64() < secs,
             "timed out waiting for {what}; messages: {:?}",
-            h.state().messages.lines()
+            app(h).messages.lines()
         );
         h.step();
         std::thread::sleep(Duration::from_millis(20));
@@ -51,10 +70,7 @@ fn a_source_start_does_not_stretch_the_angle_plot() {
         a.history.len() > 200
     });
     // The default script stands facing forward: the trunk hardly turns.
-    let axial = h
-        .state()
-        .history
-        .series(1e9, usize::MAX, |s| s.angles_deg[2]);
+    let axial = app(&h).history.series(1e9, usize::MAX, |s| s.angles_deg[2]);
     let worst = axial.iter().map(|p| p[1].abs()).fold(0.0, f64::max);
     assert!(worst < 45.0, "trunk axial rotation reached {worst:.0}°");
 }
@@ -68,20 +84,17 @@ fn identical_messages_merge_and_the_layout_holds_still() {
     for _ in 0..5 {
         h.step();
     }
-    let view_before = h.state().view_rect.unwrap();
+    let view_before = app(&h).view_rect.unwrap();
     for _ in 0..3 {
-        h.state_mut()
-            .push_message(Message::error("Board 3 went silent"));
+        app_mut(&mut h).push_message(Message::error("Board 3 went silent"));
     }
-    h.state_mut()
-        .push_message(Message::info("Saved the body model"));
-    h.state_mut()
-        .push_message(Message::info("Recording to /tmp/x.ubkrec"));
+    app_mut(&mut h).push_message(Message::info("Saved the body model"));
+    app_mut(&mut h).push_message(Message::info("Recording to /tmp/x.ubkrec"));
     h.step();
     h.step();
     assert!(h.query_by_label("Board 3 went silent (×3)").is_some());
     assert_eq!(
-        h.state()
+        app(&h)
             .messages
             .lines()
             .iter()
@@ -90,7 +103,7 @@ fn identical_messages_merge_and_the_layout_holds_still() {
         1
     );
     assert_eq!(
-        h.state().view_rect.unwrap(),
+        app(&h).view_rect.unwrap(),
         view_before,
         "the 3D view moved when messages arrived"
     );
@@ -98,7 +111,7 @@ fn identical_messages_merge_and_the_layout_holds_still() {
 
 /// Records about `secs` of the simulator into `dir` (whose `take.ubkrec` and `take.csv`
 /// may already exist); returns the recording's path.
-fn record(h: &mut Harness<'static, TrackerApp>, secs: f64) -> PathBuf {
+fn record(h: &mut H, secs: f64) -> PathBuf {
     step_until(h, 60.0, "frames", |a| a.frames_received > 100);
     h.get_by_label("Record / export").click();
     h.step();
@@ -113,7 +126,7 @@ fn record(h: &mut Harness<'static, TrackerApp>, secs: f64) -> PathBuf {
     step_until(h, 30.0, "the recording to finish", |a| {
         a.last_recording.is_some()
     });
-    h.state().last_recording.clone().unwrap()
+    app(h).last_recording.clone().unwrap()
 }
 
 #[test]
@@ -164,13 +177,12 @@ fn a_taken_name_is_numbered_never_overwritten_and_an_ended_replay_goes_quiet() {
             .and_then(|s| s.replay())
             .is_some_and(|r| r.finished)
     });
-    h.state_mut().tab = Tab::Source;
+    app_mut(&mut h).tab = Tab::Source;
     for _ in 0..5 {
         h.step();
         std::thread::sleep(Duration::from_millis(50));
     }
-    let duration = h
-        .state()
+    let duration = app(&h)
         .sessions
         .session()
         .unwrap()
@@ -179,11 +191,11 @@ fn a_taken_name_is_numbered_never_overwritten_and_an_ended_replay_goes_quiet() {
         .duration_secs;
     assert!(h.query_by_label("Play again").is_some());
     assert!(h.query_by_label("Pause").is_none());
-    let (frames, t) = (h.state().frames_received, h.state().latest.unwrap().t_secs);
+    let (frames, t) = (app(&h).frames_received, app(&h).latest.unwrap().t_secs);
     assert!(t <= duration + 0.1, "t = {t} for a {duration} s file");
     // Idle is idle: the ended replay's worker keeps solving, but nothing asks for a frame
     // (info messages ask for one when they expire: none are left for this check).
-    h.state_mut().messages.clear();
+    app_mut(&mut h).messages.clear();
     h.step();
     std::thread::sleep(Duration::from_millis(1200));
     h.step();
@@ -193,14 +205,10 @@ fn a_taken_name_is_numbered_never_overwritten_and_an_ended_replay_goes_quiet() {
         "an ended replay still asks for frames"
     );
     h.step();
-    assert_eq!(
-        h.state().frames_received,
-        frames,
-        "the frame counter ran on"
-    );
-    assert_eq!(h.state().latest.unwrap().t_secs, t, "the clock ran on");
+    assert_eq!(app(&h).frames_received, frames, "the frame counter ran on");
+    assert_eq!(app(&h).latest.unwrap().t_secs, t, "the clock ran on");
     // Sensors shows the recording's boards, not the old simulator ports as silent.
-    h.state_mut().tab = Tab::Sensors;
+    app_mut(&mut h).tab = Tab::Sensors;
     h.step();
     assert!(
         h.query_all_by_label("replay ended").count() >= 6,
