@@ -61,49 +61,6 @@ impl Tab {
     }
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::settings::PortChoice;
-
-    #[test]
-    fn the_default_source_is_the_simulator_and_bad_choices_are_errors() {
-        let mut s = Settings::default();
-        assert!(matches!(
-            source_config(&s),
-            Ok((SourceConfig::Simulator { .. }, _))
-        ));
-        s.script = "no-such-script".into();
-        assert!(source_config(&s).is_err());
-        s.source = SourceKind::Serial;
-        assert!(source_config(&s).is_err(), "no port chosen");
-        s.ports.push(PortChoice {
-            path: "/dev/ttyUSB0".into(),
-            segment: Some(Segment::Torso),
-        });
-        let Ok((SourceConfig::Serial { ports, baud }, _)) = source_config(&s) else {
-            panic!()
-        };
-        assert_eq!(
-            (ports.len(), baud, ports[0].segment),
-            (1, 115_200, Some(Segment::Torso))
-        );
-        s.source = SourceKind::Replay;
-        assert!(source_config(&s).is_err(), "no file chosen");
-        s.replay_path = "take.ubkrec".into();
-        assert!(matches!(
-            source_config(&s),
-            Ok((
-                SourceConfig::Replay {
-                    start_paused: true,
-                    ..
-                },
-                _
-            ))
-        ));
-    }
-}
-
 /// The longest a frame waits after new data arrived (about one 60 Hz refresh). Without
 /// vsync (Xvfb, some drivers) repainting at every arrival would spin as fast as the
 /// rasteriser allows; with it, this changes nothing.
@@ -605,5 +562,48 @@ pub fn source_config(s: &Settings) -> Result<(SourceConfig, String), String> {
                 label,
             ))
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::settings::PortChoice;
+
+    #[test]
+    fn the_default_source_is_the_simulator_and_bad_choices_are_errors() {
+        let mut s = Settings::default();
+        assert!(matches!(
+            source_config(&s),
+            Ok((SourceConfig::Simulator { .. }, _))
+        ));
+        s.script = "no-such-script".into();
+        assert!(source_config(&s).is_err());
+        s.source = SourceKind::Serial;
+        assert!(source_config(&s).is_err(), "no port chosen");
+        s.ports.push(PortChoice {
+            path: "/dev/ttyUSB0".into(),
+            segment: Some(Segment::Torso),
+        });
+        let Ok((SourceConfig::Serial { ports, baud }, _)) = source_config(&s) else {
+            panic!()
+        };
+        assert_eq!(
+            (ports.len(), baud, ports[0].segment),
+            (1, 115_200, Some(Segment::Torso))
+        );
+        s.source = SourceKind::Replay;
+        assert!(source_config(&s).is_err(), "no file chosen");
+        s.replay_path = "take.ubkrec".into();
+        assert!(matches!(
+            source_config(&s),
+            Ok((
+                SourceConfig::Replay {
+                    start_paused: true,
+                    ..
+                },
+                _
+            ))
+        ));
     }
 }

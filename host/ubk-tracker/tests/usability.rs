@@ -77,9 +77,10 @@ fn a_source_start_does_not_stretch_the_angle_plot() {
 
 #[test]
 fn identical_messages_merge_and_the_layout_holds_still() {
-    let mut settings = Settings::default();
-    settings.tab = Tab::Source;
-    let mut h = harness(settings);
+    let mut h = harness(Settings {
+        tab: Tab::Source,
+        ..Settings::default()
+    });
     // The panels settle their sizes over the first frames.
     for _ in 0..5 {
         h.step();
