@@ -22,6 +22,9 @@ enum Command {
     Simulate(cmd::simulate::Args),
     /// Record every frame from one or more boards to a recording file.
     Record(cmd::record::Args),
+    /// Calibrate each board's own sensors (magnetometer, accelerometer, gyro zero) from a
+    /// 20 s tumble and store the calibration on the board.
+    CalibrateBoards(cmd::calibrate_boards::Args),
     /// Solve a recording or an OpenSense `.sto` into joint angles and positions.
     Solve(cmd::solve::Args),
     /// Stream solved frames live over UDP: VMC to an avatar app, or plain OSC joint angles.
@@ -98,6 +101,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Ports(args) => cmd::ports::run(args),
         Command::Simulate(args) => cmd::simulate::run(args),
         Command::Record(args) => cmd::record::run(args),
+        Command::CalibrateBoards(args) => cmd::calibrate_boards::run(args),
         Command::Solve(args) => cmd::solve::run(args),
         Command::Stream(args) => cmd::stream::run(args),
         Command::Bench(bench) => match bench {

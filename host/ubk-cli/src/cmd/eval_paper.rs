@@ -43,6 +43,14 @@ pub struct Args {
     /// arm mounts from the take's motion (`ubk_host::calibration::functional_elbows`).
     #[arg(long)]
     pub functional: bool,
+    /// The boards' own sensor calibration: `calibrated` (the default) simulates boards with
+    /// their raw hard/soft iron and accelerometer errors that were calibrated the way the
+    /// README tells users (`ubk calibrate-boards`: a 20 s tumble each, fitted on the host and
+    /// stored on the board); `uncalibrated` simulates boards nobody calibrated, with the
+    /// smaller residual errors of a factory trim only (the figures before board calibration
+    /// existed).
+    #[arg(long, value_enum, default_value_t = Boards::Calibrated)]
+    pub boards: Boards,
     /// Instead of the figures, decompose the joint error of one experiment (`--script`):
     /// the chain re-run at the boards with parts replaced by the simulator's truth.
     #[arg(long, hide = true)]
@@ -61,6 +69,48 @@ pub struct Args {
     /// two-pose calibration (N, T) is tried as well.
     #[arg(long, hide = true)]
     pub t_pose: bool,
+}
+
+/// How the simulated boards' own sensors are calibrated.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Boards {
+    /// Raw sensor errors, calibrated by the board-calibration procedure.
+    Calibrated,
+    /// Factory-trim residual errors, no board calibration.
+    Uncalibrated,
+}
+
+impl Boards {
+    /// The rig's sensor errors and stored calibrations for `seed` (the same for every
+    /// experiment: the boards are the same units).
+    pub fn configure(self, seed: u64) -> anyhow::Result<BoardSetup> {
+        match self {
+            Boards::Uncalibrated => Ok(BoardSetup {
+                errors: ubk_sim::sensors::ErrorLevel::Realistic,
+                calibrations: Vec::new(),
+            }),
+            Boards::Calibrated => {
+                let mut config = RigConfig::realistic(MotionScript::ArmStill, seed);
+                config.errors = ubk_sim::sensors::ErrorLevel::Uncalibrated;
+                let calibrations =
+                    ubk_host::board_calibration::simulated::calibrate_rig_boards(&config)
+                        .map_err(|e| anyhow::anyhow!("board calibration on the simulator: {e}"))?;
+                Ok(BoardSetup {
+                    errors: config.errors,
+                    calibrations,
+                })
+            }
+        }
+    }
+}
+
+/// The boards' sensor errors and what each has stored.
+#[derive(Debug, Clone)]
+pub struct BoardSetup {
+    /// The sensors' error level.
+    pub errors: ubk_sim::sensors::ErrorLevel,
+    /// Each board's stored calibration ([`RigConfig::board_calibrations`]).
+    pub calibrations: Vec<Option<ubk_proto::SensorCalibration>>,
 }
 
 /// The result of one experiment.
@@ -148,8 +198,11 @@ pub fn run_experiment(
     t_pose_imprecision_deg: f64,
     pose_error_deg: f64,
     functional: bool,
+    boards: &BoardSetup,
 ) -> anyhow::Result<ExperimentResult> {
     let mut config = RigConfig::realistic(script, seed);
+    config.errors = boards.errors;
+    config.board_calibrations = boards.calibrations.clone();
     config.t_pose_prefix = protocol == Protocol::TwoPose;
     config.t_pose_imprecision_deg = t_pose_imprecision_deg;
     config.calibration_pose_error_deg = pose_error_deg;
@@ -344,6 +397,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             args.t_pose_imprecision_deg,
         );
     }
+    let boards = args.boards.configure(args.seed)?;
     let bar = ProgressBar::new(MotionScript::PAPER.len() as u64);
     let mut results = Vec::new();
     let protocol = if args.two_pose {
@@ -359,6 +413,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             args.t_pose_imprecision_deg,
             args.pose_error_deg,
             args.functional,
+            &boards,
         )?);
         bar.inc(1);
     }
@@ -367,6 +422,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         Protocol::OnePose => "one-pose (N)",
         Protocol::TwoPose => "two-pose (N, T)",
     };
+    println!(
+        "boards: {}",
+        match args.boards {
+            Boards::Calibrated => "raw sensor errors, calibrated by a simulated 20 s tumble each",
+            Boards::Uncalibrated => "factory-trim residual errors, no board calibration",
+        }
+    );
     println!(
         "calibration pose error {}° per joint, functional step {}",
         args.pose_error_deg,
@@ -415,6 +477,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         "calibration": protocol_name,
         "pose_error_deg": args.pose_error_deg,
         "functional": args.functional,
+        "boards": match args.boards {
+            Boards::Calibrated => "calibrated",
+            Boards::Uncalibrated => "uncalibrated",
+        },
     });
     println!("{json}");
     Ok(())

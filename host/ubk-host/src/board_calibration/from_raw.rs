@@ -79,7 +79,11 @@ pub fn fit_tumble(
         return Err(BoardFitError::NoSamples);
     }
     let si = SiScales::new(scales);
-    if !(si.accel_m_s2_per_lsb > 0.0 && si.gyro_rad_s_per_lsb > 0.0) || !(rate_hz > 0.0) {
+    let positive = |v: f64| v.is_finite() && v > 0.0;
+    let usable = positive(f64::from(si.accel_m_s2_per_lsb))
+        && positive(f64::from(si.gyro_rad_s_per_lsb))
+        && positive(rate_hz);
+    if !usable {
         return Err(BoardFitError::NoScales);
     }
     let duration_secs = samples.len() as f64 / rate_hz;

@@ -20,6 +20,7 @@ pub mod accel;
 pub mod from_raw;
 pub mod gyro;
 pub mod mag;
+pub mod on_port;
 pub mod simulated;
 pub mod tumble_run;
 
