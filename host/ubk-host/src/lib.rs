@@ -11,6 +11,7 @@ pub mod clock_sync;
 pub mod command_id;
 pub mod export;
 pub mod gyro_bias;
+pub mod imu_csv;
 pub mod ingest;
 pub mod live;
 pub mod offline;
