@@ -16,6 +16,7 @@ use std::path::PathBuf;
 use anyhow::Context as _;
 use ubk_core::fusion::FusionConfig;
 use ubk_host::broad::{self, TrialScore};
+use ubk_host::imu_csv;
 
 /// Arguments of this subcommand.
 #[derive(clap::Args)]
@@ -159,7 +160,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         args.dir.display()
     );
     let trials = parallel_map(&paths, args.threads, |path| {
-        broad::read_trial(path).with_context(|| format!("trial {}", path.display()))
+        // The shared IMU-CSV reader (its errors name the file and line).
+        Ok(imu_csv::read(path)?.into_broad_trial()?)
     })?;
 
     let defaults = FusionConfig::default();
