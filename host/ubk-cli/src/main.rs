@@ -26,6 +26,10 @@ enum Command {
     Solve(cmd::solve::Args),
     /// Stream solved frames live over UDP: VMC to an avatar app, or plain OSC joint angles.
     Stream(cmd::stream::Args),
+    /// Fuse a raw IMU log (CSV, any IMU) into orientations `t_s,w,x,y,z` (world ENU).
+    Fuse(cmd::fuse::Args),
+    /// The axis and angle of a hinge joint from two raw IMU logs (A proximal).
+    Hinge(cmd::hinge::Args),
     /// Benchmarks that print figures (last line: one JSON object).
     #[command(subcommand)]
     Bench(BenchCommand),
@@ -100,6 +104,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Record(args) => cmd::record::run(args),
         Command::Solve(args) => cmd::solve::run(args),
         Command::Stream(args) => cmd::stream::run(args),
+        Command::Fuse(args) => cmd::fuse::run(args),
+        Command::Hinge(args) => cmd::hinge::run(args),
         Command::Bench(bench) => match bench {
             BenchCommand::Ik(args) => cmd::bench_ik::run(args),
             BenchCommand::Proto(args) => cmd::bench_proto::run(args),

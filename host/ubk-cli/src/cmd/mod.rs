@@ -7,6 +7,8 @@ pub mod bench_pipeline;
 pub mod bench_proto;
 pub mod eval_fusion;
 pub mod eval_paper;
+pub mod fuse;
+pub mod hinge;
 pub mod ports;
 pub mod record;
 pub mod simulate;
