@@ -263,6 +263,51 @@ fn the_axis_and_angle_of_random_hinges_are_recovered() {
 }
 
 #[test]
+fn without_a_still_period_the_zero_is_the_first_sample() {
+    let dir = workdir("moving");
+    let hinge = Hinge::random(9);
+    // Both logs start 5 s in, mid-motion.
+    let t0 = 5.0;
+    write_log(
+        &dir.join("a.csv"),
+        &|t| hinge.world_from_a(t),
+        t0,
+        0.01,
+        2500,
+        1,
+    );
+    write_log(
+        &dir.join("b.csv"),
+        &|t| hinge.world_from_b(t),
+        t0,
+        0.01,
+        2500,
+        2,
+    );
+    let out = ubk(&["hinge", "a.csv", "b.csv", "--out", "angle.csv"], &dir);
+    ok(&out);
+    assert!(text(&out.stdout).contains("first sample: no still period found"));
+    let rows = read_rows(&dir.join("angle.csv"), "t_s,angle_deg");
+    let zero = hinge.angle_rad(rows[0].0);
+    let truth: Vec<f64> = rows
+        .iter()
+        .map(|(t, _)| (hinge.angle_rad(*t) - zero).to_degrees())
+        .collect();
+    let (max, min) = truth
+        .iter()
+        .fold((0.0f64, 0.0f64), |(hi, lo), a| (hi.max(*a), lo.min(*a)));
+    let sign = if -min > max { -1.0 } else { 1.0 };
+    let sq: f64 = rows
+        .iter()
+        .zip(&truth)
+        .map(|((_, c), a)| (c[0].parse::<f64>().expect("angle") - sign * a).powi(2))
+        .sum();
+    let rms = (sq / rows.len() as f64).sqrt();
+    eprintln!("no still period: angle RMS error {rms:.2}°");
+    assert!(rms < 3.0, "angle RMS error {rms}°");
+}
+
+#[test]
 fn b_at_another_rate_and_start_is_interpolated_onto_a() {
     let dir = workdir("rates");
     let hinge = Hinge::random(4);
@@ -382,6 +427,36 @@ fn bad_input_is_refused_with_the_file_named() {
         &ubk(&args("a.csv", "late.csv"), &dir),
         &dir,
         &["do not overlap", "late.csv"],
+    );
+
+    refused(
+        &ubk(
+            &[
+                "hinge",
+                "a.csv",
+                "b.csv",
+                "--out",
+                "angle.csv",
+                "--causal",
+                "--no-mag",
+            ],
+            &dir,
+        ),
+        &dir,
+        &["--causal needs the magnetometers", "drop --no-mag"],
+    );
+
+    // A log without magnetometer columns needs --no-mag for 9D to be refused plainly.
+    let six: String = good
+        .lines()
+        .map(|l| l.splitn(8, ',').take(7).collect::<Vec<_>>().join(","))
+        .collect::<Vec<_>>()
+        .join("\n");
+    std::fs::write(dir.join("six.csv"), six).expect("six.csv");
+    refused(
+        &ubk(&args("a.csv", "six.csv"), &dir),
+        &dir,
+        &["six.csv: no magnetometer columns", "pass --no-mag"],
     );
 
     let still = Hinge {

@@ -442,3 +442,46 @@ fn run_causal(
     );
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Aligned data whose gyros are still (`true`) or moving by the pattern, 0.1 s apart.
+    fn pattern(still: &[bool]) -> Aligned {
+        let rate = |s: &bool| if *s { Vec3::zeros() } else { Vec3::x() };
+        Aligned {
+            t_secs: (0..still.len()).map(|k| k as f64 * 0.1).collect(),
+            world_from_a: vec![Quat::identity(); still.len()],
+            world_from_b: vec![Quat::identity(); still.len()],
+            omega_a: still.iter().map(rate).collect(),
+            omega_b: still.iter().map(rate).collect(),
+        }
+    }
+
+    #[test]
+    fn the_zero_is_the_end_of_the_first_still_period_or_the_start() {
+        let (s, m) = (true, false);
+        // 0.5 s still needs 5 samples at 0.1 s.
+        let moving_still_moving = pattern(&[m, m, s, s, s, s, s, s, m, m, s, s, s, s, s, s, s]);
+        assert_eq!(zero_index(&moving_still_moving, 17, 0.1), 7);
+        // Only what is before `upto` counts (the causal form): still so far, the last sample.
+        assert_eq!(zero_index(&moving_still_moving, 7, 0.1), 6);
+        assert_eq!(zero_index(&moving_still_moving, 6, 0.1), 0);
+        // Too short a pause is not a still period; one at the very end is.
+        let short = pattern(&[m, s, s, s, m, m, s, s, s, s, s]);
+        assert_eq!(zero_index(&short, 11, 0.1), 10);
+        assert_eq!(zero_index(&pattern(&[m, s, s, s, m]), 5, 0.1), 0);
+        // B moving alone is not still.
+        let mut b_moves = pattern(&[s; 8]);
+        b_moves.omega_b[3] = Vec3::y();
+        assert_eq!(zero_index(&b_moves, 8, 0.1), 0);
+    }
+
+    #[test]
+    fn the_larger_excursion_decides_the_sign() {
+        assert!(!larger_excursion_negative(&[0.0, 0.5, -0.2]));
+        assert!(larger_excursion_negative(&[0.0, 0.2, -0.5]));
+        assert!(!larger_excursion_negative(&[]));
+    }
+}
