@@ -190,8 +190,10 @@ fn printed_axis(out: &Output, label: &str) -> Vec3 {
     Vec3::new(v[0], v[1], v[2])
 }
 
+/// The angle between two directions (atan2: exact near zero, and the printed axes, rounded
+/// to five decimals, are not exactly unit, which would clamp an acos to 0).
 fn axis_error_deg(a: &Vec3, b: &Vec3) -> f64 {
-    a.dot(b).clamp(-1.0, 1.0).acos().to_degrees()
+    a.cross(b).norm().atan2(a.dot(b)).to_degrees()
 }
 
 /// The rows of an output CSV: time and the other cells as text.
@@ -240,7 +242,7 @@ fn check_batch(dir: &Path, hinge: &Hinge, extra: &[&str], axis_tol_deg: f64) -> 
         .sum();
     let rms = (sq / rows.len() as f64).sqrt();
     eprintln!(
-        "{extra:?}: axis error {ea:.2}° in A, {eb:.2}° in B; angle RMS error {rms:.2}° over {} rows\n{}",
+        "{extra:?}: axis error {ea:.4}° in A, {eb:.4}° in B; angle RMS error {rms:.2}° over {} rows\n{}",
         rows.len(),
         text(&out.stdout)
     );
@@ -253,7 +255,7 @@ fn check_batch(dir: &Path, hinge: &Hinge, extra: &[&str], axis_tol_deg: f64) -> 
 
 #[test]
 fn the_axis_and_angle_of_random_hinges_are_recovered() {
-    for seed in [1, 2, 3] {
+    for seed in [1, 2, 3, 10, 11, 12] {
         let dir = workdir(&format!("batch{seed}"));
         let hinge = Hinge::random(seed);
         write_pair(&dir, &hinge, 30.0, 0.01, 0.01, 0.0);
@@ -372,7 +374,7 @@ fn the_causal_angle_agrees_with_the_batch_after_warm_up() {
         .sum();
     let rms = (sq / (online.len() - warm_up) as f64).sqrt();
     eprintln!(
-        "causal: ready at row {ready} (t = {} s); RMS difference to the batch angle 5 s after: {rms:.3}°\n{}",
+        "causal: ready at row {ready} (t = {} s); RMS difference to the batch angle 5 s after: {rms:.5}°\n{}",
         online[ready].0,
         text(&out.stdout)
     );
