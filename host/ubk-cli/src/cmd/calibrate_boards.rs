@@ -14,7 +14,7 @@ pub struct Args {
     /// person per board, or one after another with one port each run).
     #[arg(long = "port", required = true)]
     pub ports: Vec<PathBuf>,
-    /// How long each board is turned, seconds (10–60).
+    /// How long each board is turned, seconds (15–60).
     #[arg(long, default_value_t = DEFAULT_MOTION_SECS)]
     pub secs: f64,
     /// Baud rate (USB-serial adapters; ignored by Bluetooth SPP and ptys).
@@ -36,9 +36,9 @@ enum Update {
 /// Runs the procedure on every port at once and prints each board's result; fails (exit 1)
 /// if any board's calibration failed, naming the port and the reason.
 pub fn run(args: Args) -> anyhow::Result<()> {
-    if !(10.0..=60.0).contains(&args.secs) {
+    if !(15.0..=60.0).contains(&args.secs) {
         anyhow::bail!(
-            "--secs {}: give 10 to 60 seconds (20 covers every direction at a calm pace)",
+            "--secs {}: give 15 to 60 seconds (20 covers every direction at a calm pace)",
             args.secs
         );
     }

@@ -27,6 +27,12 @@ pub struct Args {
     /// Stream without waiting for the host's StartStreaming command.
     #[arg(long)]
     pub autostart: bool,
+    /// Boards with their raw sensor errors (magnetometer hard and soft iron, accelerometer
+    /// offsets and scale, gyro zero rate), as they leave the bench before anyone ran
+    /// `ubk calibrate-boards` on them; the default boards carry only the small residuals of
+    /// a calibrated board.
+    #[arg(long)]
+    pub uncalibrated_boards: bool,
 }
 
 /// Runs the boards and prints their device paths.
@@ -35,6 +41,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .ok_or_else(|| anyhow::anyhow!("unknown script {:?} (a–e or random-N)", args.script))?;
     let mut config = RigConfig::realistic(script, args.seed);
     config.autostart = args.autostart;
+    if args.uncalibrated_boards {
+        config.errors = ubk_sim::sensors::ErrorLevel::Uncalibrated;
+    }
     if args.perfect_link {
         config.link = LinkFaultConfig::PERFECT;
     }

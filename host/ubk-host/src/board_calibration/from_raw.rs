@@ -46,7 +46,9 @@ pub enum BoardFitError {
     #[error("the board's count sizes are unknown or zero: ask it for its hello first")]
     NoScales,
     /// The stream is shorter than a tumble can be.
-    #[error("only {secs:.1} s of raw samples; tumble the board for 20 s")]
+    #[error(
+        "only {secs:.1} s of raw samples arrived; tumble the board for 20 s (is the link dropping samples?)"
+    )]
     TooShort {
         /// Seconds received.
         secs: f64,
@@ -59,9 +61,10 @@ pub enum BoardFitError {
     Accel(AccelFitError),
 }
 
-/// The shortest stream worth fitting, seconds (a tumble is 20 s; 10 s cannot cover every
-/// direction at a human pace).
-pub const MIN_TUMBLE_SECS: f64 = 10.0;
+/// The shortest stream worth fitting, seconds: a tumble is 20 s; under about 10 s a person
+/// cannot cover every direction at a calm pace (the shortest motion the procedure asks for is
+/// 10 s, of which a link may lose a few samples).
+pub const MIN_TUMBLE_SECS: f64 = 8.0;
 
 fn counts<T: Into<f64> + Copy>(c: [T; 3]) -> Vector3<f64> {
     Vector3::new(c[0].into(), c[1].into(), c[2].into())

@@ -93,10 +93,10 @@ pub struct TumbleRun {
 }
 
 impl TumbleRun {
-    /// A run whose motion lasts `motion_secs` (clamped to 10–60 s).
+    /// A run whose motion lasts `motion_secs` (clamped to 15–60 s).
     pub fn new(motion_secs: f64) -> Self {
         let motion_secs = if motion_secs.is_finite() {
-            motion_secs.clamp(10.0, 60.0)
+            motion_secs.clamp(15.0, 60.0)
         } else {
             DEFAULT_MOTION_SECS
         };
