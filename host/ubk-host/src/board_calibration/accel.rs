@@ -509,8 +509,10 @@ mod tests {
         fn noisy_still_moments_recover_offset_and_scale_within_the_noise((o, e) in unit_errors(), seed in 0u64..1000) {
             let mut rng = SimRng::new(seed);
             // Twelve still moments of 0.5 s at 200 Hz, 1.1 counts rms: 0.08 counts each.
-            let mut ups = six_faces(&mut rng, 0.3);
-            ups.extend(six_faces(&mut rng, 0.5));
+            // Jitter of 0.15 and 0.3 rad per axis: each side is up within 60° at least once
+            // (with 0.5 rad the first set could miss an axis, which the fit rightly refuses).
+            let mut ups = six_faces(&mut rng, 0.15);
+            ups.extend(six_faces(&mut rng, 0.3));
             let fit = fit(&means(&o, &e, &ups, 0.08, &mut rng), LSB, G)
                 .map_err(|err| TestCaseError::fail(err.to_string()))?;
             prop_assert!((fit.offset_counts - o).amax() < 0.5, "{} vs {o}", fit.offset_counts);
