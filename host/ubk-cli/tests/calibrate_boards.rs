@@ -2,6 +2,8 @@
 //! person tumbles each board while it blinks, the host fits and stores the calibration, and
 //! reads it back equal (what it applies); a bad port fails with one line naming it.
 
+#![allow(clippy::unwrap_used)]
+
 use std::path::PathBuf;
 use std::process::Command;
 use ubk_core::model::Segment;
