@@ -899,14 +899,20 @@ fn without_qemu_the_board_tests_skip_or_fail_as_told() {
     };
     let (passed, text) = run(None);
     assert!(passed, "the skips must pass: {text}");
+    // However many QEMU tests there are ("running N tests"), each skips with one line.
+    let tests: usize = text
+        .lines()
+        .find_map(|l| l.strip_prefix("running ")?.strip_suffix(" tests")?.parse().ok())
+        .expect("the child's test count");
+    assert!(tests >= 2, "{text}");
     let skips = text
         .lines()
         .filter(|l| l.contains("qemu-system-arm is not installed") && l.contains("skipped ("))
         .count();
-    assert_eq!(skips, 2, "one skip line per QEMU test: {text}");
-    assert!(text.contains("2 passed"), "{text}");
+    assert_eq!(skips, tests, "one skip line per QEMU test: {text}");
+    assert!(text.contains(&format!("{tests} passed")), "{text}");
 
     let (passed, text) = run(Some("1"));
     assert!(!passed, "UBK_REQUIRE_SHARED=1 must fail: {text}");
-    assert!(text.contains("2 failed"), "{text}");
+    assert!(text.contains(&format!("{tests} failed")), "{text}");
 }

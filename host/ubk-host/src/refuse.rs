@@ -28,8 +28,9 @@
 //!   differ by the drift of that bias.
 //! - The raw counts are the sensors' as read; the board's sensor calibration is applied
 //!   from the [`Message::Calibration`]s in the recording (the recorder asks for one when a
-//!   recording starts): each raw sample with the last one before it, the samples before
-//!   the first with the first. A board whose hello announces a calibration that the
+//!   recording starts, and a board sends one after each gyro bias capture): each raw sample
+//!   with the last one before it; the samples before the first with the first if the board's
+//!   hello says it was calibrated, else uncalibrated. A board whose hello announces a calibration that the
 //!   recording does not hold is re-fused uncalibrated, which the report says.
 //! - A recording without a board's hello (it is asked for when a recording starts) is
 //!   converted with the default scales ([`RawScales::default`]), which the report says.
@@ -328,12 +329,14 @@ fn refuse_port(
     let period = sample_period_secs(rate_hz);
     let scales = stream.scales.unwrap_or_default();
     let mut calibrations = stream.calibrations.iter().peekable();
-    let mut conv = Converter::new(
-        &scales,
-        calibrations
-            .peek()
-            .map_or(&SensorCalibration::NONE, |(_, c)| c),
-    );
+    // Before the first recorded calibration the board applied that one if its hello said it
+    // was calibrated (the answer to the recorder's read arrives a few samples in), and none
+    // if not (a gyro bias capture during the take sends the first one).
+    let first = calibrations
+        .peek()
+        .filter(|_| stream.calibration_announced)
+        .map_or(&SensorCalibration::NONE, |(_, c)| c);
+    let mut conv = Converter::new(&scales, first);
     let readings: Vec<SiReading> = stream
         .raws
         .iter()

@@ -170,12 +170,17 @@ mod tests {
         let before = process_cpu_secs().unwrap();
         let start = Instant::now();
         let mut x = 0u64;
-        while start.elapsed() < Duration::from_millis(200) {
-            x = x.wrapping_add(std::hint::black_box(1));
+        // Spin until the process has used 50 ms of CPU (on a loaded machine that takes longer
+        // than 50 ms of wall clock), or 10 s have passed, which would mean it is not counted.
+        let mut after = before;
+        while after - before < 0.05 && start.elapsed() < Duration::from_secs(10) {
+            for _ in 0..100_000 {
+                x = x.wrapping_add(std::hint::black_box(1));
+            }
+            after = process_cpu_secs().unwrap();
         }
         assert!(x > 0);
-        let after = process_cpu_secs().unwrap();
-        assert!(after - before >= 0.1, "{before} {after}");
+        assert!(after - before >= 0.05, "{before} {after}");
     }
 }
 

@@ -127,7 +127,8 @@ impl Node {
     }
 
     /// The end of a still gyro bias calibration: the mean count per axis, to 1/256 count,
-    /// becomes the calibration's zero rate (stored, applied, then acked).
+    /// becomes the calibration's zero rate (stored, applied, then acked and followed by the
+    /// new [`Message::Calibration`]).
     pub(super) fn finish_gyro_bias(
         &mut self,
         command_id: u8,
@@ -148,7 +149,12 @@ impl Node {
         }
         calibration.parts = calibration.parts | CalibrationParts::GYRO;
         match self.store_and_apply(Some(&calibration), hw) {
-            Ok(()) => self.ack(command_id, ty, hw),
+            Ok(()) => {
+                self.ack(command_id, ty, hw);
+                // The raw stream is the counts as read: a host re-fusing a recording needs
+                // the new zero rate from this sample on, so it follows the ack unasked.
+                self.queue(&Message::Calibration(calibration));
+            }
             Err(_) => self.nack(command_id, ty, NackReason::StorageFailed),
         }
     }
