@@ -4,8 +4,9 @@
 use super::opensim::*;
 use super::*;
 use crate::sto::{UpAxis, read_sto};
+use core::f64::consts::FRAC_PI_2;
 use ubk_core::kinematics::{JointVariables, forward};
-use ubk_core::model::SegmentMap;
+use ubk_core::model::{SegmentMap, Sides};
 use ubk_core::so3;
 use ubk_core::types::Quat;
 use ubk_sim::motion::{Motion, MotionScript, shoulder_from_angles};
@@ -132,77 +133,208 @@ fn zxy_decomposition_recomposes_also_at_the_gimbal_lock() {
     }
 }
 
-/// The residual per body over every script: (RMS, max) of the angle between the body
-/// rebuilt from the exported coordinates and ubk's segment orientation, radians; and the
-/// largest difference between a forearm's residual and what the elbow axes' mismatch alone
-/// leaves (see the test below).
-fn residuals() -> (SegmentMap<(f64, f64)>, f64) {
+/// What the residual check gathers over every script (every 20 ms).
+struct Residuals {
+    /// Per body, (RMS, max) of the angle between the body rebuilt from the exported
+    /// coordinates and ubk's segment orientation, radians.
+    body: SegmentMap<(f64, f64)>,
+    /// Per forearm, (RMS, max) of what the closed form alone (the shoulder exact, pro_sup 0,
+    /// elbow_flex the best twist) leaves on the radius: the old export's residual.
+    closed_form: Sides<(f64, f64)>,
+    /// The largest amount by which an arm's weighted cost (humerus² + radius²) exceeds the
+    /// closed form's, rad² (the fit must never be worse).
+    worst_excess_rad2: f64,
+    /// The exported pro_sup's range over every row, radians.
+    pro_sup_range_rad: [f64; 2],
+    /// Rows where an arm's fit did not run.
+    unfitted: usize,
+    /// Per forearm, (RMS, max) of the radius residual when the fit keeps the humerus exact
+    /// (weights 10⁶ : 1), radians: the other end of the trade-off.
+    humerus_exact: Sides<(f64, f64)>,
+}
+
+fn rms_max(sum_sq: f64, max: f64, n: usize) -> (f64, f64) {
+    ((sum_sq / n as f64).sqrt(), max)
+}
+
+fn residuals() -> Residuals {
     let mut sum_sq = SegmentMap::splat(0.0);
     let mut max = SegmentMap::splat(0.0_f64);
+    let mut closed = Sides::from_fn(|_| (0.0, 0.0_f64));
+    let mut exact = Sides::from_fn(|_| (0.0, 0.0_f64));
     let mut n = 0usize;
-    let mut worst_excess = 0.0_f64;
-    // ubk's hinge (−y of the upper arm) is +Z of the humerus body.
-    let tilt = |side: Side| elbow_axis_in_humerus(side).angle(&Vec3::z());
+    let mut worst_excess_rad2 = f64::NEG_INFINITY;
+    let mut pro_sup_range_rad = [f64::INFINITY, f64::NEG_INFINITY];
+    let mut unfitted = 0;
     for script in scripts() {
         let mut previous = None;
         for f in script_frames(script) {
-            let q = rajagopal_coordinates_rad(&f.pose.world_from_segment, previous.as_ref());
+            let fit = rajagopal_fit_rad(&f.pose.world_from_segment, previous.as_ref());
+            let q = fit.coordinates_rad;
             previous = Some(q);
             let rebuilt = rebuild_bodies(&q);
+            let target = f.pose.world_from_segment.map(|_, w| ground_from_body(&w));
+            let mut e = SegmentMap::splat(0.0);
             for s in Segment::ALL {
-                let e = angle_between(
-                    &rebuilt[s],
-                    &ground_from_body(&f.pose.world_from_segment[s]),
+                e[s] = angle_between(&rebuilt[s], &target[s]);
+                sum_sq[s] += e[s] * e[s];
+                max[s] = max[s].max(e[s]);
+            }
+            for side in Side::ALL {
+                unfitted += usize::from(!fit.arm_fitted[side]);
+                let (torso, humerus, radius) = (
+                    target[Segment::Torso],
+                    target[side.upper_arm()],
+                    target[side.forearm()],
                 );
-                sum_sq[s] += e * e;
-                max[s] = max[s].max(e);
-                if let Some(side) = s.side().filter(|side| s == side.forearm()) {
-                    // Turning by q about one axis and by the best angle about another δ
-                    // away leaves 2·asin(sin(q/2)·sin δ).
-                    let half = f.joints.elbow_rad[side].abs() / 2.0;
-                    let expected = 2.0 * (half.sin() * tilt(side).sin()).asin();
-                    worst_excess = worst_excess.max((e - expected).abs());
-                }
+                let start = closed_form_arm_rad(side, &torso, &humerus, &radius, 0.0);
+                let (_, closed_radius) = arm_bodies(side, &torso, &start);
+                let c = angle_between(&closed_radius, &radius);
+                closed[side] = (closed[side].0 + c * c, closed[side].1.max(c));
+                let cost = HUMERUS_WEIGHT * e[side.upper_arm()].powi(2)
+                    + RADIUS_WEIGHT * e[side.forearm()].powi(2);
+                worst_excess_rad2 = worst_excess_rad2.max(cost - RADIUS_WEIGHT * c * c);
+                let p = q[if side == Side::Right { 10 } else { 15 }];
+                pro_sup_range_rad = [pro_sup_range_rad[0].min(p), pro_sup_range_rad[1].max(p)];
+                let stiff = fit_arm_weighted(side, &torso, &humerus, &radius, start, [1e6, 1.0]);
+                let (_, r) = arm_bodies(side, &torso, &stiff.coordinates_rad);
+                let x = angle_between(&r, &radius);
+                exact[side] = (exact[side].0 + x * x, exact[side].1.max(x));
             }
             n += 1;
         }
     }
-    let r = SegmentMap::from_fn(|s| ((sum_sq[s] / n as f64).sqrt(), max[s]));
-    (r, worst_excess)
+    Residuals {
+        body: SegmentMap::from_fn(|s| rms_max(sum_sq[s], max[s], n)),
+        closed_form: closed.map(|_, (ss, m)| rms_max(ss, m, n)),
+        worst_excess_rad2,
+        pro_sup_range_rad,
+        unfitted,
+        humerus_exact: exact.map(|_, (ss, m)| rms_max(ss, m, n)),
+    }
 }
 
 #[test]
 fn the_coordinates_rebuild_every_body_through_the_model_joints() {
-    let (r, excess) = residuals();
+    let r = residuals();
     for s in Segment::ALL {
-        let (rms, max) = r[s];
+        let (rms, max) = r.body[s];
         eprintln!(
-            "residual {:<12} RMS {:.4}° ({rms:.1e} rad), max {:.4}° ({max:.1e} rad)",
+            "residual {:<12} RMS {:.2}° ({rms:.1e} rad), max {:.2}° ({max:.1e} rad)",
             s.name(),
             rms.to_degrees(),
             max.to_degrees()
         );
     }
-    for s in [
-        Segment::Pelvis,
-        Segment::Torso,
-        Segment::UpperArmR,
-        Segment::UpperArmL,
-    ] {
-        assert!(r[s].1 < 1e-9, "{s}: {:?}", r[s]);
-    }
-    // The forearm: exactly what the model's oblique elbow axis (13° off ubk's hinge) cannot
-    // follow, nothing else (the fixed pronation adds nothing: ubk's forearm does not twist
-    // on its upper arm).
-    eprintln!("forearm residual minus the axes' mismatch: at most {excess:e} rad");
-    assert!(excess < 1e-6, "{excess}");
-    for s in [Segment::ForearmR, Segment::ForearmL] {
-        assert!(
-            r[s].1 > 1e-3 && r[s].1 < 26f64.to_radians(),
-            "{s}: {:?}",
-            r[s]
+    for side in Side::ALL {
+        let ((c_rms, c_max), (x_rms, x_max)) = (r.closed_form[side], r.humerus_exact[side]);
+        eprintln!(
+            "{:<10}: closed form (humerus exact, pro_sup 0) RMS {:.2}°, max {:.2}°; \
+             fit with the humerus kept exact RMS {:.2}°, max {:.2}°",
+            side.forearm().name(),
+            c_rms.to_degrees(),
+            c_max.to_degrees(),
+            x_rms.to_degrees(),
+            x_max.to_degrees()
         );
     }
+    let [lo, hi] = r.pro_sup_range_rad;
+    eprintln!(
+        "pro_sup exported: {:.2}° … {:.2}°; arms not fitted: {}; fit's cost minus the closed \
+         form's: at most {:e} rad²",
+        lo.to_degrees(),
+        hi.to_degrees(),
+        r.unfitted,
+        r.worst_excess_rad2
+    );
+    // The pelvis and torso rebuild exactly.
+    for s in [Segment::Pelvis, Segment::Torso] {
+        assert!(r.body[s].1 < 1e-9, "{s}: {:?}", r.body[s]);
+    }
+    // The arms: the old export (the humerus exact, the radius up to 24.6° off, RMS 10–12°)
+    // fails these. The fit shares what the model's elbow axis cannot follow between the
+    // humerus and the radius.
+    for side in Side::ALL {
+        for s in [side.upper_arm(), side.forearm()] {
+            let (rms, max) = r.body[s];
+            assert!(rms < 4.5f64.to_radians(), "{s}: {:?}", r.body[s]);
+            assert!(max < 8f64.to_radians(), "{s}: {:?}", r.body[s]);
+        }
+        // The closed form is what the old export wrote: 13° of axis mismatch at work.
+        assert!(
+            r.closed_form[side].1 > 20f64.to_radians(),
+            "{:?}",
+            r.closed_form
+        );
+    }
+    // Never worse than the closed form, pro_sup within the model's range, every arm fitted.
+    assert!(r.worst_excess_rad2 < 1e-12, "{}", r.worst_excess_rad2);
+    assert!(
+        lo >= PRO_SUP_RANGE_RAD[0] && hi <= PRO_SUP_RANGE_RAD[1],
+        "{lo} {hi}"
+    );
+    assert_eq!(r.unfitted, 0);
+}
+
+#[test]
+fn the_left_shoulder_keeps_its_rotation_at_the_gimbal_lock() {
+    // Both arms straight out to the side (arm_add = −90°, the Z-X-Y lock), elbows straight:
+    // the model can take the pose exactly, and arm_rot keeps the previous row's value on
+    // both sides alike.
+    let mut j = JointVariables::ZERO;
+    for side in Side::ALL {
+        j.shoulder[side] = shoulder_from_angles(side, 0.0, 90f64.to_radians(), 0.0);
+    }
+    let f = frame_of(0.0, &Quat::identity(), &j);
+    let mut previous = [0.0; 16];
+    previous[8] = 0.3;
+    previous[13] = 0.3;
+    let q = rajagopal_coordinates_rad(&f.pose.world_from_segment, Some(&previous));
+    assert!(
+        (q[7] + FRAC_PI_2).abs() < 1e-6 && (q[12] + FRAC_PI_2).abs() < 1e-6,
+        "{q:?}"
+    );
+    assert!((q[8] - 0.3).abs() < 1e-6, "arm_rot_r {q:?}");
+    assert!((q[13] - 0.3).abs() < 1e-6, "arm_rot_l {q:?}");
+    let rebuilt = rebuild_bodies(&q);
+    for s in Segment::ALL {
+        let e = angle_between(
+            &rebuilt[s],
+            &ground_from_body(&f.pose.world_from_segment[s]),
+        );
+        assert!(e < 1e-6, "{s}: {e}");
+    }
+}
+
+#[test]
+fn exporting_a_minute_at_200_hz_takes_under_two_seconds() {
+    let motion = Motion::new(MotionScript::Random { seed: 5 });
+    let frames: Vec<BodyFrame> = (0..12_000)
+        .map(|k| {
+            let t = k as f64 * DT;
+            let pose = motion.pose_at(t % motion.duration_secs());
+            frame_of(t, &pose.world_from_pelvis, &pose.joints)
+        })
+        .collect();
+    let started = std::time::Instant::now();
+    let mut out = Vec::new();
+    write_mot(&mut out, &frames, &mut |_| {}).unwrap();
+    let secs = started.elapsed().as_secs_f64();
+    eprintln!("60 s at 200 Hz (12 000 rows) to .mot: {secs:.3} s");
+    let mut evaluations = 0;
+    for f in &frames {
+        let w = f.pose.world_from_segment.map(|_, q| ground_from_body(&q));
+        for side in Side::ALL {
+            let (t, h, r) = (w[Segment::Torso], w[side.upper_arm()], w[side.forearm()]);
+            let start = closed_form_arm_rad(side, &t, &h, &r, 0.0);
+            evaluations += fit_arm(side, &t, &h, &r, start).evaluations;
+        }
+    }
+    let per_arm = evaluations as f64 / (2.0 * frames.len() as f64);
+    eprintln!("residual evaluations per arm and row: {per_arm:.1}");
+    // The work is what the timing cannot show on a loaded machine: about 13 evaluations.
+    assert!(per_arm < 16.0, "{per_arm}");
+    assert!(secs < 2.0, "{secs}");
 }
 
 #[test]
@@ -220,7 +352,7 @@ fn the_coordinates_mean_what_the_model_names_them_on_both_sides() {
     };
     // Neutral: every coordinate zero.
     assert!(q_of(&JointVariables::ZERO).iter().all(|v| v.abs() < 1e-9));
-    // Both arms 40° forward, 20° out, elbows 60° flexed.
+    // Both arms 40° forward, elbows 60° flexed.
     let mut j = JointVariables::ZERO;
     for side in Side::ALL {
         j.shoulder[side] = shoulder_from_angles(side, deg(40.0), 0.0, 0.0);
@@ -229,17 +361,21 @@ fn the_coordinates_mean_what_the_model_names_them_on_both_sides() {
     let q = q_of(&j);
     for s in ["r", "l"] {
         let c = |n: &str| q[col(&format!("{n}_{s}"))];
-        assert!((c("arm_flex") - 40.0).abs() < 1e-6, "{s}: {q:?}");
+        // The fit turns the humerus a little to share the elbow axis's mismatch.
+        assert!((c("arm_flex") - 40.0).abs() < 3.0, "{s}: {q:?}");
         assert!(
-            c("arm_add").abs() < 1e-6 && c("arm_rot").abs() < 1e-6,
+            c("arm_add").abs() < 6.0 && c("arm_rot").abs() < 6.0,
             "{q:?}"
         );
-        // The model's elbow axis is tilted: the best-fitting angle is close, not equal.
+        // The model's elbow axis is tilted: the fitted angles are close, not equal.
         assert!((c("elbow_flex") - 60.0).abs() < 3.0, "{s}: {q:?}");
-        assert_eq!(c("pro_sup"), PRO_SUP_RAD.to_degrees());
+        assert!((0.0..=90.0).contains(&c("pro_sup")), "{s}: {q:?}");
     }
+    // 30° out, elbows straight: a pose the model takes exactly, which the fit leaves as
+    // the closed form found it.
     for side in Side::ALL {
         j.shoulder[side] = shoulder_from_angles(side, 0.0, deg(30.0), 0.0);
+        j.elbow_rad[side] = 0.0;
     }
     let q = q_of(&j);
     // Abduction is negative adduction, on both sides alike.

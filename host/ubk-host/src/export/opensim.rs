@@ -34,17 +34,26 @@
 //!
 //! # Coordinates
 //!
-//! The three-axis joints decompose the relative rotation parent → child as
-//! `R_z(a) · R_x(b) · R_y(c)` ([`euler_zxy_rad`]); on the left shoulder the second and third
-//! angles change sign (its axes are −X and −Y). The forearm has one degree of freedom in ubk
-//! (its hinge) and two in the model: `pro_sup` is fixed at [`PRO_SUP_RAD`] (0, the model's
-//! default, which is the pose OpenSense's IMUPlacer maps the neutral pose onto), and
-//! `elbow_flex` is the angle about the model's oblique elbow axis that best fits the
-//! relative rotation humerus → radius ([`twist_about_rad`]): the twist of that rotation
-//! about the axis, which minimises the angle left over. What is left over (the model's axis
-//! is tilted ≈ 13° from ubk's) is the forearm's residual, documented in `docs/EXPORTS.md`.
+//! The pelvis and back decompose the relative rotation parent → child as
+//! `R_z(a) · R_x(b) · R_y(c)` ([`euler_zxy_rad`]): both bodies rebuild exactly. Each arm's
+//! five coordinates are fitted together ([`arm_fit`]): ubk's forearm has one degree of
+//! freedom on its upper arm (its hinge), the model's two (`elbow_flex` about an oblique axis
+//! ≈ 13° from ubk's hinge, and `pro_sup`), so the shoulder's closed form (the Z-X-Y angles
+//! of torso → humerus; on the left the second and third change sign, its axes being −X
+//! and −Y) rebuilds the humerus exactly but leaves the radius up to 25° off. From that
+//! closed form (with `elbow_flex` the twist of humerus → radius about the elbow axis,
+//! [`twist_about_rad`], and `pro_sup` at 0), a small least-squares fit moves the five so
+//! that the humerus and the radius together are as close as the model allows; what is
+//! left is documented in `docs/EXPORTS.md`. If the fit cannot run (non-finite input), the
+//! closed form is kept and [`RajagopalFit::arm_fitted`] says so.
 
-use ubk_core::model::{Segment, Side};
+pub mod arm_fit;
+
+pub use arm_fit::{
+    ArmFit, HUMERUS_WEIGHT, PRO_SUP_RANGE_RAD, RADIUS_WEIGHT, arm_bodies, fit_arm, fit_arm_weighted,
+};
+
+use ubk_core::model::{Segment, SegmentMap, Side, Sides};
 use ubk_core::types::{Mat3, Quat, Vec3};
 
 /// The model's coordinates this export writes, in column order.
@@ -66,10 +75,6 @@ pub const RAJAGOPAL_COORDINATES: [&str; 16] = [
     "elbow_flex_l",
     "pro_sup_l",
 ];
-
-/// The fixed pronation-supination angle written for both forearms, radians: the model's
-/// default value (ubk measures no forearm twist; its forearm is one rigid segment).
-pub const PRO_SUP_RAD: f64 = 0.0;
 
 /// The elbow_r PinJoint's offset frames (`humerus_r_offset`, `ulna_r_offset`): body-fixed
 /// X-Y-Z angles, radians. The left side's are `(−x, −y, z)` of these.
@@ -149,14 +154,34 @@ pub fn twist_about_rad(q: &Quat, axis: &Vec3) -> f64 {
     2.0 * along.atan2(w)
 }
 
+/// The Rajagopal coordinates of one body pose and whether each arm's fit ran.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RajagopalFit {
+    /// Radians, in [`RAJAGOPAL_COORDINATES`] order.
+    pub coordinates_rad: [f64; 16],
+    /// Per arm: true when its coordinates are the fit ([`fit_arm`]), false when the fit could
+    /// not run and they are the closed form.
+    pub arm_fitted: Sides<bool>,
+}
+
 /// The Rajagopal coordinates of one body pose (every segment's `world_from_segment`),
-/// radians, in [`RAJAGOPAL_COORDINATES`] order. `previous` (the last row's values, if any)
-/// keeps each angle continuous: every angle is moved by whole turns to the one nearest its
-/// previous value, and at a gimbal lock the third angle keeps its previous value.
+/// radians, in [`RAJAGOPAL_COORDINATES`] order (see [`rajagopal_fit_rad`]).
 pub fn rajagopal_coordinates_rad(
-    world_from_segment: &ubk_core::model::SegmentMap<Quat>,
+    world_from_segment: &SegmentMap<Quat>,
     previous: Option<&[f64; 16]>,
 ) -> [f64; 16] {
+    rajagopal_fit_rad(world_from_segment, previous).coordinates_rad
+}
+
+/// The Rajagopal coordinates of one body pose (every segment's `world_from_segment`): the
+/// pelvis and back in closed form, each arm fitted (see the module docs). `previous` (the
+/// last row's values, if any) keeps each angle continuous: every angle is moved by whole
+/// turns to the one nearest its previous value, and at a gimbal lock the third angle of a
+/// decomposition keeps its previous value.
+pub fn rajagopal_fit_rad(
+    world_from_segment: &SegmentMap<Quat>,
+    previous: Option<&[f64; 16]>,
+) -> RajagopalFit {
     let body = |s: Segment| ground_from_body(&world_from_segment[s]);
     let prev = |i: usize| previous.map(|p| p[i]);
     let zxy = |r: Quat, first: usize| {
@@ -166,30 +191,66 @@ pub fn rajagopal_coordinates_rad(
     let pelvis = body(Segment::Pelvis);
     let torso = body(Segment::Torso);
     let mut out = [0.0; 16];
+    let mut arm_fitted = Sides::from_fn(|_| false);
     out[0..3].copy_from_slice(&zxy(pelvis, 0));
     out[3..6].copy_from_slice(&zxy(pelvis.inverse() * torso, 3));
     for (side, first) in [(Side::Right, 6), (Side::Left, 11)] {
         let humerus = body(side.upper_arm());
         let radius = body(side.forearm());
-        let [flex, add, rot] = zxy(torso.inverse() * humerus, first);
-        let (add, rot) = match side {
-            Side::Right => (add, rot),
-            // The left shoulder turns about −X and −Y.
-            Side::Left => (-add, -rot),
-        };
-        // pro_sup is fixed: the radius is the ulna turned by a constant about the radioulnar
-        // axis, so the elbow sees the humerus → radius rotation with that turn taken off.
-        let radioulnar = radioulnar_rotation(side, PRO_SUP_RAD);
-        let humerus_from_ulna = humerus.inverse() * radius * radioulnar.inverse();
-        let elbow = twist_about_rad(&humerus_from_ulna, &elbow_axis_in_humerus(side));
-        out[first..first + 5].copy_from_slice(&[flex, add, rot, elbow, PRO_SUP_RAD]);
+        let start = closed_form_arm_rad(
+            side,
+            &torso,
+            &humerus,
+            &radius,
+            prev(first + 2).unwrap_or(0.0),
+        );
+        let fit = fit_arm(side, &torso, &humerus, &radius, start);
+        arm_fitted[side] = fit.fitted;
+        out[first..first + 5].copy_from_slice(&fit.coordinates_rad);
     }
     if let Some(p) = previous {
         for (v, p) in out.iter_mut().zip(p) {
             *v = nearest_turn(*v, *p);
         }
     }
-    out
+    RajagopalFit {
+        coordinates_rad: out,
+        arm_fitted,
+    }
+}
+
+/// One arm's closed-form coordinates (`arm_flex, arm_add, arm_rot, elbow_flex, pro_sup`,
+/// radians), the fit's start: the shoulder's Z-X-Y angles of torso → humerus (the second and
+/// third negated on the left, its axes being −X and −Y; `arm_rot` is `rot_at_lock` at the
+/// decomposition's lock), `pro_sup` at the model's default 0, and `elbow_flex` the twist of
+/// humerus → radius about the elbow axis. It rebuilds the humerus exactly; the radius is off
+/// by what turning about the model's elbow axis instead of ubk's hinge leaves.
+pub fn closed_form_arm_rad(
+    side: Side,
+    ground_from_torso: &Quat,
+    ground_from_humerus: &Quat,
+    ground_from_radius: &Quat,
+    rot_at_lock: f64,
+) -> [f64; 5] {
+    let m = *(ground_from_torso.inverse() * ground_from_humerus)
+        .to_rotation_matrix()
+        .matrix();
+    // The left shoulder turns about −X and −Y: its second and third coordinates are the
+    // decomposition's angles negated (so is the third angle kept at the lock).
+    let sign = match side {
+        Side::Right => 1.0,
+        Side::Left => -1.0,
+    };
+    let [flex, add, rot] = euler_zxy_rad(&m, sign * rot_at_lock);
+    let (add, rot) = (sign * add, sign * rot);
+    // With pro_sup at 0 the radioulnar joint's turn is the identity; taking it off all the
+    // same keeps this right should the start ever change.
+    let pro_sup = 0.0;
+    let radioulnar = radioulnar_rotation(side, pro_sup);
+    let humerus_from_ulna =
+        ground_from_humerus.inverse() * ground_from_radius * radioulnar.inverse();
+    let elbow = twist_about_rad(&humerus_from_ulna, &elbow_axis_in_humerus(side));
+    [flex, add, rot, elbow, pro_sup]
 }
 
 /// The radioulnar joint's rotation `ulna_from_radius` at `pro_sup_rad`: `B · R_z(q) · Bᵀ`
