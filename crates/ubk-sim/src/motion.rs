@@ -9,6 +9,7 @@
 
 use crate::rng::SimRng;
 use nalgebra::Vector3;
+use ubk_core::calib::StaticPose;
 use ubk_core::kinematics::JointVariables;
 use ubk_core::model::{Side, Sides};
 use ubk_core::so3;
@@ -389,6 +390,158 @@ impl Motion {
         }
         ScriptPose {
             world_from_pelvis: so3::exp_quat(&Vector3::new(0.0, 0.0, deg(40.0))),
+            joints: JointVariables::from_array(&q),
+        }
+    }
+}
+
+/// What the virtual subject is asked to do next, as a person is by the tracker's wizard
+/// ([`crate::rig::PtyRig::direct`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Direction {
+    /// Get into `pose` (over [`DIRECTION_BLEND_SECS`]) and hold it still for `secs` from
+    /// now, then go back to the script.
+    HoldPose {
+        /// The pose.
+        pose: StaticPose,
+        /// Seconds from now until the subject leaves the pose again (the blend in included).
+        secs: f64,
+    },
+    /// Bend and straighten both elbows while swinging the upper arms (the functional step)
+    /// for `secs`, then go back to the script.
+    ElbowMotion {
+        /// Seconds of motion (the blends in and out included).
+        secs: f64,
+    },
+    /// Follow the script (ends a direction early).
+    Script,
+}
+
+/// How long the subject takes to get into a directed pose or motion, and back, seconds.
+pub const DIRECTION_BLEND_SECS: f64 = 1.0;
+
+/// Sway while holding a directed pose: amplitude (rad) and frequency (Hz). A person never
+/// holds perfectly still; about a third of a degree moves the sub-window means by far less
+/// than the stillness test allows.
+const HOLD_SWAY: (f64, f64) = (0.3 * core::f64::consts::PI / 180.0, 0.35);
+
+/// A direction being followed: the joint variables it puts over the script's, blended in
+/// and out.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Directed {
+    kind: DirectedKind,
+    start_secs: f64,
+    end_secs: f64,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+enum DirectedKind {
+    /// The pose's joint variables, with this request's pose error.
+    Hold([f64; JointVariables::COUNT]),
+    Elbows,
+}
+
+impl Directed {
+    /// Starts following `direction` at `now_secs` (any monotonic clock the caller also
+    /// passes to [`Directed::apply`]). A held pose is off the ideal one by a random error
+    /// drawn from `rng`: each shoulder's flexion, abduction and axial rotation and the
+    /// waist's three angles normal with `pose_error_deg` rms (the waist half of it: the trunk
+    /// is held better than the arms), each elbow flexed by a half-normal error of that size.
+    /// `None` for [`Direction::Script`].
+    pub fn new(
+        direction: Direction,
+        now_secs: f64,
+        pose_error_deg: f64,
+        rng: &mut SimRng,
+    ) -> Option<Self> {
+        let sigma = pose_error_deg.max(0.0).to_radians();
+        let (kind, secs) = match direction {
+            Direction::Script => return None,
+            Direction::ElbowMotion { secs } => (DirectedKind::Elbows, secs),
+            Direction::HoldPose { pose, secs } => {
+                // Any other pose is held as the neutral one (arms hanging).
+                let abduction = if matches!(pose, StaticPose::TPose) {
+                    core::f64::consts::FRAC_PI_2
+                } else {
+                    0.0
+                };
+                let mut q = [0.0; JointVariables::COUNT];
+                let w = rng.normal3(0.5 * sigma);
+                q[..3].copy_from_slice(&[w.x, w.y, w.z]);
+                for side in Side::ALL {
+                    let e = rng.normal3(sigma);
+                    let s = shoulder_from_angles(side, e.x, abduction + e.y, e.z);
+                    let at = if side == Side::Right { 3 } else { 7 };
+                    q[at..at + 3].copy_from_slice(&[s.x, s.y, s.z]);
+                    q[at + 3] = (rng.normal() * sigma).abs();
+                }
+                (DirectedKind::Hold(q), secs)
+            }
+        };
+        let secs = if secs.is_finite() { secs.max(0.0) } else { 0.0 };
+        Some(Self {
+            kind,
+            start_secs: now_secs,
+            end_secs: now_secs + secs,
+        })
+    }
+
+    /// The direction is over and the subject back on the script at `t_secs`.
+    pub fn finished(&self, t_secs: f64) -> bool {
+        t_secs >= self.end_secs + DIRECTION_BLEND_SECS
+    }
+
+    /// The weight of the direction over the script at `t_secs`: 0 → 1 over the blend after
+    /// the start, 1 → 0 over the blend after the end (minimum-jerk, so rates stay smooth).
+    fn weight(&self, t_secs: f64) -> f64 {
+        let rise = min_jerk((t_secs - self.start_secs) / DIRECTION_BLEND_SECS);
+        let fall = 1.0 - min_jerk((t_secs - self.end_secs) / DIRECTION_BLEND_SECS);
+        rise.min(fall)
+    }
+
+    /// The directed joint variables at `t_secs` (before blending).
+    fn target(&self, t_secs: f64) -> [f64; JointVariables::COUNT] {
+        let tau = t_secs - self.start_secs;
+        match &self.kind {
+            DirectedKind::Hold(q) => {
+                let mut q = *q;
+                let sway = HOLD_SWAY.0 * (core::f64::consts::TAU * HOLD_SWAY.1 * tau).sin();
+                for v in &mut q {
+                    *v += sway;
+                }
+                q
+            }
+            DirectedKind::Elbows => {
+                // Both elbows 0–100° at about 0.4 Hz, out of phase; the upper arms swing
+                // forward and out (not in one plane) so the hinge is seen from many
+                // directions. No forearm rotation: the model's elbow is one hinge.
+                let mut q = [0.0; JointVariables::COUNT];
+                let tau_rad = core::f64::consts::TAU * tau;
+                for (side, phase) in [(Side::Right, 0.0), (Side::Left, 1.3)] {
+                    let flexion = deg(25.0) * (0.17 * tau_rad + phase).sin();
+                    let abduction = deg(12.0) * (1.0 - (0.11 * tau_rad + phase).cos());
+                    let s = shoulder_from_angles(side, flexion, abduction, 0.0);
+                    let at = if side == Side::Right { 3 } else { 7 };
+                    q[at..at + 3].copy_from_slice(&[s.x, s.y, s.z]);
+                    q[at + 3] = deg(50.0) * (1.0 - (0.4 * tau_rad + phase).cos());
+                }
+                q
+            }
+        }
+    }
+
+    /// `script` (the script's pose at the same instant) with the direction blended over it.
+    pub fn apply(&self, t_secs: f64, script: ScriptPose) -> ScriptPose {
+        let w = self.weight(t_secs);
+        if w <= 0.0 {
+            return script;
+        }
+        let base = script.joints.to_array();
+        let target = self.target(t_secs);
+        let q: [f64; JointVariables::COUNT] =
+            core::array::from_fn(|i| base[i] + w * (target[i] - base[i]));
+        ScriptPose {
+            world_from_pelvis: script.world_from_pelvis,
             joints: JointVariables::from_array(&q),
         }
     }

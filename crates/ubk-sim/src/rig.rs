@@ -6,7 +6,7 @@ use crate::board::{
 };
 use crate::clock::BoardClock;
 use crate::link::LinkFaultConfig;
-use crate::motion::{Motion, MotionScript};
+use crate::motion::{Directed, Direction, Motion, MotionScript};
 use crate::pty::{PtyError, PtyPort};
 use crate::rng::SimRng;
 use crate::sensors::ErrorLevel;
@@ -63,6 +63,10 @@ pub struct RigConfig {
     /// (`None` or missing: the board's storage is empty), as `ubk calibrate-boards` leaves
     /// them.
     pub board_calibrations: Vec<Option<SensorCalibration>>,
+    /// How far the subject holds a pose it is asked for ([`Rig::direct`]) from the ideal
+    /// one, degrees rms per joint angle, drawn anew per request; default
+    /// [`T_POSE_IMPRECISION_DEG`].
+    pub directed_pose_error_deg: f64,
 }
 
 impl RigConfig {
@@ -83,6 +87,7 @@ impl RigConfig {
             t_pose_imprecision_deg: T_POSE_IMPRECISION_DEG,
             calibration_pose_error_deg: 0.0,
             board_calibrations: Vec::new(),
+            directed_pose_error_deg: T_POSE_IMPRECISION_DEG,
         }
     }
 }
@@ -95,6 +100,11 @@ pub struct Rig {
     /// The boards, in [`Segment::ALL`] order.
     pub boards: Vec<VirtualBoard>,
     ticks: u64,
+    /// The direction being followed, if any ([`Rig::direct`]).
+    directed: Option<Directed>,
+    /// Draws each direction's pose error.
+    direction_rng: SimRng,
+    directed_pose_error_deg: f64,
 }
 
 impl Rig {
@@ -150,6 +160,9 @@ impl Rig {
             subject,
             boards,
             ticks: 0,
+            directed: None,
+            direction_rng: SimRng::new(config.seed).fork(0x6469_7265_6374),
+            directed_pose_error_deg: config.directed_pose_error_deg,
         })
     }
 
@@ -158,12 +171,38 @@ impl Rig {
         self.ticks as f64 * SENSOR_PERIOD_SECS
     }
 
+    /// Asks the subject to do `direction` from the next tick on: it blends from its current
+    /// pose into the one asked for over [`crate::motion::DIRECTION_BLEND_SECS`], holds it (or
+    /// moves as asked), and blends back into the script after. A new direction replaces the
+    /// one being followed (its blend starts from the script's pose, not from the old
+    /// direction's: ask for [`Direction::Script`] only between requests). Each held pose
+    /// carries its own random error of [`RigConfig::directed_pose_error_deg`].
+    pub fn direct(&mut self, direction: Direction) {
+        self.directed = Directed::new(
+            direction,
+            self.now_secs(),
+            self.directed_pose_error_deg,
+            &mut self.direction_rng,
+        );
+    }
+
+    /// True while the subject follows a direction (blends included).
+    pub fn is_directed(&self) -> bool {
+        self.directed.is_some()
+    }
+
     /// Runs one sensor period on every board; returns the truth and each board's sample
     /// truth (if it streamed one).
     pub fn tick(&mut self) -> (SubjectTruth, Vec<Option<SampleTruth>>) {
         let t = self.now_secs();
         let motion_t = t % self.subject.motion().duration_secs().max(1e-3);
-        let truth = self.subject.truth_at(motion_t);
+        if self.directed.as_ref().is_some_and(|d| d.finished(t)) {
+            self.directed = None;
+        }
+        let truth = match &self.directed {
+            Some(d) => self.subject.truth_directed(motion_t, d, t),
+            None => self.subject.truth_at(motion_t),
+        };
         let samples = self
             .boards
             .iter_mut()
@@ -233,7 +272,28 @@ pub struct PtyRig {
     paths: Vec<PathBuf>,
     stop: Arc<AtomicBool>,
     vanish_requests: Arc<std::sync::Mutex<Vec<(usize, f64)>>>,
+    director: RigDirector,
     thread: Option<JoinHandle<()>>,
+}
+
+/// A handle that directs a [`PtyRig`]'s subject from any thread ([`PtyRig::director`]).
+#[derive(Debug, Clone, Default)]
+pub struct RigDirector {
+    pending: Arc<std::sync::Mutex<Option<Direction>>>,
+}
+
+impl RigDirector {
+    /// Asks the subject to do `direction` ([`Rig::direct`]), applied at the rig thread's
+    /// next tick; a request not yet applied is replaced.
+    pub fn direct(&self, direction: Direction) {
+        if let Ok(mut p) = self.pending.lock() {
+            *p = Some(direction);
+        }
+    }
+
+    fn take(&self) -> Option<Direction> {
+        self.pending.lock().ok().and_then(|mut p| p.take())
+    }
 }
 
 impl PtyRig {
@@ -253,13 +313,15 @@ impl PtyRig {
         }
         let stop = Arc::new(AtomicBool::new(false));
         let vanish_requests = Arc::new(std::sync::Mutex::new(Vec::new()));
+        let director = RigDirector::default();
         let thread = {
             let stop = stop.clone();
             let requests = vanish_requests.clone();
             let links = links.clone();
+            let director = director.clone();
             std::thread::Builder::new()
                 .name("ubk-sim-boards".into())
-                .spawn(move || run_pty_rig(rig, ports, links, stop, requests))
+                .spawn(move || run_pty_rig(rig, ports, links, stop, requests, director))
                 .map_err(|source| PtyError::Link {
                     path: dir.to_path_buf(),
                     source,
@@ -269,6 +331,7 @@ impl PtyRig {
             paths: links,
             stop,
             vanish_requests,
+            director,
             thread: Some(thread),
         })
     }
@@ -284,6 +347,18 @@ impl PtyRig {
         if let Ok(mut r) = self.vanish_requests.lock() {
             r.push((board, secs));
         }
+    }
+
+    /// Asks the subject to do `direction` (see [`Rig::direct`]); thread-safe, applied at the
+    /// rig thread's next tick.
+    pub fn direct(&self, direction: Direction) {
+        self.director.direct(direction);
+    }
+
+    /// A handle that directs the subject from another thread (e.g. a live session's
+    /// pipeline), as [`PtyRig::direct`] does.
+    pub fn director(&self) -> RigDirector {
+        self.director.clone()
     }
 
     /// Stops the boards and closes the ports.
@@ -311,6 +386,7 @@ fn run_pty_rig(
     links: Vec<PathBuf>,
     stop: Arc<AtomicBool>,
     requests: Arc<std::sync::Mutex<Vec<(usize, f64)>>>,
+    director: RigDirector,
 ) {
     let start = Instant::now();
     let mut due = Vec::new();
@@ -328,6 +404,9 @@ fn run_pty_rig(
                     rig.boards[board].force_disconnect(now, secs);
                 }
             }
+        }
+        if let Some(d) = director.take() {
+            rig.direct(d);
         }
         while rig.now_secs() <= now {
             rig.tick();
@@ -380,6 +459,96 @@ fn run_pty_rig(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Ticks `rig` until simulation time `t_secs`, returning the last truth.
+    fn run_to(rig: &mut Rig, t_secs: f64) -> SubjectTruth {
+        let mut last = rig.tick().0;
+        while rig.now_secs() < t_secs {
+            last = rig.tick().0;
+        }
+        last
+    }
+
+    #[test]
+    fn a_directed_subject_holds_the_pose_still_then_returns_to_the_script() {
+        use crate::motion::DIRECTION_BLEND_SECS;
+        use ubk_core::calib::StaticPose;
+        let config = RigConfig::realistic(MotionScript::Random { seed: 4 }, 9);
+        let mut rig = Rig::new(&config).unwrap();
+        let plain = rig.clone();
+        run_to(&mut rig, 5.0);
+        rig.direct(Direction::HoldPose {
+            pose: StaticPose::TPose,
+            secs: 4.0,
+        });
+        // Held from the blend's end to the hold's end: still (the sway only) and in a T-pose
+        // within the pose error (5° rms per angle).
+        let held: Vec<SubjectTruth> = (0..900)
+            .map(|_| {
+                let t = rig.now_secs() + 0.005;
+                run_to(&mut rig, t)
+            })
+            .skip_while(|t| t.t_secs < 5.0 + DIRECTION_BLEND_SECS + 0.05)
+            .take_while(|t| t.t_secs < 8.9)
+            .collect();
+        assert!(held.len() > 300, "{}", held.len());
+        for s in Segment::ALL {
+            let first = held[0].imu[s].world_from_sensor;
+            let worst = held
+                .iter()
+                .map(|t| t.imu[s].world_from_sensor.angle_to(&first))
+                .fold(0.0, f64::max);
+            assert!(worst.to_degrees() < 2.5, "{s}: turned {:.2}°", worst.to_degrees());
+        }
+        let arm = held[0].body.world_from_segment[Segment::UpperArmR] * -Vec3::z();
+        let trunk_down = held[0].body.world_from_segment[Segment::Torso] * -Vec3::z();
+        let abduction = arm.angle(&trunk_down).to_degrees();
+        assert!((abduction - 90.0).abs() < 20.0, "arm at {abduction:.1}° from the trunk");
+        // A second after the blend back, the subject is on the script again.
+        let mut plain = plain;
+        let t = 9.0 + DIRECTION_BLEND_SECS + 0.5;
+        let back = run_to(&mut rig, t);
+        let script = run_to(&mut plain, t);
+        assert!(!rig.is_directed());
+        assert_eq!(back.pose.joints, script.pose.joints);
+    }
+
+    #[test]
+    fn each_request_draws_its_own_pose_error() {
+        use ubk_core::calib::StaticPose;
+        let mut rig = Rig::new(&RigConfig::realistic(MotionScript::ArmStill, 2)).unwrap();
+        let hold = Direction::HoldPose {
+            pose: StaticPose::NPose,
+            secs: 3.0,
+        };
+        rig.direct(hold);
+        let a = run_to(&mut rig, 2.0).pose.joints;
+        rig.direct(Direction::Script);
+        run_to(&mut rig, 3.0);
+        rig.direct(hold);
+        let b = run_to(&mut rig, 5.0).pose.joints;
+        let d = (a.shoulder.right - b.shoulder.right).norm().to_degrees();
+        assert!(d > 0.5, "the same error twice ({d:.2}°)");
+        assert!(a.shoulder.right.norm().to_degrees() < 25.0);
+    }
+
+    #[test]
+    fn the_elbow_motion_bends_both_elbows() {
+        let mut rig = Rig::new(&RigConfig::realistic(MotionScript::ArmStill, 2)).unwrap();
+        rig.direct(Direction::ElbowMotion { secs: 8.0 });
+        let mut range = [f64::MAX, f64::MIN, f64::MAX, f64::MIN];
+        while rig.now_secs() < 8.0 {
+            let q = rig.tick().0.pose.joints.elbow_rad;
+            range = [
+                range[0].min(q.right),
+                range[1].max(q.right),
+                range[2].min(q.left),
+                range[3].max(q.left),
+            ];
+        }
+        assert!((range[1] - range[0]).to_degrees() > 70.0, "{range:?}");
+        assert!((range[3] - range[2]).to_degrees() > 70.0, "{range:?}");
+    }
 
     #[test]
     fn offline_run_has_samples_from_every_board() {

@@ -7,7 +7,7 @@
 //! orientation change over a central difference. Both use the analytic forward kinematics
 //! (ubk-core), so they are exact up to O(h²).
 
-use crate::motion::{Motion, STATIC_SECS, ScriptPose, Tumble};
+use crate::motion::{Directed, Motion, STATIC_SECS, ScriptPose, Tumble};
 use crate::rng::SimRng;
 use crate::sensors::STANDARD_GRAVITY_M_S2;
 use nalgebra::Vector3;
@@ -178,7 +178,10 @@ impl Subject {
     }
 
     fn sensor_frames(&self, t_secs: f64) -> (ScriptPose, BodyPose, SegmentMap<(Quat, Vec3)>) {
-        let pose = self.pose_at(t_secs);
+        self.sensor_frames_of(self.pose_at(t_secs))
+    }
+
+    fn sensor_frames_of(&self, pose: ScriptPose) -> (ScriptPose, BodyPose, SegmentMap<(Quat, Vec3)>) {
         let body = kinematics::forward(&self.model, &pose.world_from_pelvis, &pose.joints);
         let origin = |s: Segment| match s {
             Segment::Pelvis => Vec3::zeros(),
@@ -205,6 +208,37 @@ impl Subject {
         let (pose, body, now) = self.sensor_frames(t_secs);
         let (_, _, before) = self.sensor_frames(t_secs - h);
         let (_, _, after) = self.sensor_frames(t_secs + h);
+        Self::truth_of(t_secs, pose, body, before, now, after)
+    }
+
+    /// [`Subject::truth_at`] while the subject follows `directed`: the script's pose at
+    /// `script_secs` with the direction at `directed_secs` (the direction's own clock, e.g.
+    /// the rig's time, which does not loop with the script) blended over it.
+    pub fn truth_directed(
+        &self,
+        script_secs: f64,
+        directed: &Directed,
+        directed_secs: f64,
+    ) -> SubjectTruth {
+        let h = DIFF_STEP_SECS;
+        let at = |dt: f64| {
+            self.sensor_frames_of(directed.apply(directed_secs + dt, self.pose_at(script_secs + dt)))
+        };
+        let (pose, body, now) = at(0.0);
+        let (_, _, before) = at(-h);
+        let (_, _, after) = at(h);
+        Self::truth_of(script_secs, pose, body, before, now, after)
+    }
+
+    fn truth_of(
+        t_secs: f64,
+        pose: ScriptPose,
+        body: BodyPose,
+        before: SegmentMap<(Quat, Vec3)>,
+        now: SegmentMap<(Quat, Vec3)>,
+        after: SegmentMap<(Quat, Vec3)>,
+    ) -> SubjectTruth {
+        let h = DIFF_STEP_SECS;
         let imu = SegmentMap::from_fn(|s| imu_truth(before[s], now[s], after[s], h));
         SubjectTruth {
             t_secs,
