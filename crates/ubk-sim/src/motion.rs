@@ -432,6 +432,9 @@ pub struct Directed {
     kind: DirectedKind,
     start_secs: f64,
     end_secs: f64,
+    /// The direction this one replaced, blended out as this one blends in (so that going
+    /// from one pose to the next never jumps); dropped once this one is fully in.
+    from: Option<Box<Directed>>,
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -483,12 +486,34 @@ impl Directed {
             kind,
             start_secs: now_secs,
             end_secs: now_secs + secs,
+            from: None,
         })
+    }
+
+    /// This direction, blending in from `previous` (still being followed) instead of from
+    /// the script.
+    pub fn replacing(mut self, previous: Option<Directed>) -> Self {
+        self.from = previous.map(Box::new);
+        self
+    }
+
+    /// Ends the direction at `now_secs` (it blends back into the script from there), if it
+    /// would end later.
+    pub fn end_at(&mut self, now_secs: f64) {
+        self.end_secs = self.end_secs.min(now_secs.max(self.start_secs));
+    }
+
+    /// Forgets the replaced direction once this one is fully in at `t_secs`.
+    pub fn prune(&mut self, t_secs: f64) {
+        if self.weight(t_secs) >= 1.0 {
+            self.from = None;
+        }
     }
 
     /// The direction is over and the subject back on the script at `t_secs`.
     pub fn finished(&self, t_secs: f64) -> bool {
         t_secs >= self.end_secs + DIRECTION_BLEND_SECS
+            && self.from.as_ref().is_none_or(|f| f.finished(t_secs))
     }
 
     /// The weight of the direction over the script at `t_secs`: 0 → 1 over the blend after
@@ -532,6 +557,10 @@ impl Directed {
 
     /// `script` (the script's pose at the same instant) with the direction blended over it.
     pub fn apply(&self, t_secs: f64, script: ScriptPose) -> ScriptPose {
+        let script = match &self.from {
+            Some(previous) => previous.apply(t_secs, script),
+            None => script,
+        };
         let w = self.weight(t_secs);
         if w <= 0.0 {
             return script;

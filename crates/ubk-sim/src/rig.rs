@@ -174,16 +174,25 @@ impl Rig {
     /// Asks the subject to do `direction` from the next tick on: it blends from its current
     /// pose into the one asked for over [`crate::motion::DIRECTION_BLEND_SECS`], holds it (or
     /// moves as asked), and blends back into the script after. A new direction replaces the
-    /// one being followed (its blend starts from the script's pose, not from the old
-    /// direction's: ask for [`Direction::Script`] only between requests). Each held pose
-    /// carries its own random error of [`RigConfig::directed_pose_error_deg`].
+    /// one being followed, blending from where that one has the subject;
+    /// [`Direction::Script`] ends it (the subject blends back into the script). Each held
+    /// pose carries its own random error of [`RigConfig::directed_pose_error_deg`].
     pub fn direct(&mut self, direction: Direction) {
+        let now = self.now_secs();
+        if direction == Direction::Script {
+            if let Some(d) = &mut self.directed {
+                d.end_at(now);
+            }
+            return;
+        }
+        let previous = self.directed.take();
         self.directed = Directed::new(
             direction,
-            self.now_secs(),
+            now,
             self.directed_pose_error_deg,
             &mut self.direction_rng,
-        );
+        )
+        .map(|d| d.replacing(previous));
     }
 
     /// True while the subject follows a direction (blends included).
@@ -198,6 +207,9 @@ impl Rig {
         let motion_t = t % self.subject.motion().duration_secs().max(1e-3);
         if self.directed.as_ref().is_some_and(|d| d.finished(t)) {
             self.directed = None;
+        }
+        if let Some(d) = &mut self.directed {
+            d.prune(t);
         }
         let truth = match &self.directed {
             Some(d) => self.subject.truth_directed(motion_t, d, t),
@@ -523,10 +535,12 @@ mod tests {
         };
         rig.direct(hold);
         let a = run_to(&mut rig, 2.0).pose.joints;
-        rig.direct(Direction::Script);
-        run_to(&mut rig, 3.0);
+        // The next request blends from the held pose: no jump in the joints at the switch.
         rig.direct(hold);
-        let b = run_to(&mut rig, 5.0).pose.joints;
+        let switched = run_to(&mut rig, 2.01).pose.joints;
+        let jump = (switched.shoulder.right - a.shoulder.right).norm().to_degrees();
+        assert!(jump < 0.5, "jumped {jump:.2}°");
+        let b = run_to(&mut rig, 4.0).pose.joints;
         let d = (a.shoulder.right - b.shoulder.right).norm().to_degrees();
         assert!(d > 0.5, "the same error twice ({d:.2}°)");
         assert!(a.shoulder.right.norm().to_degrees() < 25.0);
