@@ -208,6 +208,15 @@ impl CalibrationCollector {
         drift(&self.sub_means).0 <= MAX_STILL_DRIFT_RAD
     }
 
+    /// The largest drift so far between two closed sub-windows' means of one sensor (rad),
+    /// and that sensor (`None` before two sub-windows closed): the stillness figure of
+    /// [`CalibrationOutcome::motion_rad`] while the window is being collected. It only grows
+    /// as sub-windows are added, so once above [`MAX_STILL_DRIFT_RAD`] the window is lost.
+    pub fn drift_so_far(&self) -> (f64, Option<Segment>) {
+        let (d, s, _) = drift(&self.sub_means);
+        (d, s)
+    }
+
     /// The window is complete.
     pub fn done(&self) -> bool {
         self.elapsed_secs >= self.hold_secs
@@ -353,6 +362,32 @@ pub fn functional_elbows<'a>(
         })
     });
     (out, reports)
+}
+
+/// One line on one arm's functional step, as `ubk solve` and the live calibration report it.
+pub fn describe_elbow(side: Side, report: &Result<ElbowReport, HingeError>) -> String {
+    let arm = match side {
+        Side::Right => "right",
+        Side::Left => "left",
+    };
+    match report {
+        Ok(r) => {
+            let a = r.calibration.axis_in_upper_arm;
+            format!(
+                "{arm} elbow axis in the upper arm ({:.3}, {:.3}, {:.3}), {:.1}° from the model's; \
+                 the two sensors agree within {:.1}°; off-axis ratio {:.2} over {} pairs \
+                 (0 is an ideal hinge)",
+                a.x,
+                a.y,
+                a.z,
+                r.calibration.change_rad.to_degrees(),
+                r.calibration.disagreement_rad.to_degrees(),
+                r.axes.off_axis_ratio,
+                r.axes.samples
+            )
+        }
+        Err(e) => format!("{arm} elbow keeps the model's axis and the static mounts: {e}"),
+    }
 }
 
 /// Heading of the pelvis and torso (circular mean of their x axes' yaw) through the mounts of

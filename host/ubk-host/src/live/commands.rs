@@ -31,6 +31,10 @@ pub(super) struct BoardCommands {
     last_retry: Instant,
     /// The boards' gyro-bias capture of the last calibration.
     gyro_bias: Option<GyroBiasRound>,
+    /// Per port, a sensor-calibration run owns the board: nothing else is asked of it (its
+    /// answers would be taken for the run's, and a stream request would end its raw
+    /// stream).
+    busy: Vec<bool>,
 }
 
 impl BoardCommands {
@@ -44,7 +48,27 @@ impl BoardCommands {
             last_stream_ask: vec![None; n],
             last_retry: Instant::now(),
             gyro_bias: None,
+            busy: vec![false; n],
         }
+    }
+
+    /// Marks `port`'s board as owned by a sensor-calibration run (or free again).
+    pub(super) fn set_busy(&mut self, port: usize, busy: bool) {
+        if let Some(b) = self.busy.get_mut(port) {
+            *b = busy;
+        }
+    }
+
+    fn is_busy(&self, port: usize) -> bool {
+        self.busy.get(port).copied().unwrap_or(false)
+    }
+
+    /// Queues a ready frame for `port` (a sensor-calibration run's command); never blocks.
+    /// Returns false if the queue was full (the run sends it again when its answer is late).
+    pub(super) fn send_frame(&mut self, port: usize, frame: Vec<u8>) -> bool {
+        self.queues
+            .get(port)
+            .is_some_and(|q| q.try_send(frame).is_ok())
     }
 
     /// The port opened (its serial thread sent the opening commands itself).
@@ -57,6 +81,9 @@ impl BoardCommands {
     /// Queues `action` for `port`'s board (never blocks: a full queue drops it, and what is
     /// asked again is asked again later). Returns the command id, if queued.
     pub(super) fn send(&mut self, port: usize, action: Action) -> Option<u8> {
+        if self.is_busy(port) {
+            return None;
+        }
         let queue = self.queues.get(port)?;
         let id = self.ids.take();
         queue.try_send(command_frame(id, action)).ok().map(|()| id)

@@ -31,13 +31,19 @@ use std::sync::mpsc::{SyncSender, sync_channel};
 use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
-use ubk_core::model::{BodyModel, Segment, SegmentMap};
+use ubk_core::calib::hinge::HingeError;
+use ubk_core::model::{BodyModel, Segment, SegmentMap, Sides};
 use ubk_sim::motion::MotionScript;
 use ubk_sim::rig::PtyRig;
 
+pub use crate::board_calibration::tumble_run::{Phase as BoardRunPhase, TumbleReport};
+pub use crate::calibration::ElbowReport;
 pub use crate::gyro_bias::GyroBiasOutcome;
 
+mod board_run;
+mod calibrate;
 mod commands;
+mod raw_tap;
 mod recorder;
 mod replay;
 mod source;
@@ -147,6 +153,21 @@ pub struct BoardStatus {
     /// The board's gyro-bias capture of the last calibration (see
     /// [`LiveSession::calibrate`]); `None` before any calibration, and for replayed boards.
     pub gyro_bias: Option<GyroBiasOutcome>,
+    /// The board's sensor calibration run ([`LiveSession::calibrate_board_sensors`]), the
+    /// last one this session: in progress, or its report or failure.
+    pub sensor_calibration: Option<BoardRunStatus>,
+}
+
+/// A board's sensor-calibration run (the tumble) as the session last saw it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BoardRunStatus {
+    /// Where the run is; [`BoardRunPhase::Done`] holds the report (coverage, residual,
+    /// field-norm spread before and after), [`BoardRunPhase::Failed`] the reason.
+    pub phase: BoardRunPhase,
+    /// The motion's progress, 0–1.
+    pub motion_progress: f64,
+    /// Raw samples collected so far.
+    pub samples: usize,
 }
 
 /// The static pose the subject holds for a calibration.
@@ -169,18 +190,181 @@ impl CalibrationPose {
     }
 }
 
+/// The static poses a calibration holds, in order.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum CalibrationPoses {
+    /// The N-pose alone: mounts and heading; each arm sensor's heading offset goes into its
+    /// mount ([`crate::calibration`]).
+    #[default]
+    NPose,
+    /// The T-pose alone.
+    TPose,
+    /// The N-pose, then the T-pose: also each arm sensor's heading offset
+    /// ([`crate::calibration::two_pose_outcome`]).
+    NThenT,
+}
+
+impl CalibrationPoses {
+    /// The poses, in the order they are held.
+    pub fn poses(self) -> &'static [CalibrationPose] {
+        match self {
+            Self::NPose => &[CalibrationPose::Neutral],
+            Self::TPose => &[CalibrationPose::TPose],
+            Self::NThenT => &[CalibrationPose::Neutral, CalibrationPose::TPose],
+        }
+    }
+}
+
+/// How long the functional step's elbow motion lasts by default, seconds.
+pub const DEFAULT_FUNCTIONAL_SECS: f64 = 10.0;
+
+/// The least time a simulated subject is given to get into a pose before its window
+/// starts, seconds: it blends into the pose over [`ubk_sim::motion::DIRECTION_BLEND_SECS`].
+pub const SIMULATOR_SETTLE_SECS: f64 = 1.5;
+
+/// A whole calibration: which poses, whether the functional step follows, and the times.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CalibrationPlan {
+    /// The static poses.
+    pub poses: CalibrationPoses,
+    /// After the poses, the functional step: bend and straighten each elbow for
+    /// `functional_secs` ([`crate::calibration::functional_elbows`]).
+    pub functional: bool,
+    /// Before each step, this long to get into the pose (or ready for the motion), seconds.
+    /// With the simulator at least [`SIMULATOR_SETTLE_SECS`].
+    pub countdown_secs: f64,
+    /// Each pose's still window, seconds.
+    pub hold_secs: f64,
+    /// The elbow motion's length, seconds.
+    pub functional_secs: f64,
+}
+
+impl CalibrationPlan {
+    /// One pose held for `hold_secs`, without countdown or functional step.
+    pub fn single(pose: CalibrationPose, hold_secs: f64) -> Self {
+        Self {
+            poses: match pose {
+                CalibrationPose::Neutral => CalibrationPoses::NPose,
+                CalibrationPose::TPose => CalibrationPoses::TPose,
+            },
+            functional: false,
+            countdown_secs: 0.0,
+            hold_secs,
+            functional_secs: DEFAULT_FUNCTIONAL_SECS,
+        }
+    }
+
+    /// Parses the steps as `ubk record --calibration` spells them: `n`, `t`, `nt`, each
+    /// optionally followed by `+functional` (e.g. `nt+functional`). The times are the
+    /// defaults (3 s countdown, 2 s hold, [`DEFAULT_FUNCTIONAL_SECS`]).
+    pub fn parse_steps(text: &str) -> Option<Self> {
+        let lower = text.trim().to_ascii_lowercase();
+        let (poses, functional) = match lower.split_once('+') {
+            Some((p, "functional" | "f")) => (p.to_string(), true),
+            Some(_) => return None,
+            None => (lower, false),
+        };
+        let poses = match poses.as_str() {
+            "n" => CalibrationPoses::NPose,
+            "t" => CalibrationPoses::TPose,
+            "nt" => CalibrationPoses::NThenT,
+            _ => return None,
+        };
+        Some(Self {
+            poses,
+            functional,
+            countdown_secs: 3.0,
+            hold_secs: 2.0,
+            functional_secs: DEFAULT_FUNCTIONAL_SECS,
+        })
+    }
+
+    /// The steps, in order.
+    pub fn steps(&self) -> Vec<CalibrationStep> {
+        let mut steps: Vec<CalibrationStep> = self
+            .poses
+            .poses()
+            .iter()
+            .map(|p| CalibrationStep::Pose(*p))
+            .collect();
+        if self.functional {
+            steps.push(CalibrationStep::Functional);
+        }
+        steps
+    }
+}
+
+/// One step of a calibration.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CalibrationStep {
+    /// Hold a static pose still.
+    Pose(CalibrationPose),
+    /// Bend and straighten both elbows.
+    Functional,
+}
+
+impl CalibrationStep {
+    /// What the subject is asked to do, in a sentence.
+    pub fn instructions(self) -> &'static str {
+        match self {
+            Self::Pose(CalibrationPose::Neutral) => {
+                "Stand upright, arms hanging, elbows straight, palms facing the thighs, look ahead; hold still."
+            }
+            Self::Pose(CalibrationPose::TPose) => {
+                "Stand upright, arms straight out to the sides, palms down; hold still."
+            }
+            Self::Functional => {
+                "Bend and straighten both elbows fully, again and again, while swinging the upper arms forward and out; keep the palms from turning."
+            }
+        }
+    }
+
+    /// A short name (`N-pose`, `T-pose`, `elbow motion`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Pose(CalibrationPose::Neutral) => "N-pose",
+            Self::Pose(CalibrationPose::TPose) => "T-pose",
+            Self::Functional => "elbow motion",
+        }
+    }
+}
+
 /// Result of a calibration.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CalibrationReport {
     /// Mount correction found per sensor: the angle between the mount used before and the
     /// new `segment_from_sensor`, degrees.
     pub mount_correction_deg: SegmentMap<f64>,
-    /// Heading of the subject (pelvis) found in the static window, degrees from north.
+    /// Heading of the subject (pelvis) found in the static window, degrees from east toward
+    /// north.
     pub heading_deg: f64,
-    /// Largest rotation rate seen in the window, deg/s (the stillness check).
+    /// The heading was taken from the pelvis and torso sensors worn as the body model says
+    /// (belt and vest facing forward), not stated.
+    pub heading_from_trunk_sensors: bool,
+    /// Largest rate between adjacent sub-window means, deg/s (a low-passed rotation rate).
     pub max_motion_deg_s: f64,
+    /// Largest drift between two sub-window means of one sensor over the still windows,
+    /// degrees (the stillness figure; at most [`crate::calibration::MAX_STILL_DRIFT_RAD`]).
+    pub largest_drift_deg: f64,
     /// The subject was still enough.
     pub still: bool,
+    /// The poses held.
+    pub poses: CalibrationPoses,
+    /// Per sensor, the heading offset a two-pose calibration measured, degrees (zero after
+    /// one pose).
+    pub heading_offset_deg: SegmentMap<f64>,
+    /// The functional step's result per arm, if it ran: the elbow axis and mounts found, or
+    /// why that arm kept the model's axis ([`crate::calibration::describe_elbow`]).
+    pub functional: Option<Sides<Result<ElbowReport, HingeError>>>,
+}
+
+/// The sensor that moved most during a still window so far.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Drift {
+    /// The sensor's segment.
+    pub segment: Segment,
+    /// How far its mean orientation moved between two sub-windows, degrees.
+    pub degrees: f64,
 }
 
 /// Progress of a calibration.
@@ -189,12 +373,32 @@ pub enum CalibrationState {
     /// No calibration requested (the model's mounts are in use).
     #[default]
     Idle,
-    /// Collecting the static window.
+    /// Getting into the next step's pose (or ready for its motion).
+    Countdown {
+        /// The step that comes.
+        step: CalibrationStep,
+        /// Its index among the plan's steps, from 0.
+        index: usize,
+        /// How many steps the plan has.
+        steps: usize,
+        /// Seconds until it starts.
+        left_secs: f64,
+    },
+    /// Collecting a step's window.
     Collecting {
-        /// Fraction of the hold time done, 0–1.
+        /// Fraction of the step's time done, 0–1.
         progress: f64,
-        /// The subject is still so far.
+        /// The subject is still so far (always true during the elbow motion).
         still: bool,
+        /// The step being collected.
+        step: CalibrationStep,
+        /// Its index among the plan's steps, from 0.
+        index: usize,
+        /// How many steps the plan has.
+        steps: usize,
+        /// During a still window, the sensor that moved most so far (`None` before two
+        /// sub-windows are in).
+        drift: Option<Drift>,
     },
     /// Done; the new mounts are in use.
     Done(CalibrationReport),
@@ -302,7 +506,11 @@ impl Published {
 /// What the handle asks of the worker.
 enum Control {
     Assign(usize, Segment),
-    Calibrate(f64, ubk_core::calib::StaticPose),
+    Calibrate(CalibrationPlan),
+    /// Run a sensor calibration (tumble) of this port's board, the motion this long.
+    CalibrateBoard(usize, f64),
+    /// The simulated subject follows the calibrations (or only its script).
+    SubjectFollows(bool),
     /// The writer, its path, and the session time that is the recording's t = 0.
     StartRecording(Box<CaptureWriter>, PathBuf, f64),
     StopRecording,
@@ -438,13 +646,57 @@ impl LiveSession {
     /// refusal or a silence does not fail the pose calibration: that board's fusion keeps
     /// its own running bias estimate. A replay sends nothing.
     pub fn calibrate(&self, pose: CalibrationPose, hold_secs: f64) -> Result<(), LiveError> {
+        self.calibrate_plan(CalibrationPlan::single(pose, hold_secs))
+    }
+
+    /// Starts a whole calibration ([`CalibrationPlan`]): for each pose a countdown to get
+    /// into it and its still window, then, if asked, the elbow motion. Follow it with
+    /// [`LiveSession::calibration`]: a still window in which a sensor moves too far fails at
+    /// once, naming it. Two poses give each arm sensor's heading offset
+    /// ([`crate::calibration::two_pose_outcome`]); the functional step each elbow's axis
+    /// ([`crate::calibration::functional_elbows`]). The new model is used only when every
+    /// step succeeded (an arm whose elbow moved too little keeps the model's axis, and the
+    /// report says so).
+    ///
+    /// With the simulator the virtual subject follows the plan (it takes each pose, with a
+    /// pose error, during the countdown, which is at least [`SIMULATOR_SETTLE_SECS`], and
+    /// performs the elbow motion). The boards measure their gyro bias over the first still
+    /// window, as with [`LiveSession::calibrate`].
+    pub fn calibrate_plan(&self, plan: CalibrationPlan) -> Result<(), LiveError> {
+        let first = plan.steps().first().copied();
         self.with(|p| {
-            p.calibration = CalibrationState::Collecting {
-                progress: 0.0,
-                still: true,
+            if let Some(step) = first {
+                p.calibration = CalibrationState::Countdown {
+                    step,
+                    index: 0,
+                    steps: plan.steps().len(),
+                    left_secs: plan.countdown_secs.max(0.0),
+                };
             }
         });
-        self.send(Control::Calibrate(hold_secs, pose.static_pose()))
+        self.send(Control::Calibrate(plan))
+    }
+
+    /// With the simulator, whether its virtual subject follows the calibration (the
+    /// default) or only its motion script, as a person who does not listen would (to see a
+    /// calibration fail). No effect on other sources.
+    pub fn set_subject_follows_calibration(&self, follows: bool) -> Result<(), LiveError> {
+        self.send(Control::SubjectFollows(follows))
+    }
+
+    /// Runs a sensor calibration of board `board` (an index into [`LiveSession::boards`])
+    /// over its port: the board is asked who it is and what it applies now, told that a
+    /// calibration motion starts (a person turns it in every direction for `motion_secs`,
+    /// 10–60 s; a simulated board is tumbled by its virtual person), streams its raw counts,
+    /// and the fit is written to the board and read back
+    /// ([`crate::board_calibration::tumble_run`]). Follow it in
+    /// [`BoardStatus::sensor_calibration`]. The board's orientations stop during the run
+    /// (its segment is held); it streams them again after. A replay has no board to ask.
+    pub fn calibrate_board_sensors(&self, board: usize, motion_secs: f64) -> Result<(), LiveError> {
+        if board >= self.port_names.len() {
+            return Err(LiveError::NoSuchBoard(board));
+        }
+        self.send(Control::CalibrateBoard(board, motion_secs))
     }
 
     /// The calibration's progress or result.

@@ -32,9 +32,15 @@ impl ReplayState {
         }
     }
 
-    /// Moves the clock on by `wall_secs` of wall time and feeds what it passed to `ingest`;
-    /// returns the position, seconds of the recording.
-    pub(super) fn advance(&mut self, wall_secs: f64, ingest: &mut Ingest) -> f64 {
+    /// Moves the clock on by `wall_secs` of wall time and feeds what it passed to `ingest`,
+    /// and each chunk to `tap` (port, arrival, bytes) after; returns the position, seconds
+    /// of the recording.
+    pub(super) fn advance(
+        &mut self,
+        wall_secs: f64,
+        ingest: &mut Ingest,
+        mut tap: impl FnMut(&Ingest, usize, f64, &[u8]),
+    ) -> f64 {
         if !self.paused {
             self.position_secs += wall_secs * self.speed;
         }
@@ -44,6 +50,9 @@ impl ReplayState {
             from + self.capture.chunks[from..].partition_point(|c| c.arrival_secs <= position);
         self.capture
             .feed(from..end, ingest, |_, _, _| ControlFlow::Continue(()));
+        for c in self.capture.chunks.get(from..end).unwrap_or_default() {
+            tap(ingest, c.port, c.arrival_secs, &c.bytes);
+        }
         self.index = end;
         position
     }

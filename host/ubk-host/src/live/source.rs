@@ -12,7 +12,7 @@ use std::sync::mpsc::{Receiver, SyncSender, sync_channel};
 use std::thread::JoinHandle;
 use ubk_core::model::{BodyModel, Segment};
 use ubk_proto::Streams;
-use ubk_sim::rig::{PtyRig, RigConfig};
+use ubk_sim::rig::{PtyRig, RigConfig, RigDirector};
 
 /// The virtual boards' baud rate (ptys ignore it; it only has to be valid).
 const SIMULATOR_BAUD: u32 = 115_200;
@@ -41,6 +41,8 @@ pub(super) struct Opened {
     /// The model the session started with, for a recording's header.
     pub(super) initial_model: BodyModel,
     pub(super) rig: Option<PtyRig>,
+    /// Directs the simulated subject (simulator source).
+    pub(super) director: Option<RigDirector>,
     pub(super) sim_paths: Vec<PathBuf>,
 }
 
@@ -127,6 +129,7 @@ pub(super) fn open(
             (Feed::Replay(Box::new(replay)), ports)
         }
     };
+    let director = rig.as_ref().map(PtyRig::director);
     Ok(Opened {
         feed,
         ports,
@@ -134,6 +137,7 @@ pub(super) fn open(
         model,
         initial_model,
         rig,
+        director,
         sim_paths,
     })
 }

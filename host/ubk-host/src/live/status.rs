@@ -53,6 +53,8 @@ pub(super) fn board_statuses(
                     .and_then(|_| port.clock.offset_secs(now_secs)),
                 clock_drift_ppm: port.clock.drift_ppm(),
                 gyro_bias: commands.gyro_bias_outcome(index),
+                // Filled in by the worker, which owns the runs.
+                sensor_calibration: None,
             }
         })
         .collect()

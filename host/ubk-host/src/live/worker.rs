@@ -1,12 +1,13 @@
 //! The pipeline thread: takes the source's bytes and events, applies the handle's controls,
 //! solves, and publishes frames and status.
 
+use super::board_run::BoardRuns;
+use super::calibrate::{CalibrationRun, Event};
 use super::commands::BoardCommands;
+use super::raw_tap::RawTap;
 use super::recorder::Recorder;
 use super::source::{Feed, Opened};
-use super::{
-    CalibrationReport, CalibrationState, Control, FRAME_QUEUE_CAP, Published, Waker, status,
-};
+use super::{CalibrationState, Control, FRAME_QUEUE_CAP, Published, Waker, status};
 use crate::ingest::{Ingest, IngestConfig, IngestNotice};
 use crate::pipeline::BodyFrame;
 use crate::port_event::PortEventKind;
@@ -45,6 +46,14 @@ pub(super) struct Worker {
     recorder: Option<Recorder>,
     /// Per port, why it could not be opened or was lost, until it opens again.
     port_errors: Vec<Option<String>>,
+    /// The sensors' own readings, for the calibration and the boards' runs.
+    tap: RawTap,
+    calibration: Option<CalibrationRun>,
+    board_runs: BoardRuns,
+    /// The simulated subject's director while it follows the calibration.
+    director: Option<ubk_sim::rig::RigDirector>,
+    /// The simulated subject's director, followed or not.
+    sim_director: Option<ubk_sim::rig::RigDirector>,
 }
 
 impl Worker {
@@ -55,6 +64,11 @@ impl Worker {
             commands: BoardCommands::new(opened.commands.clone(), streams),
             recorder: None,
             port_errors: vec![None; opened.ports.len()],
+            tap: RawTap::new(opened.ports.len()),
+            calibration: None,
+            board_runs: BoardRuns::new(opened.ports.len()),
+            director: opened.director.clone(),
+            sim_director: opened.director.clone(),
             shared,
         }
     }
@@ -83,7 +97,15 @@ impl Worker {
                 }
                 Feed::Replay(r) => {
                     let wall = Instant::now();
-                    let position = r.advance((wall - last_wall).as_secs_f64(), &mut self.ingest);
+                    let tap = &mut self.tap;
+                    let position = r.advance(
+                        (wall - last_wall).as_secs_f64(),
+                        &mut self.ingest,
+                        |ingest, port, t, bytes| {
+                            let segment = ingest.ports().get(port).and_then(|p| p.segment);
+                            tap.push_bytes(port, t, bytes, segment, |_| {});
+                        },
+                    );
                     last_wall = wall;
                     std::thread::sleep(REPLAY_TICK);
                     position
@@ -93,6 +115,8 @@ impl Worker {
             self.commands.ask_again(&self.ingest, now_secs);
             self.ingest.poll(now_secs, &mut frames);
             self.follow_gyro_bias(now_secs);
+            self.follow_board_runs(now_secs);
+            self.follow_calibration(now_secs, &frames);
             let new_frames = !frames.is_empty();
             self.publish_frames(&mut frames);
             if (last_status.elapsed() >= STATUS_EVERY || new_frames)
@@ -133,6 +157,8 @@ impl Worker {
     fn on_event(&mut self, ev: PortEvent) {
         match ev {
             PortEvent::Opened { port, at } => {
+                let segment = self.ingest.ports().get(port).and_then(|p| p.segment);
+                self.tap.port_reset(port, segment);
                 self.set_port_error(port, None);
                 self.commands.port_opened(port);
                 let t = self.session_secs(at);
@@ -143,6 +169,9 @@ impl Worker {
                 self.set_port_error(port, Some(reason));
             }
             PortEvent::Closed { port, reason, at } => {
+                let segment = self.ingest.ports().get(port).and_then(|p| p.segment);
+                self.tap.port_reset(port, segment);
+                self.board_runs.port_closed(port);
                 self.show_error(format!("{}: link lost: {reason}", self.port_name(port)));
                 self.set_port_error(port, Some(format!("link lost: {reason}")));
                 let t = self.session_secs(at);
@@ -160,6 +189,12 @@ impl Worker {
                     self.recording_failed(&e);
                 }
                 self.ingest.push_bytes(port, t, &bytes);
+                let segment = self.ingest.ports().get(port).and_then(|p| p.segment);
+                let runs = &mut self.board_runs;
+                let now_secs = self.shared.epoch.elapsed().as_secs_f64();
+                self.tap.push_bytes(port, t, &bytes, segment, |m| {
+                    runs.on_message(port, m, now_secs);
+                });
                 self.follow_notices();
             }
         }
@@ -260,11 +295,43 @@ impl Worker {
                     let now_secs = self.now_secs();
                     self.port_event(port, now_secs, PortEventKind::Assigned(segment));
                 }
-                Control::StopStreaming => self.commands.stop_streaming(),
-                Control::Calibrate(hold, pose) => {
-                    self.ingest.start_calibration(hold, pose);
+                Control::StopStreaming => {
+                    for port in 0..self.ingest.ports().len() {
+                        if self.board_runs.active(port) {
+                            self.board_runs.port_closed(port);
+                            self.commands.set_busy(port, false);
+                        }
+                    }
                     let now_secs = self.now_secs();
-                    self.commands.start_gyro_bias(&self.ingest, hold, now_secs);
+                    self.follow_board_runs(now_secs);
+                    self.commands.stop_streaming();
+                }
+                Control::Calibrate(plan) => {
+                    let now_secs = self.now_secs();
+                    self.calibration = Some(CalibrationRun::new(
+                        plan,
+                        *self.ingest.model(),
+                        now_secs,
+                        self.director.clone(),
+                    ));
+                    self.publish_calibration(now_secs);
+                }
+                Control::SubjectFollows(follows) => {
+                    self.director = if follows {
+                        self.sim_director.clone()
+                    } else {
+                        None
+                    };
+                }
+                Control::CalibrateBoard(port, motion_secs) => {
+                    if matches!(feed, Feed::Replay(_)) {
+                        self.show_error(format!(
+                            "{}: a replay has no board to calibrate",
+                            self.port_name(port)
+                        ));
+                    } else if self.board_runs.start(port, motion_secs) {
+                        self.commands.set_busy(port, true);
+                    }
                 }
                 Control::StartRecording(w, path, t0_secs) => {
                     self.recorder = Some(Recorder::new(w, path, t0_secs));
@@ -296,6 +363,7 @@ impl Worker {
                 Control::Seek(pos) => {
                     if let Feed::Replay(r) = feed {
                         self.ingest = r.seek(pos, &self.ingest);
+                        self.tap = RawTap::new(self.ingest.ports().len());
                     }
                 }
             }
@@ -315,32 +383,6 @@ impl Worker {
         if frames.is_empty() {
             return;
         }
-        if let Some(outcome) = self.ingest.take_calibration_outcome() {
-            if let Some(m) = outcome.model {
-                self.model = m;
-            }
-            let state = if outcome.still {
-                CalibrationState::Done(CalibrationReport {
-                    mount_correction_deg: outcome.mount_correction_rad.map(|_, r| r.to_degrees()),
-                    heading_deg: outcome.heading_rad.to_degrees(),
-                    max_motion_deg_s: outcome.max_rate_rad_s.to_degrees(),
-                    still: true,
-                })
-            } else {
-                CalibrationState::Failed(format!(
-                    "the subject moved ({:.0}°/s); hold still and retry",
-                    outcome.max_rate_rad_s.to_degrees()
-                ))
-            };
-            if let Ok(mut p) = self.shared.published.lock() {
-                p.calibration = state;
-                p.model = Some(self.model);
-            }
-        } else if let Some((progress, still)) = self.ingest.calibration_progress()
-            && let Ok(mut p) = self.shared.published.lock()
-        {
-            p.calibration = CalibrationState::Collecting { progress, still };
-        }
         if let Ok(mut p) = self.shared.published.lock() {
             p.latest = frames.last().copied();
             p.frames.extend(frames.drain(..));
@@ -351,18 +393,90 @@ impl Worker {
         frames.clear();
     }
 
+    /// Moves the calibration on: the clock (countdowns), then each new frame with the
+    /// sensors' readings at its instant; a finished calibration's model goes into use.
+    fn follow_calibration(&mut self, now_secs: f64, frames: &[BodyFrame]) {
+        let Some(run) = &mut self.calibration else {
+            if let Some(f) = frames.last() {
+                self.tap.trim(f.t_secs);
+            }
+            return;
+        };
+        let mut events = Vec::new();
+        events.extend(run.tick(now_secs));
+        for f in frames {
+            events.extend(run.push(f.t_secs, self.tap.sample_at(f.t_secs)));
+            events.extend(run.tick(now_secs));
+        }
+        if let Some(f) = frames.last() {
+            self.tap.trim(f.t_secs);
+        }
+        for e in events {
+            match e {
+                Event::FirstHold(hold_secs) => {
+                    self.commands
+                        .start_gyro_bias(&self.ingest, hold_secs, now_secs);
+                }
+                Event::Finished(result) => {
+                    self.calibration = None;
+                    let state = match result {
+                        Ok(applied) => {
+                            self.model = applied.model;
+                            self.ingest.set_model(applied.model);
+                            self.ingest.set_alignment(applied.alignment);
+                            CalibrationState::Done(applied.report)
+                        }
+                        Err(why) => CalibrationState::Failed(why),
+                    };
+                    if let Ok(mut p) = self.shared.published.lock() {
+                        p.calibration = state;
+                        p.model = Some(self.model);
+                    }
+                }
+            }
+        }
+        if !frames.is_empty() || self.calibration.is_some() {
+            self.publish_calibration(now_secs);
+        }
+    }
+
+    fn publish_calibration(&self, now_secs: f64) {
+        if let Some(run) = &self.calibration
+            && let Ok(mut p) = self.shared.published.lock()
+        {
+            p.calibration = run.state(now_secs);
+        }
+    }
+
+    /// Writes the boards' runs' frames to their ports; a finished run frees its board.
+    fn follow_board_runs(&mut self, now_secs: f64) {
+        for (port, out) in self.board_runs.poll(now_secs) {
+            for frame in out {
+                self.commands.send_frame(port, frame);
+            }
+        }
+        for port in 0..self.ingest.ports().len() {
+            if !self.board_runs.active(port) {
+                self.commands.set_busy(port, false);
+            }
+        }
+    }
+
     fn publish_status(&mut self, now_secs: f64, feed: &Feed) {
         let replay = match feed {
             Feed::Replay(r) => Some(r.status()),
             Feed::Serial(_) => None,
         };
-        let boards = status::board_statuses(
+        let mut boards = status::board_statuses(
             &self.ingest,
             &self.commands,
             &self.port_errors,
             replay.is_some(),
             now_secs,
         );
+        for (port, b) in boards.iter_mut().enumerate() {
+            b.sensor_calibration = self.board_runs.status(port, now_secs);
+        }
         // Recording time is wall time, also while a replay is recorded.
         let wall_secs = self.now_secs();
         let recording = self.recorder.as_ref().map(|r| r.status(wall_secs, None));
