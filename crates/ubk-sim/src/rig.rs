@@ -510,12 +510,19 @@ mod tests {
                 .iter()
                 .map(|t| t.imu[s].world_from_sensor.angle_to(&first))
                 .fold(0.0, f64::max);
-            assert!(worst.to_degrees() < 2.5, "{s}: turned {:.2}°", worst.to_degrees());
+            assert!(
+                worst.to_degrees() < 2.5,
+                "{s}: turned {:.2}°",
+                worst.to_degrees()
+            );
         }
         let arm = held[0].body.world_from_segment[Segment::UpperArmR] * -Vec3::z();
         let trunk_down = held[0].body.world_from_segment[Segment::Torso] * -Vec3::z();
         let abduction = arm.angle(&trunk_down).to_degrees();
-        assert!((abduction - 90.0).abs() < 20.0, "arm at {abduction:.1}° from the trunk");
+        assert!(
+            (abduction - 90.0).abs() < 20.0,
+            "arm at {abduction:.1}° from the trunk"
+        );
         // A second after the blend back, the subject is on the script again.
         let mut plain = plain;
         let t = 9.0 + DIRECTION_BLEND_SECS + 0.5;
@@ -538,7 +545,9 @@ mod tests {
         // The next request blends from the held pose: no jump in the joints at the switch.
         rig.direct(hold);
         let switched = run_to(&mut rig, 2.01).pose.joints;
-        let jump = (switched.shoulder.right - a.shoulder.right).norm().to_degrees();
+        let jump = (switched.shoulder.right - a.shoulder.right)
+            .norm()
+            .to_degrees();
         assert!(jump < 0.5, "jumped {jump:.2}°");
         let b = run_to(&mut rig, 4.0).pose.joints;
         let d = (a.shoulder.right - b.shoulder.right).norm().to_degrees();

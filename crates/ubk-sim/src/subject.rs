@@ -181,7 +181,10 @@ impl Subject {
         self.sensor_frames_of(self.pose_at(t_secs))
     }
 
-    fn sensor_frames_of(&self, pose: ScriptPose) -> (ScriptPose, BodyPose, SegmentMap<(Quat, Vec3)>) {
+    fn sensor_frames_of(
+        &self,
+        pose: ScriptPose,
+    ) -> (ScriptPose, BodyPose, SegmentMap<(Quat, Vec3)>) {
         let body = kinematics::forward(&self.model, &pose.world_from_pelvis, &pose.joints);
         let origin = |s: Segment| match s {
             Segment::Pelvis => Vec3::zeros(),
@@ -222,7 +225,9 @@ impl Subject {
     ) -> SubjectTruth {
         let h = DIFF_STEP_SECS;
         let at = |dt: f64| {
-            self.sensor_frames_of(directed.apply(directed_secs + dt, self.pose_at(script_secs + dt)))
+            self.sensor_frames_of(
+                directed.apply(directed_secs + dt, self.pose_at(script_secs + dt)),
+            )
         };
         let (pose, body, now) = at(0.0);
         let (_, _, before) = at(-h);

@@ -5,8 +5,8 @@
 //! subject when there is one.
 
 use super::{
-    CalibrationPlan, CalibrationPoses, CalibrationReport, CalibrationState, CalibrationStep,
-    Drift, SIMULATOR_SETTLE_SECS,
+    CalibrationPlan, CalibrationPoses, CalibrationReport, CalibrationState, CalibrationStep, Drift,
+    SIMULATOR_SETTLE_SECS,
 };
 use crate::calibration::{
     CalibrationCollector, CalibrationOutcome, MAX_STILL_DRIFT_RAD, functional_elbows,
@@ -39,7 +39,9 @@ pub(super) enum Event {
 }
 
 enum Phase {
-    Countdown { until_secs: f64 },
+    Countdown {
+        until_secs: f64,
+    },
     Hold(Box<CalibrationCollector>),
     /// The elbow motion: its first and latest frame times, and the readings.
     Motion {

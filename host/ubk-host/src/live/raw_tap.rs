@@ -81,8 +81,7 @@ impl RawTap {
                 continue;
             };
             let mut board_secs = p.unwrap.unwrap(s.t_micros) as f64 * 1e-6;
-            if p
-                .last_board_secs
+            if p.last_board_secs
                 .is_some_and(|last| board_secs < last - CLOCK_RESTART_SECS)
             {
                 // The board rebooted: its clock and its history start over.
