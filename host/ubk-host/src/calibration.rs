@@ -364,6 +364,18 @@ pub fn functional_elbows<'a>(
     (out, reports)
 }
 
+/// A sensor's name for people (`right forearm`), by its segment.
+pub fn sensor_name(s: Segment) -> &'static str {
+    match s {
+        Segment::Pelvis => "pelvis",
+        Segment::Torso => "torso",
+        Segment::UpperArmR => "right upper-arm",
+        Segment::UpperArmL => "left upper-arm",
+        Segment::ForearmR => "right forearm",
+        Segment::ForearmL => "left forearm",
+    }
+}
+
 /// One line on one arm's functional step, as `ubk solve` and the live calibration report it.
 pub fn describe_elbow(side: Side, report: &Result<ElbowReport, HingeError>) -> String {
     let arm = match side {

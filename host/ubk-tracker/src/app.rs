@@ -316,8 +316,8 @@ impl TrackerApp {
         if let Some(session) = self.sessions.session() {
             self.model = session.body_model();
             let state = session.calibration();
-            if let Some(WizardAction::StartCalibration(pose)) = self.wizard.tick(now_secs, &state)
-                && let Err(e) = session.calibrate(pose, self.settings.calib_hold_secs)
+            if let Some(WizardAction::StartCalibration(plan)) = self.wizard.tick(&state)
+                && let Err(e) = session.calibrate_plan(plan)
             {
                 self.wizard.step = crate::wizard::WizardStep::Failed(e.to_string());
             }

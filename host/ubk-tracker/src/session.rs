@@ -2,8 +2,10 @@
 //! thread, so that switching source never blocks or restarts the window.
 
 pub use ubk_host::live::{
-    BoardStatus, CalibrationPose, CalibrationReport, CalibrationState, GyroBiasOutcome, LinkState,
+    BoardRunPhase, BoardRunStatus, BoardStatus, CalibrationPlan, CalibrationPose, CalibrationPoses,
+    CalibrationReport, CalibrationState, CalibrationStep, Drift, GyroBiasOutcome, LinkState,
     LiveError, LiveSession, PortAssignment, RecordingStatus, ReplayStatus, SourceConfig,
+    TumbleReport,
 };
 pub use ubk_host::pipeline::BodyFrame;
 

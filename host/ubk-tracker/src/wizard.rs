@@ -1,16 +1,26 @@
-//! The calibration wizard's steps: choose a pose, count down, hold still while the session
-//! collects its static window, then show the result (which the session keeps using).
+//! The calibration wizard: choose the poses (N-pose, or N-pose then T-pose) and whether the
+//! functional elbow step follows, start the session's calibration plan, follow it live
+//! (countdown, hold, which sensor is drifting), then show the result (which the session
+//! keeps using) or why it failed.
+//!
+//! The session runs the plan's clock (countdowns included), so that a simulated subject can
+//! follow it; the wizard only shows it.
 
-use crate::session::{CalibrationPose, CalibrationReport, CalibrationState};
+use crate::session::{CalibrationPlan, CalibrationReport, CalibrationState, CalibrationStep};
+use ubk_core::model::Side;
+pub use ubk_host::calibration::sensor_name;
+use ubk_host::calibration::{MAX_STILL_DRIFT_RAD, describe_elbow};
+use ubk_host::live::{CalibrationPoses, DEFAULT_FUNCTIONAL_SECS, Drift};
 
-/// The pose the subject is asked to hold.
+/// The static poses offered.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum WizardPose {
     /// Standing, arms hanging, palms facing the thighs.
     #[default]
     NPose,
-    /// Standing, arms straight out to the sides.
-    TPose,
+    /// The N-pose, then arms straight out to the sides: also each arm sensor's heading
+    /// offset.
+    NThenT,
 }
 
 impl WizardPose {
@@ -20,15 +30,17 @@ impl WizardPose {
             WizardPose::NPose => {
                 "Stand upright, arms hanging, palms facing the thighs, look ahead."
             }
-            WizardPose::TPose => "Stand upright, arms straight out to the sides, palms down.",
+            WizardPose::NThenT => {
+                "Stand upright, arms hanging, palms facing the thighs; then, when asked, arms straight out to the sides, palms down."
+            }
         }
     }
 
-    /// The session's pose (the pipeline calibrates from either).
-    pub fn session_pose(self) -> CalibrationPose {
+    /// The session's poses.
+    pub fn session_poses(self) -> CalibrationPoses {
         match self {
-            WizardPose::NPose => CalibrationPose::Neutral,
-            WizardPose::TPose => CalibrationPose::TPose,
+            WizardPose::NPose => CalibrationPoses::NPose,
+            WizardPose::NThenT => CalibrationPoses::NThenT,
         }
     }
 }
@@ -39,19 +51,14 @@ pub enum WizardStep {
     /// Not running.
     #[default]
     Idle,
-    /// Counting down; the hold starts at `until_secs` (UI clock).
-    Countdown {
-        /// When the hold starts.
-        until_secs: f64,
-    },
-    /// The session is collecting the static window.
-    Holding {
-        /// The session has reported collecting since the hold started.
-        seen_collecting: bool,
-        /// Progress 0–1 as last reported.
-        progress: f64,
-        /// Still so far, as last reported.
-        still: bool,
+    /// Asked to start this plan; the app starts it at its next tick.
+    Starting(CalibrationPlan),
+    /// The session runs the plan.
+    Running {
+        /// The session has reported this calibration's progress since it started.
+        seen: bool,
+        /// The session's state as last reported.
+        state: CalibrationState,
     },
     /// Done: the report, and the session uses the new mounts.
     Done(CalibrationReport),
@@ -62,89 +69,84 @@ pub enum WizardStep {
 /// What the wizard asks the app to do.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum WizardAction {
-    /// Call `LiveSession::calibrate` with this pose and hold time.
-    StartCalibration(CalibrationPose),
+    /// Call `LiveSession::calibrate_plan` with this plan.
+    StartCalibration(CalibrationPlan),
 }
 
 /// The wizard.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone)]
 pub struct CalibWizard {
-    /// The pose chosen.
+    /// The poses chosen.
     pub pose: WizardPose,
+    /// The functional elbow step follows the poses.
+    pub functional: bool,
     /// The current step.
     pub step: WizardStep,
     /// The last successful calibration of this session.
     pub last_report: Option<CalibrationReport>,
+    /// How long a board's sensor calibration turns the board, seconds.
+    pub board_motion_secs: f64,
+}
+
+impl Default for CalibWizard {
+    fn default() -> Self {
+        Self {
+            pose: WizardPose::default(),
+            functional: false,
+            step: WizardStep::Idle,
+            last_report: None,
+            board_motion_secs: ubk_host::board_calibration::tumble_run::DEFAULT_MOTION_SECS,
+        }
+    }
 }
 
 impl CalibWizard {
-    /// Starts the countdown at UI time `now_secs`.
-    pub fn begin(&mut self, now_secs: f64, countdown_secs: f64) {
-        self.step = WizardStep::Countdown {
-            until_secs: now_secs + countdown_secs.max(0.0),
-        };
-    }
-
-    /// Cancels a running wizard.
-    pub fn cancel(&mut self) {
-        self.step = WizardStep::Idle;
-    }
-
-    /// True while counting down or holding (the UI then repaints on a timer).
-    pub fn is_running(&self) -> bool {
-        matches!(
-            self.step,
-            WizardStep::Countdown { .. } | WizardStep::Holding { .. }
-        )
-    }
-
-    /// Seconds left in the countdown.
-    pub fn countdown_left(&self, now_secs: f64) -> Option<f64> {
-        match self.step {
-            WizardStep::Countdown { until_secs } => Some((until_secs - now_secs).max(0.0)),
-            _ => None,
+    /// The plan the current choices make, with these times (seconds).
+    pub fn plan(&self, countdown_secs: f64, hold_secs: f64) -> CalibrationPlan {
+        CalibrationPlan {
+            poses: self.pose.session_poses(),
+            functional: self.functional,
+            countdown_secs,
+            hold_secs,
+            functional_secs: DEFAULT_FUNCTIONAL_SECS,
         }
     }
 
-    /// Advances with the UI clock and the session's calibration state.
-    pub fn tick(&mut self, now_secs: f64, session: &CalibrationState) -> Option<WizardAction> {
+    /// Starts `plan` (at the app's next tick).
+    pub fn begin(&mut self, plan: CalibrationPlan) {
+        self.step = WizardStep::Starting(plan);
+    }
+
+    /// True while starting or running (the UI then repaints on a timer).
+    pub fn is_running(&self) -> bool {
+        matches!(
+            self.step,
+            WizardStep::Starting(_) | WizardStep::Running { .. }
+        )
+    }
+
+    /// Advances with the session's calibration state.
+    pub fn tick(&mut self, session: &CalibrationState) -> Option<WizardAction> {
         match &mut self.step {
-            WizardStep::Countdown { until_secs } if now_secs >= *until_secs => {
-                self.step = WizardStep::Holding {
-                    seen_collecting: false,
-                    progress: 0.0,
-                    still: true,
+            WizardStep::Starting(plan) => {
+                let plan = *plan;
+                self.step = WizardStep::Running {
+                    seen: false,
+                    state: CalibrationState::Idle,
                 };
-                Some(WizardAction::StartCalibration(self.pose.session_pose()))
+                Some(WizardAction::StartCalibration(plan))
             }
-            WizardStep::Holding {
-                seen_collecting,
-                progress,
-                still,
-            } => {
+            WizardStep::Running { seen, state } => {
                 match session {
-                    CalibrationState::Collecting {
-                        progress: p,
-                        still: s,
-                    } => {
-                        *seen_collecting = true;
-                        *progress = *p;
-                        *still = *s;
+                    CalibrationState::Countdown { .. } | CalibrationState::Collecting { .. } => {
+                        *seen = true;
+                        *state = session.clone();
                     }
-                    CalibrationState::Done(report)
-                        if *seen_collecting || self.last_report.as_ref() != Some(report) =>
-                    {
-                        if report.still {
-                            self.last_report = Some(report.clone());
-                            self.step = WizardStep::Done(report.clone());
-                        } else {
-                            self.step = WizardStep::Failed(format!(
-                                "the subject moved ({:.0}°/s): hold still and try again",
-                                report.max_motion_deg_s
-                            ));
-                        }
+                    CalibrationState::Done(report) if *seen => {
+                        self.last_report = Some(report.clone());
+                        self.step = WizardStep::Done(report.clone());
                     }
-                    CalibrationState::Failed(msg) if *seen_collecting => {
+                    CalibrationState::Failed(msg) if *seen => {
                         self.step = WizardStep::Failed(msg.clone());
                     }
                     _ => {}
@@ -156,75 +158,167 @@ impl CalibWizard {
     }
 }
 
+/// What is happening, live: a headline and the subject's instructions.
+pub fn live_text(state: &CalibrationState) -> Option<(String, &'static str)> {
+    match state {
+        CalibrationState::Countdown {
+            step,
+            index,
+            steps,
+            left_secs,
+        } => Some((
+            format!(
+                "Step {} of {steps}: {} in {:.0} s — get ready",
+                index + 1,
+                step.name(),
+                left_secs.ceil()
+            ),
+            step.instructions(),
+        )),
+        CalibrationState::Collecting {
+            step, index, steps, ..
+        } => Some((
+            match step {
+                CalibrationStep::Functional => format!(
+                    "Step {} of {steps}: {} — keep moving",
+                    index + 1,
+                    step.name()
+                ),
+                CalibrationStep::Pose(_) => {
+                    format!(
+                        "Step {} of {steps}: {} — hold still",
+                        index + 1,
+                        step.name()
+                    )
+                }
+            },
+            step.instructions(),
+        )),
+        _ => None,
+    }
+}
+
+/// The stillness figure while a pose is held: which sensor drifts most, against the limit.
+pub fn drift_text(drift: Option<Drift>) -> String {
+    let limit = MAX_STILL_DRIFT_RAD.to_degrees();
+    match drift {
+        Some(d) => format!(
+            "largest drift so far {:.1}° ({} sensor) of {limit:.0}° allowed",
+            d.degrees,
+            sensor_name(d.segment)
+        ),
+        None => format!("measuring stillness (at most {limit:.0}° of drift allowed)…"),
+    }
+}
+
+/// Where the report's heading came from, in a sentence.
+pub fn heading_text(report: &CalibrationReport) -> String {
+    if report.heading_from_trunk_sensors {
+        format!(
+            "Heading {:.1}°, from the pelvis and torso sensors (assumed worn as the body model says: belt and vest facing forward)",
+            report.heading_deg
+        )
+    } else {
+        format!("Heading {:.1}°, as stated", report.heading_deg)
+    }
+}
+
+/// The functional step's lines, one per arm, if it ran.
+pub fn functional_lines(report: &CalibrationReport) -> Vec<String> {
+    report.functional.as_ref().map_or_else(Vec::new, |f| {
+        Side::ALL
+            .iter()
+            .map(|side| describe_elbow(*side, &f[*side]))
+            .collect()
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
-    use ubk_core::model::SegmentMap;
+    use ubk_core::model::{Segment, SegmentMap};
 
-    fn report(still: bool) -> CalibrationReport {
+    fn report() -> CalibrationReport {
         CalibrationReport {
             mount_correction_deg: SegmentMap::splat(1.0),
             heading_deg: 45.0,
-            max_motion_deg_s: if still { 1.0 } else { 60.0 },
-            still,
+            heading_from_trunk_sensors: true,
+            max_motion_deg_s: 1.0,
+            largest_drift_deg: 0.5,
+            still: true,
+            poses: CalibrationPoses::NPose,
+            heading_offset_deg: SegmentMap::splat(0.0),
+            functional: None,
+        }
+    }
+
+    fn collecting() -> CalibrationState {
+        CalibrationState::Collecting {
+            progress: 0.5,
+            still: true,
+            step: CalibrationStep::Pose(ubk_host::live::CalibrationPose::Neutral),
+            index: 0,
+            steps: 1,
+            drift: Some(Drift {
+                segment: Segment::ForearmL,
+                degrees: 1.2,
+            }),
         }
     }
 
     #[test]
-    fn countdown_then_hold_then_done() {
+    fn start_then_run_then_done() {
         let mut w = CalibWizard::default();
-        w.begin(10.0, 3.0);
-        assert_eq!(w.tick(11.0, &CalibrationState::Idle), None);
-        assert!((w.countdown_left(11.0).unwrap() - 2.0).abs() < 1e-9);
+        let plan = w.plan(3.0, 2.0);
+        w.begin(plan);
         assert_eq!(
-            w.tick(13.0, &CalibrationState::Idle),
-            Some(WizardAction::StartCalibration(CalibrationPose::Neutral))
+            w.tick(&CalibrationState::Idle),
+            Some(WizardAction::StartCalibration(plan))
         );
-        w.tick(
-            13.5,
-            &CalibrationState::Collecting {
-                progress: 0.5,
-                still: true,
-            },
-        );
+        w.tick(&collecting());
         assert!(w.is_running());
-        w.tick(15.0, &CalibrationState::Done(report(true)));
-        assert_eq!(w.step, WizardStep::Done(report(true)));
-        assert_eq!(w.last_report, Some(report(true)));
-    }
-
-    #[test]
-    fn moving_fails_and_t_pose_asks_for_the_t_pose() {
-        let mut w = CalibWizard::default();
-        w.begin(0.0, 0.0);
-        w.tick(0.0, &CalibrationState::Idle);
-        w.tick(
-            0.1,
-            &CalibrationState::Collecting {
-                progress: 0.1,
-                still: false,
-            },
-        );
-        w.tick(2.0, &CalibrationState::Done(report(false)));
-        assert!(matches!(w.step, WizardStep::Failed(_)));
-        assert_eq!(w.last_report, None);
-        w.pose = WizardPose::TPose;
-        w.begin(0.0, 0.0);
-        assert_eq!(
-            w.tick(0.0, &CalibrationState::Idle),
-            Some(WizardAction::StartCalibration(CalibrationPose::TPose))
-        );
+        w.tick(&CalibrationState::Done(report()));
+        assert_eq!(w.step, WizardStep::Done(report()));
+        assert_eq!(w.last_report, Some(report()));
     }
 
     #[test]
     fn an_old_result_is_not_taken_for_the_new_one() {
         let mut w = CalibWizard {
-            last_report: Some(report(true)),
+            last_report: Some(report()),
             ..Default::default()
         };
-        w.begin(0.0, 0.0);
-        w.tick(0.0, &CalibrationState::Done(report(true)));
-        w.tick(0.1, &CalibrationState::Done(report(true)));
+        w.begin(w.plan(0.0, 1.0));
+        w.tick(&CalibrationState::Done(report()));
+        w.tick(&CalibrationState::Done(report()));
         assert!(w.is_running());
+        w.tick(&CalibrationState::Failed("old".into()));
+        assert!(w.is_running());
+    }
+
+    #[test]
+    fn the_live_text_names_the_step_and_the_drifting_sensor() {
+        let (head, _) = live_text(&collecting()).unwrap();
+        assert!(
+            head.contains("N-pose") && head.contains("hold still"),
+            "{head}"
+        );
+        let CalibrationState::Collecting { drift, .. } = collecting() else {
+            unreachable!()
+        };
+        assert!(drift_text(drift).contains("left forearm sensor"));
+        assert!(heading_text(&report()).contains("pelvis and torso sensors"));
+    }
+
+    #[test]
+    fn the_plan_follows_the_choices() {
+        let w = CalibWizard {
+            pose: WizardPose::NThenT,
+            functional: true,
+            ..Default::default()
+        };
+        let plan = w.plan(3.0, 2.0);
+        assert_eq!(plan.poses, CalibrationPoses::NThenT);
+        assert_eq!(plan.steps().len(), 3);
     }
 }

@@ -88,13 +88,12 @@ fn the_calibration_wizard_runs_to_a_result() {
     step_until(&mut h, 60.0, "frames", |a| a.frames_received > 200);
     h.get_by_label("Calibration").click();
     h.step();
-    // The T-pose is offered, with a plain warning that the simulated subject never takes it.
-    h.get_by_label("T-pose").click();
+    // The two-pose calibration is offered (the simulated subject follows either).
+    h.get_by_label("N-pose + T-pose").click();
     h.step();
-    assert!(h.query_by_label_contains("include no T-pose").is_some());
+    assert!(h.query_by_label_contains("arms straight out").is_some());
     h.get_by_label("N-pose").click();
     h.step();
-    assert!(h.query_by_label_contains("include no T-pose").is_none());
     h.get_by_label("Calibrate").click();
     h.step();
     assert!(h.state().wizard.is_running());

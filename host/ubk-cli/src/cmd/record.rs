@@ -5,8 +5,9 @@ use indicatif::{ProgressBar, ProgressStyle};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 use ubk_core::model::{BodyModel, Segment};
+use ubk_host::calibration::describe_elbow;
 use ubk_host::live::{
-    BoardStatus, CalibrationPose, CalibrationState, LinkState, LiveSession, PortAssignment,
+    BoardStatus, CalibrationPlan, CalibrationState, LinkState, LiveSession, PortAssignment,
     SourceConfig,
 };
 use ubk_host::serial::DEFAULT_STREAMS;
@@ -34,6 +35,12 @@ pub struct Args {
     /// goes ahead uncalibrated (`ubk solve --calibrate` can calibrate it later).
     #[arg(long, value_name = "SECS")]
     pub calibrate: Option<f64>,
+    /// The calibration's steps (with `--calibrate`): `n` (the N-pose), `nt` (the N-pose,
+    /// then the T-pose: also each arm sensor's heading offset), optionally `+functional`
+    /// (then 10 s of bending and straightening both elbows: each elbow's hinge axis), e.g.
+    /// `nt+functional`. Each step starts after a 3 s countdown printed on stderr.
+    #[arg(long, default_value = "n", value_name = "STEPS", value_parser = parse_steps)]
+    pub calibration: CalibrationPlan,
     /// Also record the boards' raw sensor stream, so that `ubk solve --refuse` can fuse the
     /// orientations again offline (e.g. with each gyro's scale corrected). Needs about 9 kB/s
     /// per board at 200 Hz, three quarters of a 115,200-baud link.
@@ -53,9 +60,42 @@ const CONNECT_TIMEOUT_SECS: f64 = 5.0;
 /// How long after the hold to wait for the calibration and the boards' answers, seconds.
 const ANSWER_TIMEOUT_SECS: f64 = 3.0;
 
-/// Waits until every board streams (or the timeout), then calibrates in the N-pose and
-/// prints the result; returns whether the calibration succeeded.
-fn calibrate(session: &LiveSession, hold_secs: f64) -> anyhow::Result<bool> {
+/// `--calibration`'s value.
+fn parse_steps(text: &str) -> Result<CalibrationPlan, String> {
+    CalibrationPlan::parse_steps(text).ok_or_else(|| {
+        format!("unknown calibration steps {text:?}: use n, t or nt, optionally with +functional (e.g. nt+functional)")
+    })
+}
+
+/// One line per change of step: what the subject is to do now.
+fn prompt(state: &CalibrationState) -> Option<String> {
+    match state {
+        CalibrationState::Countdown {
+            step, index, steps, ..
+        } => Some(format!(
+            "calibrating, step {} of {steps} ({}): {}",
+            index + 1,
+            step.name(),
+            step.instructions()
+        )),
+        CalibrationState::Collecting {
+            step, index, steps, ..
+        } => Some(format!(
+            "  step {} of {steps}: {} now",
+            index + 1,
+            step.name()
+        )),
+        _ => None,
+    }
+}
+
+/// Waits until every board streams (or the timeout), then runs `plan` (its hold
+/// `hold_secs`) and prints the result; returns whether the calibration succeeded.
+fn calibrate(
+    session: &LiveSession,
+    mut plan: CalibrationPlan,
+    hold_secs: f64,
+) -> anyhow::Result<bool> {
     let start = Instant::now();
     while start.elapsed().as_secs_f64() < CONNECT_TIMEOUT_SECS {
         let boards = session.boards();
@@ -65,14 +105,48 @@ fn calibrate(session: &LiveSession, hold_secs: f64) -> anyhow::Result<bool> {
         std::thread::sleep(Duration::from_millis(50));
         session.drain_frames();
     }
-    eprintln!("calibrating: hold the N-pose still for {hold_secs:.1} s");
-    session.calibrate(CalibrationPose::Neutral, hold_secs)?;
-    let deadline = hold_secs + ANSWER_TIMEOUT_SECS;
+    plan.hold_secs = hold_secs;
+    // A single N-pose keeps the old prompt and starts at once, as before.
+    if plan.steps().len() == 1 {
+        plan.countdown_secs = 0.0;
+        eprintln!(
+            "calibrating: hold the {} still for {hold_secs:.1} s",
+            plan.steps().first().map_or("pose", |s| s.name())
+        );
+    }
+    session.calibrate_plan(plan)?;
+    let steps = plan.steps();
+    let poses = steps
+        .iter()
+        .filter(|s| matches!(s, ubk_host::live::CalibrationStep::Pose(_)))
+        .count() as f64;
+    // Each step's countdown (at least the simulator's settling time), its hold or motion.
+    let deadline = steps.len() as f64
+        * plan
+            .countdown_secs
+            .max(ubk_host::live::SIMULATOR_SETTLE_SECS)
+        + poses * hold_secs
+        + if plan.functional {
+            plan.functional_secs
+        } else {
+            0.0
+        }
+        + ANSWER_TIMEOUT_SECS;
     let begun = Instant::now();
+    let mut last_prompt = None;
     let state = loop {
         std::thread::sleep(Duration::from_millis(50));
         session.drain_frames();
         let state = session.calibration();
+        if steps.len() > 1 {
+            let p = prompt(&state);
+            if p.is_some() && p != last_prompt {
+                if let Some(text) = &p {
+                    eprintln!("{text}");
+                }
+                last_prompt = p;
+            }
+        }
         let answered = session
             .boards()
             .iter()
@@ -88,9 +162,21 @@ fn calibrate(session: &LiveSession, hold_secs: f64) -> anyhow::Result<bool> {
     let ok = match &state {
         CalibrationState::Done(report) => {
             eprintln!(
-                "calibrated: subject heading {:.1}°, largest motion {:.1}°/s",
-                report.heading_deg, report.max_motion_deg_s
+                "calibrated: subject heading {:.1}° ({}), largest motion {:.1}°/s, largest drift {:.1}°",
+                report.heading_deg,
+                if report.heading_from_trunk_sensors {
+                    "from the pelvis and torso sensors, worn as the body model says"
+                } else {
+                    "as stated"
+                },
+                report.max_motion_deg_s,
+                report.largest_drift_deg
             );
+            if let Some(f) = &report.functional {
+                for side in ubk_core::model::Side::ALL {
+                    eprintln!("  functional: {}", describe_elbow(side, &f[side]));
+                }
+            }
             for seg in Segment::ALL {
                 eprintln!(
                     "  {:<12} mount corrected by {:.1}°",
@@ -104,7 +190,9 @@ fn calibrate(session: &LiveSession, hold_secs: f64) -> anyhow::Result<bool> {
             eprintln!("calibration failed ({why}); recording without it");
             false
         }
-        CalibrationState::Idle | CalibrationState::Collecting { .. } => {
+        CalibrationState::Idle
+        | CalibrationState::Countdown { .. }
+        | CalibrationState::Collecting { .. } => {
             eprintln!("calibration did not finish in time; recording without it");
             false
         }
@@ -278,7 +366,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     )?;
     wait_for_samples(&session, args.connect_timeout)?;
     if let Some(hold) = args.calibrate {
-        calibrate(&session, hold)?;
+        calibrate(&session, args.calibration, hold)?;
     }
     session
         .start_recording(&args.out)

@@ -9,7 +9,7 @@ use super::{
     SIMULATOR_SETTLE_SECS,
 };
 use crate::calibration::{
-    CalibrationCollector, CalibrationOutcome, MAX_STILL_DRIFT_RAD, functional_elbows,
+    CalibrationCollector, CalibrationOutcome, MAX_STILL_DRIFT_RAD, functional_elbows, sensor_name,
     two_pose_outcome,
 };
 use ubk_core::model::{BodyModel, Segment, SegmentMap};
@@ -60,18 +60,6 @@ pub(super) struct CalibrationRun {
     windows: Vec<CalibrationOutcome>,
     /// Frame time since when a sensor has had no readings.
     missing_since: Option<(f64, Segment)>,
-}
-
-/// `right forearm`-style names for messages.
-pub(super) fn sensor_name(s: Segment) -> &'static str {
-    match s {
-        Segment::Pelvis => "pelvis",
-        Segment::Torso => "torso",
-        Segment::UpperArmR => "right upper-arm",
-        Segment::UpperArmL => "left upper-arm",
-        Segment::ForearmR => "right forearm",
-        Segment::ForearmL => "left forearm",
-    }
 }
 
 impl CalibrationRun {

@@ -839,3 +839,28 @@ impl Drop for LiveSession {
         self.shutdown();
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn calibration_steps_parse_as_the_cli_spells_them() {
+        let p = |t: &str| CalibrationPlan::parse_steps(t).map(|p| (p.poses, p.functional));
+        assert_eq!(p("n"), Some((CalibrationPoses::NPose, false)));
+        assert_eq!(p("NT"), Some((CalibrationPoses::NThenT, false)));
+        assert_eq!(p("nt+functional"), Some((CalibrationPoses::NThenT, true)));
+        assert_eq!(p("t+f"), Some((CalibrationPoses::TPose, true)));
+        assert_eq!(p("nt+twice"), None);
+        assert_eq!(p("x"), None);
+        let steps = CalibrationPlan::parse_steps("nt+functional").map(|p| p.steps());
+        assert_eq!(
+            steps,
+            Some(vec![
+                CalibrationStep::Pose(CalibrationPose::Neutral),
+                CalibrationStep::Pose(CalibrationPose::TPose),
+                CalibrationStep::Functional
+            ])
+        );
+    }
+}
