@@ -58,10 +58,10 @@ pub enum WizardStep {
         /// The session has reported this calibration's progress since it started.
         seen: bool,
         /// The session's state as last reported.
-        state: CalibrationState,
+        state: Box<CalibrationState>,
     },
     /// Done: the report, and the session uses the new mounts.
-    Done(CalibrationReport),
+    Done(Box<CalibrationReport>),
     /// Failed, with the reason; the previous mounts stay in use.
     Failed(String),
 }
@@ -132,7 +132,7 @@ impl CalibWizard {
                 let plan = *plan;
                 self.step = WizardStep::Running {
                     seen: false,
-                    state: CalibrationState::Idle,
+                    state: Box::new(CalibrationState::Idle),
                 };
                 Some(WizardAction::StartCalibration(plan))
             }
@@ -140,10 +140,10 @@ impl CalibWizard {
                 match session {
                     CalibrationState::Countdown { .. } | CalibrationState::Collecting { .. } => {
                         *seen = true;
-                        *state = session.clone();
+                        **state = session.clone();
                     }
                     CalibrationState::Done(report) if *seen => {
-                        self.last_report = Some(report.clone());
+                        self.last_report = Some((**report).clone());
                         self.step = WizardStep::Done(report.clone());
                     }
                     CalibrationState::Failed(msg) if *seen => {
@@ -277,8 +277,8 @@ mod tests {
         );
         w.tick(&collecting());
         assert!(w.is_running());
-        w.tick(&CalibrationState::Done(report()));
-        assert_eq!(w.step, WizardStep::Done(report()));
+        w.tick(&CalibrationState::Done(Box::new(report())));
+        assert_eq!(w.step, WizardStep::Done(Box::new(report())));
         assert_eq!(w.last_report, Some(report()));
     }
 
@@ -289,8 +289,8 @@ mod tests {
             ..Default::default()
         };
         w.begin(w.plan(0.0, 1.0));
-        w.tick(&CalibrationState::Done(report()));
-        w.tick(&CalibrationState::Done(report()));
+        w.tick(&CalibrationState::Done(Box::new(report())));
+        w.tick(&CalibrationState::Done(Box::new(report())));
         assert!(w.is_running());
         w.tick(&CalibrationState::Failed("old".into()));
         assert!(w.is_running());

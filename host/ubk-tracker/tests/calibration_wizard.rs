@@ -76,7 +76,7 @@ fn the_default_n_pose_calibration_succeeds_on_the_simulator() {
     // The countdown says what comes and what to do.
     step_until(&mut h, 10.0, "the countdown", |a| {
         matches!(&a.wizard.step, WizardStep::Running { state, .. }
-            if matches!(state, ubk_host::live::CalibrationState::Countdown { .. }))
+            if matches!(state.as_ref(), ubk_host::live::CalibrationState::Countdown { .. }))
     });
     assert!(h.query_by_label_contains("get ready").is_some());
     step_until(&mut h, 30.0, "the calibration", finished);
@@ -101,7 +101,7 @@ fn the_default_n_and_t_pose_calibration_succeeds_on_the_simulator() {
     h.step();
     step_until(&mut h, 40.0, "the T-pose step", |a| {
         matches!(&a.wizard.step, WizardStep::Running { state, .. }
-            if matches!(state, ubk_host::live::CalibrationState::Countdown { index: 1, .. }))
+            if matches!(state.as_ref(), ubk_host::live::CalibrationState::Countdown { index: 1, .. }))
     });
     assert!(h.query_by_label_contains("T-pose").is_some());
     step_until(&mut h, 40.0, "the calibration", finished);

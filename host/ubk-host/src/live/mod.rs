@@ -401,7 +401,7 @@ pub enum CalibrationState {
         drift: Option<Drift>,
     },
     /// Done; the new mounts are in use.
-    Done(CalibrationReport),
+    Done(Box<CalibrationReport>),
     /// Failed (moved, a sensor missing…); the old mounts stay in use.
     Failed(String),
 }

@@ -424,7 +424,7 @@ impl Worker {
                             self.model = applied.model;
                             self.ingest.set_model(applied.model);
                             self.ingest.set_alignment(applied.alignment);
-                            CalibrationState::Done(applied.report)
+                            CalibrationState::Done(Box::new(applied.report))
                         }
                         Err(why) => CalibrationState::Failed(why),
                     };
