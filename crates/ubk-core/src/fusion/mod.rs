@@ -39,9 +39,11 @@
 //! of the IMU readings (the filter's own tilt corrections, regressed on the angle turned
 //! about each axis), and [`lag`] measures how far the other sensors lag the gyro.
 //!
-//! Start-up is fast: the first accelerometer window sets the inclination and the first
-//! magnetometer sample sets the heading; the low-pass and heading gains start as running
-//! means (gain `1/n`) until they reach their steady values.
+//! Start-up is fast: the first accelerometer sample sets a first inclination (so that no
+//! output is the identity start, which after a reboot in any other pose is off by up to
+//! 180°), the first accelerometer window refines it and the first magnetometer sample sets
+//! the heading; the low-pass and heading gains start as running means (gain `1/n`) until
+//! they reach their steady values.
 //!
 //! Bad samples (NaN, infinity, zero norm, saturation) are rejected: the state is left as it
 //! was, an error is returned and [`FusionFlags::last_sample_rejected`] is raised.
@@ -161,7 +163,9 @@ pub struct FusionFlags {
     pub rest: bool,
     /// The current magnetic field is rejected as disturbed; heading follows the gyro.
     pub mag_disturbed: bool,
-    /// The inclination has been set from a first valid accelerometer window.
+    /// The inclination has been set from a first valid accelerometer window. Before that,
+    /// from the first valid sample on, the outputs hold the inclination of that one sample
+    /// (rough in motion, but never the identity start).
     pub initialized: bool,
     /// The heading has been set from a first magnetometer sample.
     pub heading_initialized: bool,
@@ -498,6 +502,9 @@ impl Fusion {
         }
         self.flags.last_sample_rejected = false;
         self.integrate_gyro(&gyro_rad_s);
+        if !self.flags.initialized {
+            self.start_tilt(&accel_m_s2);
+        }
 
         for i in 0..3 {
             self.accel_sum[i] += accel_m_s2[i];
@@ -547,7 +554,8 @@ impl Fusion {
         }
         self.flags.last_sample_rejected = false;
         if !self.flags.initialized {
-            // Heading needs an inclination to be measured against.
+            // Heading needs an inclination to be measured against: that of a whole window
+            // (a single sample's would also bias the field's learned dip angle).
             return Ok(());
         }
         let samples = if self.samples_since_mag == 0 {
@@ -677,9 +685,13 @@ impl Fusion {
         self.windows = self.windows.saturating_add(1);
         let f = &self.c.accel_filter;
         let lp = if self.windows <= self.c.warmup_windows {
-            let k = 1.0 / self.windows as f32;
-            for (m, a) in self.accel_mean.iter_mut().zip(&accel_world) {
-                *m += k * (a - *m);
+            // The first window's mean was kept sample by sample (`start_tilt`), in the frame
+            // as it was turned meanwhile; the later windows join it as window means.
+            if self.windows > 1 {
+                let k = 1.0 / self.windows as f32;
+                for (m, a) in self.accel_mean.iter_mut().zip(&accel_world) {
+                    *m += k * (a - *m);
+                }
             }
             if self.windows == self.c.warmup_windows {
                 self.accel_state = f.steady_state(&self.accel_mean);
@@ -741,6 +753,28 @@ impl Fusion {
             || self.motion_secs_total >= 3.0 * self.config.motion_bias_tau_secs
         {
             self.flags.bias_converged = true;
+        }
+    }
+
+    /// A sample of the first window: the running mean of the window's accelerometer
+    /// samples so far, in the 6D frame, is turned up, sample by sample. Without it the
+    /// outputs would be the identity start until the first window ends (7 samples at
+    /// 286 Hz), off by up to 180° after a reboot in another pose; and holding the first
+    /// sample's inclination for the whole window keeps its linear acceleration (tens of
+    /// degrees in fast motion) that long. The window's end continues this mean (see
+    /// `end_window`), so the first window enters the low-pass once, as every other.
+    fn start_tilt(&mut self, accel: &V3) {
+        let up = quat::rotate(&self.q6, accel);
+        let k = 1.0 / f32::from(self.window_fill + 1);
+        for (m, a) in self.accel_mean.iter_mut().zip(&up) {
+            *m += k * (a - *m);
+        }
+        // Exactly upside down (or a cancelled mean): left to the window's end, which turns
+        // it over.
+        if let Some(corr) = quat::align_to_z(&self.accel_mean) {
+            self.q6 = quat::renormalize(&quat::mul(&corr, &self.q6));
+            self.q6_history = [self.q6; 4];
+            self.accel_mean = quat::rotate(&corr, &self.accel_mean);
         }
     }
 

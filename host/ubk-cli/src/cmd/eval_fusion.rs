@@ -10,12 +10,19 @@
 //! ([`ubk_core::fusion::lag`]) before any trial is scored; so are the gyro's per-axis scale
 //! errors ([`ubk_core::fusion::scale`]), a calibration of the one gyro that recorded every
 //! trial, from its own readings.
+//!
+//! Besides the whole trials, it scores cold starts in motion: for each time in
+//! `--cold-start-at` (seconds into the trial's first motion phase) the filter starts fresh
+//! on the samples from there on, and the RMS error of its first
+//! [`COLD_START_SCORED_SECS`] is reported: how fast it finds gravity after a reboot or a
+//! reconnect while the sensor already moves. Any steady sample rate works (the filter is
+//! built for the rate of each file).
 
 use std::path::PathBuf;
 
 use anyhow::Context as _;
 use ubk_core::fusion::FusionConfig;
-use ubk_host::broad::{self, TrialScore};
+use ubk_host::broad::{self, BroadTrial, OrientationErrors, TrialScore};
 use ubk_host::imu_csv;
 
 /// Arguments of this subcommand.
@@ -40,6 +47,95 @@ pub struct Args {
     /// it; `none` uses the readings as recorded; or give `X%,Y%,Z%` (e.g. `0.1,0.2,0.3`).
     #[arg(long, default_value = "estimate")]
     pub gyro_scale: ScaleChoice,
+    /// Cold starts in motion: seconds into each trial's first motion phase at which a fresh
+    /// filter starts (comma-separated; each is scored over its first 5 s, and the figures
+    /// are the mean over these starts). BROAD's first motion phases last 15 s or more.
+    #[arg(long, value_delimiter = ',', default_value = "5,10")]
+    pub cold_start_at: Vec<f64>,
+}
+
+/// Seconds after a cold start over which it is scored.
+pub const COLD_START_SCORED_SECS: f64 = 5.0;
+
+/// `trial`'s samples from `at_secs` into its first motion phase on: what a filter that
+/// starts there sees.
+fn cut_in_motion(trial: &BroadTrial, at_secs: f64) -> anyhow::Result<BroadTrial> {
+    let first = trial
+        .samples
+        .iter()
+        .position(|s| s.moving)
+        .with_context(|| {
+            format!(
+                "trial {}: no sample is marked as moving, so no cold start in motion can be \
+                 cut; check its `movement` column",
+                trial.name
+            )
+        })?;
+    let t_cut = trial.samples[first].t_secs + at_secs;
+    let cut = trial
+        .samples
+        .iter()
+        .position(|s| s.t_secs >= t_cut)
+        .with_context(|| {
+            format!(
+                "trial {}: --cold-start-at {at_secs} lies past its last sample; give a \
+                 smaller value",
+                trial.name
+            )
+        })?;
+    Ok(BroadTrial {
+        name: trial.name.clone(),
+        sample_period_secs: trial.sample_period_secs,
+        samples: trial.samples[cut..].to_vec(),
+    })
+}
+
+/// BROAD's errors over the first [`COLD_START_SCORED_SECS`] of a filter started cold
+/// `at_secs` into `trial`'s first motion phase.
+fn score_cold_start(
+    trial: &BroadTrial,
+    config: FusionConfig,
+    at_secs: f64,
+) -> anyhow::Result<(OrientationErrors, OrientationErrors)> {
+    let cut = cut_in_motion(trial, at_secs)?;
+    let run = broad::run_fusion(&cut, config)?;
+    let t_end = cut.samples.first().map_or(0.0, |s| s.t_secs) + COLD_START_SCORED_SECS;
+    let scored = BroadTrial {
+        samples: cut
+            .samples
+            .iter()
+            .take_while(|s| s.t_secs < t_end)
+            .copied()
+            .collect(),
+        ..cut
+    };
+    let e9 = broad::orientation_errors(&scored, &run.estimates_9d);
+    let e6 = broad::orientation_errors(&scored, &run.estimates_6d);
+    anyhow::ensure!(
+        e9.total_deg.is_finite() && e6.inclination_deg.is_finite(),
+        "trial {}: the first {COLD_START_SCORED_SECS} s after --cold-start-at {at_secs} hold no \
+         moving sample with a reference orientation; give a value inside a motion phase",
+        scored.name
+    );
+    Ok((e9, e6))
+}
+
+/// Mean cold-start errors of `trial` over the starts `at_secs`: 9D total, 9D inclination
+/// and 6D inclination (degrees).
+fn cold_start_means(
+    trial: &BroadTrial,
+    config: FusionConfig,
+    at_secs: &[f64],
+) -> anyhow::Result<[f64; 3]> {
+    let mut sum = [0.0; 3];
+    for &at in at_secs {
+        let (e9, e6) = score_cold_start(trial, config, at)?;
+        sum[0] += e9.total_deg;
+        sum[1] += e9.inclination_deg;
+        sum[2] += e6.inclination_deg;
+    }
+    let n = at_secs.len() as f64;
+    Ok(sum.map(|s| s / n))
 }
 
 /// Where the gyro scale correction comes from.
@@ -152,6 +248,14 @@ fn parallel_map<T: Sync, R: Send>(
 
 /// Runs the subcommand.
 pub fn run(args: Args) -> anyhow::Result<()> {
+    anyhow::ensure!(
+        !args.cold_start_at.is_empty()
+            && args
+                .cold_start_at
+                .iter()
+                .all(|s| s.is_finite() && *s >= 0.0),
+        "--cold-start-at takes non-negative seconds, e.g. `5,10`"
+    );
     let paths = broad::trial_paths(&args.dir)
         .with_context(|| format!("listing BROAD trials in {}", args.dir.display()))?;
     anyhow::ensure!(
@@ -212,6 +316,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let scores = parallel_map(&trials, args.threads, |trial| {
         broad::score_trial(trial, config).with_context(|| format!("trial {}", trial.name))
     })?;
+    let cold = parallel_map(&trials, args.threads, |trial| {
+        cold_start_means(trial, config, &args.cold_start_at)
+    })?;
 
     let ms = |lag: Option<f64>| lag.map_or("-".to_string(), |l| format!("{:.2}", l * 1000.0));
     let percent = |k: &[f64; 3]| {
@@ -223,29 +330,36 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         )
     };
     println!(
-        "{:<48} {:>9} {:>11} {:>10} {:>10} {:>13} {:>11} {:>22}",
+        "{:<48} {:>6} {:>9} {:>11} {:>10} {:>10} {:>11} {:>11} {:>13} {:>11} {:>22}",
         "trial",
+        "Hz",
         "total 9D",
         "heading 9D",
         "incl 9D",
         "incl 6D",
+        "cold tot 9D",
+        "cold inc 6D",
         "accel lag ms",
         "mag lag ms",
         "own gyro scale % x y z"
     );
-    for (i, s) in scores.iter().enumerate() {
+    for (i, ((s, c), t)) in scores.iter().zip(&cold).zip(&trials).enumerate() {
         let lags = estimates.as_ref().and_then(|(_, t)| t.get(i));
         let own_scale = scale_per_trial
             .as_ref()
             .and_then(|t| t.get(i).copied().flatten())
             .map_or("-".to_string(), |k| percent(&k.correction));
+        let rate_hz = 1.0 / t.sample_period_secs;
         println!(
-            "{:<48} {:>9.2} {:>11.2} {:>10.2} {:>10.2} {:>13} {:>11} {:>22}",
+            "{:<48} {:>6.1} {:>9.2} {:>11.2} {:>10.2} {:>10.2} {:>11.2} {:>11.2} {:>13} {:>11} {:>22}",
             s.name,
+            rate_hz,
             s.errors_9d.total_deg,
             s.errors_9d.heading_deg,
             s.errors_9d.inclination_deg,
             s.errors_6d.inclination_deg,
+            c[0],
+            c[2],
             ms(lags.and_then(|l| l.accel_lag_secs)),
             ms(lags.and_then(|l| l.mag_lag_secs)),
             own_scale,
@@ -257,13 +371,29 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let heading = mean(&|s| s.errors_9d.heading_deg);
     let incl_9d = mean(&|s| s.errors_9d.inclination_deg);
     let incl_6d = mean(&|s| s.errors_6d.inclination_deg);
+    let cold_mean = |k: usize| cold.iter().map(|c| c[k]).sum::<f64>() / n;
+    let (cold_total_9d, cold_incl_9d, cold_incl_6d) = (cold_mean(0), cold_mean(1), cold_mean(2));
     println!(
-        "{:<48} {:>9.2} {:>11.2} {:>10.2} {:>10.2}",
+        "{:<48} {:>6} {:>9.2} {:>11.2} {:>10.2} {:>10.2} {:>11.2} {:>11.2}",
         format!("mean of {} trials (degrees, RMS over motion)", scores.len()),
+        "",
         total,
         heading,
         incl_9d,
-        incl_6d
+        incl_6d,
+        cold_total_9d,
+        cold_incl_6d
+    );
+    println!(
+        "cold starts in motion: a fresh filter {} s into each trial's first motion phase, \
+         scored over its first {COLD_START_SCORED_SECS} s (mean over the starts): 9D total \
+         {cold_total_9d:.2}, 9D inclination {cold_incl_9d:.2}, 6D inclination \
+         {cold_incl_6d:.2} degrees",
+        args.cold_start_at
+            .iter()
+            .map(|s| s.to_string())
+            .collect::<Vec<_>>()
+            .join(", ")
     );
     match &estimates {
         Some((lags, _)) => println!(
@@ -302,9 +432,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     let per_trial: Vec<_> = scores
         .iter()
-        .map(|s| {
+        .zip(&cold)
+        .zip(&trials)
+        .map(|((s, c), t)| {
             serde_json::json!({
                 "trial": s.name,
+                "sample_rate_hz": 1.0 / t.sample_period_secs,
+                "cold_start_total_deg_9d": c[0],
+                "cold_start_inclination_deg_9d": c[1],
+                "cold_start_inclination_deg_6d": c[2],
                 "total_deg_9d": s.errors_9d.total_deg,
                 "heading_deg_9d": s.errors_9d.heading_deg,
                 "inclination_deg_9d": s.errors_9d.inclination_deg,
@@ -319,6 +455,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         "mean_heading_deg_9d": heading,
         "mean_inclination_deg_9d": incl_9d,
         "mean_inclination_deg_6d": incl_6d,
+        "cold_start_at_secs": args.cold_start_at,
+        "cold_start_scored_secs": COLD_START_SCORED_SECS,
+        "mean_cold_start_total_deg_9d": cold_total_9d,
+        "mean_cold_start_inclination_deg_9d": cold_incl_9d,
+        "mean_cold_start_inclination_deg_6d": cold_incl_6d,
         "accel_lag_secs": config.accel_lag_secs,
         "mag_lag_secs": config.mag_lag_secs,
         "lags_estimated": estimates.is_some(),
