@@ -1,6 +1,7 @@
 """Test data for issue 19 (not run by tests): BROAD trials resampled to 100 Hz with the gyro
 held at 50 Hz and the accelerometer at 26 Hz (`held`), and the same with linear
-interpolation between those sensor samples (`interp`). Magnetometer held at the gyro's 50 Hz,
+interpolation between those sensor samples (`interp`; `interp_causal` one sensor period late,
+as a live stream must). Magnetometer held at the gyro's 50 Hz,
 the optical reference and `movement` sampled at 100 Hz. Written in the IMU CSV layout
 (docs/IMU-CSV.md), so `ubk eval fusion --dir OUT/held` reads them.
 
@@ -18,6 +19,7 @@ COLS = ["t_s", "gyr_x", "gyr_y", "gyr_z", "acc_x", "acc_y", "acc_z",
 OUT_HZ = 100.0
 GYRO_HZ = 50.0
 ACCEL_HZ = 26.0
+MODES = ["held", "interp", "interp_causal"]
 
 
 def load(path):
@@ -34,9 +36,11 @@ def sensor_at(t_src, x_src, rate_hz, t_out, mode):
     if mode == "held":
         j = np.clip(np.searchsorted(t_s, t_out, side="right") - 1, 0, len(t_s) - 1)
         return x_s[j]
-    # Linear interpolation, delayed by one sensor period so it uses only past samples
-    # (a causal stream cannot interpolate towards a sample it has not received yet).
-    return np.interp(t_out - 1.0 / rate_hz, t_s, x_s)
+    # Linear interpolation: `interp` as offline resampling does it (towards the next
+    # sample); `interp_causal` one sensor period late, as a live stream can only
+    # interpolate between samples it has received.
+    delay = 1.0 / rate_hz if mode == "interp_causal" else 0.0
+    return np.interp(t_out - delay, t_s, x_s)
 
 
 def resample(d, mode):
@@ -64,11 +68,11 @@ def write(path, out):
 def main():
     src = pathlib.Path(sys.argv[1])
     dst = pathlib.Path(sys.argv[2])
-    for mode in ["held", "interp"]:
+    for mode in MODES:
         (dst / mode).mkdir(parents=True, exist_ok=True)
     for p in sorted(src.glob("*.csv.gz")):
         d = load(p)
-        for mode in ["held", "interp"]:
+        for mode in MODES:
             write(dst / mode / p.name, resample(d, mode))
         print(p.name)
 

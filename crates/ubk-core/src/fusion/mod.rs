@@ -252,6 +252,13 @@ const DEG: f32 = core::f32::consts::PI / 180.0;
 /// Windows whose tilt corrections are summed before one motion bias update.
 const MOTION_BIAS_WINDOWS: u8 = 5;
 
+/// The shortest time constant of the motion bias estimate, in accelerometer low-pass time
+/// constants: the bias loop must be slower than the low-pass it reads, or it takes up linear
+/// accelerations as bias. Measured (research/fusion-coldstart): 2 does best on BROAD trials
+/// cut to start in motion and on simulated slow swings together; 0.5 gains on the swings but
+/// loses on BROAD's hand-held motion, 3 the reverse.
+const MOTION_BIAS_START_TAUS: f32 = 2.0;
+
 impl FusionConfig {
     /// The documented defaults (see each field).
     pub const DEFAULT: Self = Self {
@@ -341,6 +348,9 @@ struct Coefficients {
     rest_accel_sq: f32,
     /// Windows of steady low-pass before motion bias estimation starts.
     warmup_windows: u32,
+    /// Seconds of motion the bias estimate counts as having had when motion bias estimation
+    /// starts (its start-up gain is `1/(this + motion seconds)`).
+    motion_bias_start_secs: f32,
     heading: HeadingParams,
 }
 
@@ -437,6 +447,7 @@ impl Fusion {
             rest_gyro_sq: config.rest_gyro_rad_s * config.rest_gyro_rad_s,
             rest_accel_sq: config.rest_accel_m_s2 * config.rest_accel_m_s2,
             warmup_windows: libm::ceilf(config.tau_accel_secs / window_secs) as u32,
+            motion_bias_start_secs: MOTION_BIAS_START_TAUS * config.tau_accel_secs,
             heading: HeadingParams {
                 inv_tau: 1.0 / config.tau_heading_secs,
                 inv_current_tau: 1.0 / config.mag_current_tau_secs,
@@ -502,7 +513,7 @@ impl Fusion {
         }
         self.flags.last_sample_rejected = false;
         self.integrate_gyro(&gyro_rad_s);
-        if !self.flags.initialized {
+        if self.windows < self.c.warmup_windows {
             self.start_tilt(&accel_m_s2);
         }
 
@@ -687,12 +698,7 @@ impl Fusion {
         let lp = if self.windows <= self.c.warmup_windows {
             // The first window's mean was kept sample by sample (`start_tilt`), in the frame
             // as it was turned meanwhile; the later windows join it as window means.
-            if self.windows > 1 {
-                let k = 1.0 / self.windows as f32;
-                for (m, a) in self.accel_mean.iter_mut().zip(&accel_world) {
-                    *m += k * (a - *m);
-                }
-            }
+
             if self.windows == self.c.warmup_windows {
                 self.accel_state = f.steady_state(&self.accel_mean);
             }
@@ -739,7 +745,17 @@ impl Fusion {
                     0.0,
                 ];
                 let corr_sensor = quat::rotate_inv(&self.q6, &corr_world);
-                let k = self.c.k_motion_bias;
+                // Until a rest or long motion has settled the bias, its gain starts higher and
+                // falls as 1/t: the mean of the corrections so far, as if the corrections of
+                // `motion_bias_start_secs` had already read zero. A board that starts in
+                // motion (no rest to measure the bias) would otherwise carry its whole bias
+                // for minutes, each °/s of it a steady tilt error of about 1.5°.
+                let trust_secs = self.motion_secs_total + self.c.motion_bias_start_secs;
+                let k = if self.flags.bias_converged || trust_secs * self.c.k_motion_bias >= 1.0 {
+                    self.c.k_motion_bias
+                } else {
+                    1.0 / trust_secs
+                };
                 for (b, c) in self.bias.iter_mut().zip(&corr_sensor) {
                     *b -= k * c;
                 }
@@ -765,7 +781,8 @@ impl Fusion {
     /// `end_window`), so the first window enters the low-pass once, as every other.
     fn start_tilt(&mut self, accel: &V3) {
         let up = quat::rotate(&self.q6, accel);
-        let k = 1.0 / f32::from(self.window_fill + 1);
+        let n = self.windows * u32::from(self.c.window_len) + u32::from(self.window_fill) + 1;
+        let k = 1.0 / n as f32;
         for (m, a) in self.accel_mean.iter_mut().zip(&up) {
             *m += k * (a - *m);
         }

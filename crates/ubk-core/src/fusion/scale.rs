@@ -176,7 +176,11 @@ impl GyroScaleEstimator {
     /// `sample_period_secs` (the correction depends on the filter's low-pass, so estimate
     /// with the configuration the readings will be fused with).
     pub fn new(config: FusionConfig, sample_period_secs: f32) -> Result<Self, FusionError> {
-        let fusion = Fusion::new(config, sample_period_secs)?;
+        let mut fusion = Fusion::new(config, sample_period_secs)?;
+        // The model holds the residual bias constant over a recording; the filter's faster
+        // start of the motion bias estimate (for boards that start in motion) would move it
+        // during the first minutes, so this filter keeps the steady gain throughout.
+        fusion.c.motion_bias_start_secs = config.motion_bias_tau_secs;
         let settle_windows = libm::ceil(SETTLE_SECS / f64::from(fusion.c.window_secs));
         Ok(Self {
             low_pass: LowPass64::from(&fusion.c.accel_filter),

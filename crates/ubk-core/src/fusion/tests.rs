@@ -331,3 +331,90 @@ fn exp_series_matches_libm() {
         assert!((q[1] - libm::sinf(0.5 * a)).abs() < 2e-7, "{a}");
     }
 }
+
+/// Issue 19: a filter that starts cold in a pose far from level is never the identity start:
+/// its first output already has the first accelerometer sample's inclination (before, the
+/// outputs were the identity until the first window ended, 120° off here).
+#[test]
+fn first_sample_sets_the_inclination() {
+    let truth = axis_angle([1.0, 0.3, 0.0], 2.1);
+    let (accel, _) = readings(&truth, &FIELD_IN_WORLD);
+    let mut f = new_filter();
+    assert_eq!(f.update_imu([0.0; 3], accel), Ok(()));
+    let err = inclination_deg(&f.world_from_sensor_6d(), &truth);
+    // 0.05°: the f32 resolution of the error measure (acos near 1).
+    assert!(err < 0.05, "inclination after one sample off by {err}°");
+    assert!(
+        !f.flags().initialized,
+        "the flag still waits for a whole window"
+    );
+}
+
+/// Issue 19: started in motion, the first window follows the running mean of its samples
+/// sample by sample, not the first sample alone. Readings alternate ±20° of linear
+/// acceleration tilt around a true 90° tilt; after an even number of samples the mean is the
+/// truth (holding the first sample would keep 20° of error for the window, and the identity
+/// start 90°).
+#[test]
+fn first_window_follows_the_running_mean() {
+    let truth = axis_angle([0.0, 1.0, 0.0], core::f32::consts::FRAC_PI_2);
+    let up_in_sensor = quat::rotate_inv(&truth, &[0.0, 0.0, 1.0]);
+    // Specific force = gravity ± a horizontal acceleration along world x (sensor z here).
+    let lateral = quat::rotate_inv(&truth, &[1.0, 0.0, 0.0]);
+    let a = libm::tanf(20.0 * DEG) * G;
+    let mut f = new_filter();
+    for k in 0..4 {
+        let s = if k % 2 == 0 { a } else { -a };
+        let accel = [
+            G * up_in_sensor[0] + s * lateral[0],
+            G * up_in_sensor[1] + s * lateral[1],
+            G * up_in_sensor[2] + s * lateral[2],
+        ];
+        assert_eq!(f.update_imu([0.0; 3], accel), Ok(()));
+        let err = inclination_deg(&f.world_from_sensor_6d(), &truth);
+        if k % 2 == 1 {
+            assert!(err < 0.05, "after {} samples: {err}°", k + 1);
+        } else {
+            assert!(err < 20.5, "after {} samples: {err}°", k + 1);
+        }
+    }
+}
+
+/// Issue 19: a board that starts in motion and never rests still learns its gyro bias
+/// within the first half minute (the motion bias gain starts high and falls as 1/t; with
+/// the steady 400 s time constant alone, 40 s learn under 10 % of it). The sensor, tilted
+/// 20°, swings ±6° at 0.67 Hz about world x (a median rate near 16°/s, the issue's slow
+/// swing), its gyro reading 1°/s too much on x and −0.8°/s on y.
+#[test]
+fn bias_is_learned_in_motion_without_rest() {
+    let bias = [1.0 * DEG, -0.8 * DEG, 0.0];
+    let omega = 2.0 * core::f32::consts::PI * 0.67;
+    let amplitude = 6.0 * DEG;
+    let base = axis_angle([0.3, 1.0, 0.0], 20.0 * DEG);
+    let mut f = new_filter();
+    let steps = (40.0 / DT) as u32;
+    for k in 0..steps {
+        // The reading of a sample describes the period after it (midpoint rate).
+        let t = k as f32 * DT;
+        let swing = axis_angle([1.0, 0.0, 0.0], amplitude * libm::sinf(omega * t));
+        let truth = quat::mul(&swing, &base);
+        let rate = amplitude * omega * libm::cosf(omega * (t + 0.5 * DT));
+        let (accel, mag) = readings(&truth, &FIELD_IN_WORLD);
+        let w = quat::rotate_inv(&truth, &[rate, 0.0, 0.0]);
+        let gyro = [w[0] + bias[0], w[1] + bias[1], w[2] + bias[2]];
+        feed(&mut f, gyro, accel, mag);
+        assert!(
+            !f.flags().rest,
+            "a swinging sensor is not at rest (t = {t} s)"
+        );
+    }
+    let est = f.gyro_bias_rad_s();
+    for i in 0..2 {
+        assert!(
+            (est[i] - bias[i]).abs() < 0.3 * DEG,
+            "axis {i}: estimate {}°/s, truth {}°/s",
+            est[i] / DEG,
+            bias[i] / DEG
+        );
+    }
+}

@@ -471,3 +471,78 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     println!("{summary}");
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ubk_host::broad::BroadSample;
+
+    /// A still sensor tilted 90° about y, 200 Hz, `secs` long, moving from `moving_from`.
+    fn still_trial(secs: f64, moving_from: f64) -> BroadTrial {
+        let h = std::f64::consts::FRAC_PI_4;
+        let truth = [h.cos(), 0.0, h.sin(), 0.0];
+        // Gravity (up, world +z) in the sensor frame of a 90° turn about y: sensor −x.
+        let samples = (0..(secs * 200.0) as usize)
+            .map(|i| {
+                let t = i as f64 * 0.005;
+                BroadSample {
+                    t_secs: t,
+                    gyro_rad_s: [0.0; 3],
+                    accel_m_s2: [-9.81, 0.0, 0.0],
+                    mag_ut: [20.0, 0.0, 0.0],
+                    truth_wxyz: truth,
+                    moving: t >= moving_from,
+                }
+            })
+            .collect();
+        BroadTrial {
+            name: "still".into(),
+            sample_period_secs: 0.005,
+            samples,
+        }
+    }
+
+    #[test]
+    fn cold_start_is_cut_from_the_first_motion_phase() -> anyhow::Result<()> {
+        let trial = still_trial(20.0, 4.0);
+        let cut = cut_in_motion(&trial, 3.0)?;
+        let t0 = cut.samples.first().map(|s| s.t_secs).context("empty cut")?;
+        assert!((t0 - 7.0).abs() < 1e-9, "cut at {t0} s");
+        Ok(())
+    }
+
+    #[test]
+    fn a_cold_start_past_the_end_is_an_error_naming_the_trial() {
+        let trial = still_trial(20.0, 4.0);
+        let Err(e) = cut_in_motion(&trial, 30.0) else {
+            panic!("a cut past the end was accepted")
+        };
+        let msg = format!("{e:#}");
+        assert!(
+            msg.contains("still") && msg.contains("--cold-start-at"),
+            "{msg}"
+        );
+        // Motion from 4 to 10 s only: a start at 12 s scores no moving sample.
+        let mut trial = trial;
+        for s in &mut trial.samples {
+            s.moving = s.moving && s.t_secs < 10.0;
+        }
+        let Err(e) = score_cold_start(&trial, FusionConfig::default(), 8.0) else {
+            panic!("a scored span without motion samples was accepted")
+        };
+        assert!(format!("{e:#}").contains("no moving sample"), "{e:#}");
+    }
+
+    /// The first 5 s of a cold start are scored from its first sample: a filter that is the
+    /// identity until its first window ends (5 samples at 90° here) scores about 6°.
+    #[test]
+    fn cold_start_scores_from_the_first_sample() -> anyhow::Result<()> {
+        let trial = still_trial(20.0, 4.0);
+        let (e9, e6) = score_cold_start(&trial, FusionConfig::default(), 3.0)?;
+        assert!(e6.inclination_deg < 0.1, "6D {}", e6.inclination_deg);
+        assert!(e9.inclination_deg < 0.1, "9D {}", e9.inclination_deg);
+        let means = cold_start_means(&trial, FusionConfig::default(), &[1.0, 3.0])?;
+        assert!(means.iter().all(|m| m.is_finite()), "{means:?}");
+        Ok(())
+    }
+}
