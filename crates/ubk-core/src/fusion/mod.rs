@@ -27,6 +27,9 @@
 //!    [`FusionConfig::rest_min_secs`]) the low-passed gyro is the bias. In motion, the tilt
 //!    corrections are what an uncorrected bias leaves behind: expressed in the sensor frame,
 //!    they are integrated slowly into the bias ([`FusionConfig::motion_bias_tau_secs`]).
+//!    Until a rest (or that much motion) has settled the bias, the gain starts higher and
+//!    falls as `1/t` (the mean of the corrections so far), so that a board that starts in
+//!    motion learns its bias in tens of seconds rather than minutes.
 //! 4. **Heading from the magnetometer**, as a rotation about world z only: the reading is
 //!    expressed in the 6D frame (with the orientation [`FusionConfig::mag_lag_secs`] back)
 //!    and its horizontal part is turned towards north with time constant
@@ -39,11 +42,12 @@
 //! of the IMU readings (the filter's own tilt corrections, regressed on the angle turned
 //! about each axis), and [`lag`] measures how far the other sensors lag the gyro.
 //!
-//! Start-up is fast: the first accelerometer sample sets a first inclination (so that no
-//! output is the identity start, which after a reboot in any other pose is off by up to
-//! 180°), the first accelerometer window refines it and the first magnetometer sample sets
-//! the heading; the low-pass and heading gains start as running means (gain `1/n`) until
-//! they reach their steady values.
+//! Start-up is fast: the first accelerometer sample sets the inclination (so that no output
+//! is the identity start, which after a reboot in any other pose is off by up to 180°), and
+//! for the low-pass's first `tau_accel` seconds every sample turns the estimate to the
+//! running mean of the accelerometer so far (gain `1/n`), which then starts the low-pass;
+//! the first magnetometer sample after the first window sets the heading, whose gain also
+//! starts as a running mean.
 //!
 //! Bad samples (NaN, infinity, zero norm, saturation) are rejected: the state is left as it
 //! was, an error is returned and [`FusionFlags::last_sample_rejected`] is raised.
@@ -62,7 +66,7 @@
 //! window about 225 and one division (steady state; start-up corrections add two square
 //! roots); per magnetometer sample about 105, two square roots and two divisions. On
 //! average about 130 operations, 0.4 square roots and 0.7 divisions per sample, no
-//! trigonometric call: 7,114 Cortex-M3 instructions per update as `ubk bench firmware`
+//! trigonometric call: 7,133 Cortex-M3 instructions per update as `ubk bench firmware`
 //! counts them under QEMU.
 
 mod heading;
@@ -696,9 +700,8 @@ impl Fusion {
         self.windows = self.windows.saturating_add(1);
         let f = &self.c.accel_filter;
         let lp = if self.windows <= self.c.warmup_windows {
-            // The first window's mean was kept sample by sample (`start_tilt`), in the frame
-            // as it was turned meanwhile; the later windows join it as window means.
-
+            // During start-up the mean is kept sample by sample (`start_tilt`), in the frame
+            // as it was turned meanwhile, and is already up: this window adds nothing.
             if self.windows == self.c.warmup_windows {
                 self.accel_state = f.steady_state(&self.accel_mean);
             }
@@ -772,13 +775,13 @@ impl Fusion {
         }
     }
 
-    /// A sample of the first window: the running mean of the window's accelerometer
-    /// samples so far, in the 6D frame, is turned up, sample by sample. Without it the
-    /// outputs would be the identity start until the first window ends (7 samples at
-    /// 286 Hz), off by up to 180° after a reboot in another pose; and holding the first
-    /// sample's inclination for the whole window keeps its linear acceleration (tens of
-    /// degrees in fast motion) that long. The window's end continues this mean (see
-    /// `end_window`), so the first window enters the low-pass once, as every other.
+    /// A sample of the low-pass start-up (its first `tau_accel` seconds): the running mean
+    /// of the accelerometer samples so far, in the 6D frame, is turned up, sample by sample.
+    /// Without it the outputs would be the identity start until the first window ends
+    /// (7 samples at 286 Hz), off by up to 180° after a reboot in another pose, and each
+    /// window would hold its predecessor's tilt while the mean's gain is still large (on
+    /// BROAD cut to start in motion, the first 5 s score 5.83° against 5.91° window by
+    /// window). Only the start-up pays for it; the steady state corrects once per window.
     fn start_tilt(&mut self, accel: &V3) {
         let up = quat::rotate(&self.q6, accel);
         let n = self.windows * u32::from(self.c.window_len) + u32::from(self.window_fill) + 1;
