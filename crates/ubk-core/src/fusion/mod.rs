@@ -27,6 +27,9 @@
 //!    [`FusionConfig::rest_min_secs`]) the low-passed gyro is the bias. In motion, the tilt
 //!    corrections are what an uncorrected bias leaves behind: expressed in the sensor frame,
 //!    they are integrated slowly into the bias ([`FusionConfig::motion_bias_tau_secs`]).
+//!    Until a rest (or that much motion) has settled the bias, the gain starts higher and
+//!    falls as `1/t` (the mean of the corrections so far), so that a board that starts in
+//!    motion learns its bias in tens of seconds rather than minutes.
 //! 4. **Heading from the magnetometer**, as a rotation about world z only: the reading is
 //!    expressed in the 6D frame (with the orientation [`FusionConfig::mag_lag_secs`] back)
 //!    and its horizontal part is turned towards north with time constant
@@ -39,9 +42,12 @@
 //! of the IMU readings (the filter's own tilt corrections, regressed on the angle turned
 //! about each axis), and [`lag`] measures how far the other sensors lag the gyro.
 //!
-//! Start-up is fast: the first accelerometer window sets the inclination and the first
-//! magnetometer sample sets the heading; the low-pass and heading gains start as running
-//! means (gain `1/n`) until they reach their steady values.
+//! Start-up is fast: the first accelerometer sample sets the inclination (so that no output
+//! is the identity start, which after a reboot in any other pose is off by up to 180°), and
+//! for the low-pass's first `tau_accel` seconds every sample turns the estimate to the
+//! running mean of the accelerometer so far (gain `1/n`), which then starts the low-pass;
+//! the first magnetometer sample after the first window sets the heading, whose gain also
+//! starts as a running mean.
 //!
 //! Bad samples (NaN, infinity, zero norm, saturation) are rejected: the state is left as it
 //! was, an error is returned and [`FusionFlags::last_sample_rejected`] is raised.
@@ -60,7 +66,7 @@
 //! window about 225 and one division (steady state; start-up corrections add two square
 //! roots); per magnetometer sample about 105, two square roots and two divisions. On
 //! average about 130 operations, 0.4 square roots and 0.7 divisions per sample, no
-//! trigonometric call: 7,114 Cortex-M3 instructions per update as `ubk bench firmware`
+//! trigonometric call: 7,133 Cortex-M3 instructions per update as `ubk bench firmware`
 //! counts them under QEMU.
 
 mod heading;
@@ -161,7 +167,9 @@ pub struct FusionFlags {
     pub rest: bool,
     /// The current magnetic field is rejected as disturbed; heading follows the gyro.
     pub mag_disturbed: bool,
-    /// The inclination has been set from a first valid accelerometer window.
+    /// The inclination has been set from a first valid accelerometer window. Before that,
+    /// from the first valid sample on, the outputs hold the inclination of that one sample
+    /// (rough in motion, but never the identity start).
     pub initialized: bool,
     /// The heading has been set from a first magnetometer sample.
     pub heading_initialized: bool,
@@ -247,6 +255,13 @@ const DEG: f32 = core::f32::consts::PI / 180.0;
 
 /// Windows whose tilt corrections are summed before one motion bias update.
 const MOTION_BIAS_WINDOWS: u8 = 5;
+
+/// The shortest time constant of the motion bias estimate, in accelerometer low-pass time
+/// constants: the bias loop must be slower than the low-pass it reads, or it takes up linear
+/// accelerations as bias. Measured (research/fusion-coldstart): 2 does best on BROAD trials
+/// cut to start in motion and on simulated slow swings together; 0.5 gains on the swings but
+/// loses on BROAD's hand-held motion, 3 the reverse.
+const MOTION_BIAS_START_TAUS: f32 = 2.0;
 
 impl FusionConfig {
     /// The documented defaults (see each field).
@@ -337,6 +352,9 @@ struct Coefficients {
     rest_accel_sq: f32,
     /// Windows of steady low-pass before motion bias estimation starts.
     warmup_windows: u32,
+    /// Seconds of motion the bias estimate counts as having had when motion bias estimation
+    /// starts (its start-up gain is `1/(this + motion seconds)`).
+    motion_bias_start_secs: f32,
     heading: HeadingParams,
 }
 
@@ -433,6 +451,7 @@ impl Fusion {
             rest_gyro_sq: config.rest_gyro_rad_s * config.rest_gyro_rad_s,
             rest_accel_sq: config.rest_accel_m_s2 * config.rest_accel_m_s2,
             warmup_windows: libm::ceilf(config.tau_accel_secs / window_secs) as u32,
+            motion_bias_start_secs: MOTION_BIAS_START_TAUS * config.tau_accel_secs,
             heading: HeadingParams {
                 inv_tau: 1.0 / config.tau_heading_secs,
                 inv_current_tau: 1.0 / config.mag_current_tau_secs,
@@ -498,6 +517,9 @@ impl Fusion {
         }
         self.flags.last_sample_rejected = false;
         self.integrate_gyro(&gyro_rad_s);
+        if self.windows < self.c.warmup_windows {
+            self.start_tilt(&accel_m_s2);
+        }
 
         for i in 0..3 {
             self.accel_sum[i] += accel_m_s2[i];
@@ -547,7 +569,8 @@ impl Fusion {
         }
         self.flags.last_sample_rejected = false;
         if !self.flags.initialized {
-            // Heading needs an inclination to be measured against.
+            // Heading needs an inclination to be measured against: that of a whole window
+            // (a single sample's would also bias the field's learned dip angle).
             return Ok(());
         }
         let samples = if self.samples_since_mag == 0 {
@@ -677,10 +700,8 @@ impl Fusion {
         self.windows = self.windows.saturating_add(1);
         let f = &self.c.accel_filter;
         let lp = if self.windows <= self.c.warmup_windows {
-            let k = 1.0 / self.windows as f32;
-            for (m, a) in self.accel_mean.iter_mut().zip(&accel_world) {
-                *m += k * (a - *m);
-            }
+            // During start-up the mean is kept sample by sample (`start_tilt`), in the frame
+            // as it was turned meanwhile, and is already up: this window adds nothing.
             if self.windows == self.c.warmup_windows {
                 self.accel_state = f.steady_state(&self.accel_mean);
             }
@@ -727,7 +748,17 @@ impl Fusion {
                     0.0,
                 ];
                 let corr_sensor = quat::rotate_inv(&self.q6, &corr_world);
-                let k = self.c.k_motion_bias;
+                // Until a rest or long motion has settled the bias, its gain starts higher and
+                // falls as 1/t: the mean of the corrections so far, as if the corrections of
+                // `motion_bias_start_secs` had already read zero. A board that starts in
+                // motion (no rest to measure the bias) would otherwise carry its whole bias
+                // for minutes, each °/s of it a steady tilt error of about 1.5°.
+                let trust_secs = self.motion_secs_total + self.c.motion_bias_start_secs;
+                let k = if self.flags.bias_converged || trust_secs * self.c.k_motion_bias >= 1.0 {
+                    self.c.k_motion_bias
+                } else {
+                    1.0 / trust_secs
+                };
                 for (b, c) in self.bias.iter_mut().zip(&corr_sensor) {
                     *b -= k * c;
                 }
@@ -741,6 +772,29 @@ impl Fusion {
             || self.motion_secs_total >= 3.0 * self.config.motion_bias_tau_secs
         {
             self.flags.bias_converged = true;
+        }
+    }
+
+    /// A sample of the low-pass start-up (its first `tau_accel` seconds): the running mean
+    /// of the accelerometer samples so far, in the 6D frame, is turned up, sample by sample.
+    /// Without it the outputs would be the identity start until the first window ends
+    /// (7 samples at 286 Hz), off by up to 180° after a reboot in another pose, and each
+    /// window would hold its predecessor's tilt while the mean's gain is still large (on
+    /// BROAD cut to start in motion, the first 5 s score 5.83° against 5.91° window by
+    /// window). Only the start-up pays for it; the steady state corrects once per window.
+    fn start_tilt(&mut self, accel: &V3) {
+        let up = quat::rotate(&self.q6, accel);
+        let n = self.windows * u32::from(self.c.window_len) + u32::from(self.window_fill) + 1;
+        let k = 1.0 / n as f32;
+        for (m, a) in self.accel_mean.iter_mut().zip(&up) {
+            *m += k * (a - *m);
+        }
+        // Exactly upside down (or a cancelled mean): left to the window's end, which turns
+        // it over.
+        if let Some(corr) = quat::align_to_z(&self.accel_mean) {
+            self.q6 = quat::renormalize(&quat::mul(&corr, &self.q6));
+            self.q6_history = [self.q6; 4];
+            self.accel_mean = quat::rotate(&corr, &self.accel_mean);
         }
     }
 
