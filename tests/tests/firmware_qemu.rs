@@ -902,7 +902,12 @@ fn without_qemu_the_board_tests_skip_or_fail_as_told() {
     // However many QEMU tests there are ("running N tests"), each skips with one line.
     let tests: usize = text
         .lines()
-        .find_map(|l| l.strip_prefix("running ")?.strip_suffix(" tests")?.parse().ok())
+        .find_map(|l| {
+            l.strip_prefix("running ")?
+                .strip_suffix(" tests")?
+                .parse()
+                .ok()
+        })
         .expect("the child's test count");
     assert!(tests >= 2, "{text}");
     let skips = text
