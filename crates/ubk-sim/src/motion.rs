@@ -620,7 +620,7 @@ struct TumbleLeg {
 /// heading and spin, jitters each pause's orientation by a few degrees (a hand is not
 /// exact) and its length.
 ///
-/// A 20 s tumble at a human pace cannot pass close to every direction: it hits about 17–22
+/// A 20 s tumble at a human pace cannot pass close to every direction: it hits about 16–22
 /// of a cube's 26 face, edge and corner directions with the field, and more with gravity,
 /// spread evenly (the mean field direction stays within 0.2 of centre).
 #[derive(Debug, Clone)]

@@ -142,8 +142,17 @@ fn a_board_sensor_calibration_runs_over_the_sessions_port() {
         assert!(begun.elapsed() < Duration::from_secs(60));
         std::thread::sleep(Duration::from_millis(50));
     };
+    // The simulated hand's tumble is seeded from the board's clock, so its path (and the
+    // number of the 26 directions it passes, 16–22 seen) differs from run to run: hold it
+    // to the fit's own acceptance limit, not to one run's coverage. Coverage on fixed
+    // tumbles is tested in board_calibration_tumble.rs.
     let q = report.fit.mag.quality;
-    assert!(q.directions_covered >= 17, "{q:?}");
+    let limits = ubk_host::board_calibration::mag::MagFitLimits::default();
+    assert!(
+        q.directions_covered >= limits.min_directions_covered,
+        "{q:?}"
+    );
+    assert!(q.samples >= 500, "{q:?}");
     assert!(q.norm_spread_after_pct <= q.norm_spread_before_pct, "{q:?}");
     // The board streams its orientations again afterwards.
     let begun = Instant::now();
