@@ -67,6 +67,8 @@ secs() { printf '%d.%d' $(($1 / 1000)) $((($1 % 1000) / 100)); }
 report() {
   local rc=$1 failed="" total i name row rest
   [ -n "$current" ] && [ "$rc" -ne 0 ] && failed=$current
+  [ -n "$bg_failed" ] && failed=$bg_failed
+  bg_stop_all
   collect_substeps
   end_step
   rm -f "$marks"
@@ -86,6 +88,81 @@ report() {
   done
   printf '  %-72s %8s\n' "total" "$(secs "$total")"
 }
+
+# Jobs that need little of the host's tests (the boards' release builds, the no_std gate, the
+# docs, the fuzzer) run in the background at the lowest CPU priority while the host's tests
+# run: those tests wait on ptys and timers much of the time, and the niced jobs take only the
+# idle CPU, so the tests keep their pace. Each job writes its lines, stamped, to its own log;
+# bg_wait prints the log and books the job and its "==> " sub-steps in the table.
+bg_names=()
+bg_pids=()
+bg_logs=()
+bg_starts=()
+stamp_lines() {
+  while IFS= read -r line || [ -n "$line" ]; do
+    printf '%s\t%s\n' "$(now_ms)" "$line"
+  done
+}
+bg_start() {
+  local name=$1 log
+  shift
+  log=$(mktemp)
+  bg_names+=("$name")
+  bg_logs+=("$log")
+  bg_starts+=("$(now_ms)")
+  (
+    rc=0
+    nice -n 19 "$@" 2>&1 | stamp_lines || rc=$?
+    exit "$rc"
+  ) >"$log" &
+  bg_pids+=($!)
+  printf '\n==> %s: started in the background (niced)\n' "$name"
+}
+# Kills a process and everything under it.
+kill_tree() {
+  local child
+  for child in $(cat /proc/"$1"/task/*/children 2>/dev/null); do kill_tree "$child"; done
+  kill "$1" 2>/dev/null || true
+}
+bg_wait() {
+  local i=$1 rc=0 end prev_ms="" prev_name="" ms line
+  wait "${bg_pids[$i]}" || rc=$?
+  end=$(now_ms)
+  printf '\n==> %s (ran in the background), its output:\n' "${bg_names[$i]}"
+  while IFS=$'\t' read -r ms line; do
+    printf '%s\n' "$line"
+    case $line in
+      "==> "*)
+        [ -n "$prev_ms" ] && substeps+=("${bg_names[$i]}"$'\t'"$prev_name"$'\t'$((ms - prev_ms)))
+        prev_ms=$ms
+        prev_name=${line#==> }
+        ;;
+    esac
+  done <"${bg_logs[$i]}"
+  [ -n "$prev_ms" ] && substeps+=("${bg_names[$i]}"$'\t'"$prev_name"$'\t'$((end - prev_ms)))
+  names+=("${bg_names[$i]}")
+  took_ms+=($((end - bg_starts[i])))
+  rm -f "${bg_logs[$i]}"
+  bg_pids[$i]=""
+  if [ "$rc" -ne 0 ]; then
+    bg_failed=${bg_names[$i]}
+    echo "test-all.sh: ${bg_names[$i]} failed (exit $rc); its output is above" >&2
+    return "$rc"
+  fi
+}
+bg_failed=""
+# On the way out (a failed step), stop the jobs still running.
+bg_stop_all() {
+  local pid
+  for pid in "${bg_pids[@]}"; do
+    [ -n "$pid" ] && kill_tree "$pid"
+  done
+  return 0
+}
+# A background job runs without the clippy wrapper below: the firmware, the fuzzer and the
+# docs have their own target directories and would only lint (or rebuild) twice with it.
+plain() { env -u RUSTC_WORKSPACE_WRAPPER -u CLIPPY_ARGS "$@"; }
+
 trap 'report $?' EXIT
 
 step "set-up: system packages and the Rust target"
@@ -94,15 +171,42 @@ bash scripts/setup.sh
 step "format"
 cargo fmt --all --check
 
-step "clippy (host workspace)"
-cargo clippy --workspace --all-targets --locked -- -D warnings
+# A clean build gains nothing from incremental compilation's bookkeeping.
+export CARGO_INCREMENTAL=0
 
-step "docs"
-RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps --locked
+# Clippy runs as the compiler of the workspace's own crates during the test build (this is
+# what `cargo clippy` does, in check mode): one compilation both lints them, with warnings
+# as errors, and builds the tests, instead of checking every dependency a second time. The
+# two variables stay set for every later host-workspace cargo call, which therefore finds
+# all of it built. `--all-targets` lints the benches too (the test run runs the default
+# targets and the doc tests).
+clippy_driver="$(rustc --print sysroot)/bin/clippy-driver"
+[ -x "$clippy_driver" ] || {
+  echo "test-all.sh: no clippy-driver at $clippy_driver (rustup component add clippy)" >&2
+  exit 1
+}
+export RUSTC_WORKSPACE_WRAPPER=$clippy_driver
+export CLIPPY_ARGS="-D__CLIPPY_HACKERY__warnings__CLIPPY_HACKERY__"
 
-# Built and run as two steps, so that the table tells compiling from testing.
-step "tests (host workspace): build"
-cargo test --workspace --locked --no-run
+step "clippy and the test build (host workspace, warnings are errors)"
+cargo test --workspace --all-targets --locked --no-run
+
+bg_start "firmware: both boards (format, clippy, release build with sizes); no_std gate" \
+  plain bash -c '
+    set -euo pipefail
+    bash firmware/scripts/ci.sh boards
+    echo "==> no_std gate: the shared crates for the Cortex-M3"
+    export CARGO_TARGET_DIR="$1/no-std-gate"
+    cargo build --locked -p ubk-core --no-default-features --features libm --target thumbv7m-none-eabi
+    cargo build --locked -p ubk-proto -p ubk-drivers --target thumbv7m-none-eabi
+  ' _ "$target_dir"
+bg_start "fuzz (the ubk-proto decoder for 60 s, cargo-fuzz on nightly); docs" \
+  plain bash -c '
+    set -euo pipefail
+    bash scripts/fuzz-proto.sh 60
+    echo "==> docs: cargo doc, warnings are errors"
+    RUSTDOCFLAGS="-D warnings" CARGO_TARGET_DIR="$1/ci-doc" cargo doc --workspace --no-deps --locked
+  ' _ "$target_dir"
 
 step "tests (host workspace): run"
 cargo test --workspace --locked
@@ -118,17 +222,15 @@ tracker_bin=$target_dir/debug/ubk-tracker
 }
 UBK_TRACKER_BIN=$tracker_bin bash host/ubk-tracker/scripts/screenshot.sh
 
-step "no_std gate: the shared crates for the Cortex-M3"
-cargo build --locked -p ubk-core --no-default-features --features libm --target thumbv7m-none-eabi
-cargo build --locked -p ubk-proto -p ubk-drivers --target thumbv7m-none-eabi
+end_step
+bg_wait 0
 
-step "firmware: node tests, both boards with the size budget, QEMU vs host fusion, M3 cost"
-with_substeps bash firmware/scripts/ci.sh
-
-step "fuzz: the ubk-proto decoder for 60 s (cargo-fuzz on nightly)"
-with_substeps bash scripts/fuzz-proto.sh 60
+step "firmware: QEMU vs host fusion, M3 cost and the size budget"
+with_substeps bash firmware/scripts/ci.sh host
 
 end_step
+bg_wait 1
+
 trap - EXIT
 report 0
 echo

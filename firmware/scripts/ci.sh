@@ -3,12 +3,34 @@
 # check against the STM32F103C8 budget, the QEMU board checked bit for bit against the host's
 # fusion with a command round trip, and the Cortex-M3 cost figures.
 #
+# Usage: ci.sh [all|boards|host]   (default: all)
+#   boards  needs only the firmware's own workspace: format, clippy, both boards built in
+#           release with their sizes. scripts/test-all.sh runs it in the background while
+#           the host's tests run.
+#   host    needs the boards and the host workspace: the QEMU board against the host's fusion,
+#           and `ubk bench firmware` with the budget check.
+#   all     boards, the node's tests and clippy on the host, then host. (The node is a
+#           host-workspace member: scripts/test-all.sh has tested and linted it with the
+#           workspace already, so it asks for the two other parts alone.)
+#
+# Host-side builds select the whole workspace (`--workspace`), so that cargo unifies the
+# dependencies' features as `cargo test --workspace` does and reuses what that built,
+# instead of compiling ubk-host and its dependencies again for one package's features.
+#
 # Needs: the thumbv7m-none-eabi target, qemu-system-arm, gcc (scripts/setup.sh installs them).
 # Input of the QEMU runs: the first 20 s of BROAD trial 21 from ../shared/data/broad (read at
 # run time, resampled to 200 Hz, magnetometer at 50 Hz, quantised to the board's raw counts),
 # or synthetic motion when that folder is absent.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+part=${1:-all}
+case $part in
+  all | boards | host) ;;
+  *)
+    echo "ci.sh: unknown part '$part' (all, boards or host)" >&2
+    exit 2
+    ;;
+esac
 fw=$PWD
 repo=$(cd .. && pwd)
 host=$(rustc -vV | sed -n 's/^host: //p')
@@ -16,53 +38,77 @@ host=$(rustc -vV | sed -n 's/^host: //p')
 # whatever the caller uses.
 host_target=${CARGO_TARGET_DIR:-$repo/target}
 export CARGO_TARGET_DIR=$fw/target
+elf_dir=$fw/target/thumbv7m-none-eabi/release
 step() { printf '\n==> firmware: %s\n' "$*"; }
 
-step "format"
-# The firmware packages only (`--all` would also take the path dependencies in crates/).
-cargo fmt --check -p ubk-board-bluepill -p ubk-board-qemu
-(cd "$repo" && cargo fmt --check -p ubk-node)
+boards() {
+  step "format"
+  # The firmware packages only (`--all` would also take the path dependencies in crates/).
+  cargo fmt --check -p ubk-board-bluepill -p ubk-board-qemu
+  (cd "$repo" && cargo fmt --check -p ubk-node)
+
+  step "clippy (both boards)"
+  # One invocation per board: built together, cargo would unify the blue pill's device
+  # features (its interrupt vector table) into the QEMU board.
+  cargo clippy --locked --release -p ubk-board-bluepill -- -D warnings
+  cargo clippy --locked --release -p ubk-board-qemu -- -D warnings
+
+  step "build both boards (release)"
+  cargo build --locked --release -p ubk-board-bluepill
+  cargo build --locked --release -p ubk-board-qemu
+  size "$elf_dir/ubk-bluepill" "$elf_dir/ubk-qemu" "$elf_dir/ubk-qemu-bench"
+}
 
 # ubk-node (crates/ubk-node) is a host-workspace crate, like ubk-core: the simulator runs it
 # too. It is tested there, on the host, and built here for the boards.
-step "node logic on the host ($host)"
-(cd "$repo" && CARGO_TARGET_DIR=$host_target cargo test --locked -p ubk-node)
+node_on_host() {
+  step "node logic on the host ($host)"
+  (cd "$repo" && CARGO_TARGET_DIR=$host_target cargo test --locked -p ubk-node)
+  step "clippy (node)"
+  (cd "$repo" && CARGO_TARGET_DIR=$host_target \
+    cargo clippy --locked -p ubk-node --all-targets -- -D warnings)
+}
 
-step "clippy"
-(cd "$repo" && CARGO_TARGET_DIR=$host_target \
-  cargo clippy --locked -p ubk-node --all-targets -- -D warnings)
-# One invocation per board: built together, cargo would unify the blue pill's device
-# features (its interrupt vector table) into the QEMU board.
-cargo clippy --locked --release -p ubk-board-bluepill -- -D warnings
-cargo clippy --locked --release -p ubk-board-qemu -- -D warnings
+with_host() {
+  for elf in ubk-qemu ubk-qemu-bench ubk-bluepill; do
+    [ -f "$elf_dir/$elf" ] || {
+      echo "ci.sh: no $elf_dir/$elf: build the boards first (bash firmware/scripts/ci.sh boards)" >&2
+      exit 1
+    }
+  done
+  step "QEMU board against the host's fusion, and a command round trip"
+  (cd "$repo" && CARGO_TARGET_DIR=$host_target UBK_FIRMWARE_QEMU_ELF=$elf_dir/ubk-qemu \
+    cargo test --locked --workspace --test firmware_qemu -- --ignored --nocapture)
 
-step "build both boards (release)"
-cargo build --locked --release -p ubk-board-bluepill
-cargo build --locked --release -p ubk-board-qemu
-elf_dir=$fw/target/thumbv7m-none-eabi/release
-size "$elf_dir/ubk-bluepill" "$elf_dir/ubk-qemu" "$elf_dir/ubk-qemu-bench"
+  step "cost on the Cortex-M3 and the STM32F103C8 budget (ubk bench firmware)"
+  (cd "$repo" && CARGO_TARGET_DIR=$host_target cargo build --locked -q --workspace --bin ubk)
+  out=$(cd "$repo" && "$host_target/debug/ubk" bench firmware --no-build)
+  printf '%s\n' "$out"
+  json=$(printf '%s\n' "$out" | tail -n 1)
+  field() { printf '%s' "$json" | sed -n "s/.*\"$1\":\([0-9.]*\).*/\1/p" | cut -d. -f1; }
+  flash=$(field flash_bytes)
+  ram=$(field ram_bytes)
+  if [ -z "$flash" ] || [ -z "$ram" ]; then
+    echo "no size figures in the bench output" >&2
+    exit 1
+  fi
+  if [ "$flash" -gt $((48 * 1024)) ]; then
+    echo "STM32F103C8 flash $flash B exceeds the 48 KiB budget" >&2
+    exit 1
+  fi
+  if [ "$ram" -gt $((12 * 1024)) ]; then
+    echo "STM32F103C8 RAM $ram B (statics + measured stack) exceeds the 12 KiB budget" >&2
+    exit 1
+  fi
+  echo "firmware: flash $flash B <= 49152, RAM $ram B <= 12288"
+}
 
-step "QEMU board against the host's fusion, and a command round trip"
-(cd "$repo" && CARGO_TARGET_DIR=$host_target UBK_FIRMWARE_QEMU_ELF=$elf_dir/ubk-qemu \
-  cargo test --locked -p ubk-e2e --test firmware_qemu -- --ignored --nocapture)
-
-step "cost on the Cortex-M3 and the STM32F103C8 budget (ubk bench firmware)"
-out=$(cd "$repo" && CARGO_TARGET_DIR=$host_target cargo run --locked -q -p ubk-cli -- bench firmware --no-build)
-printf '%s\n' "$out"
-json=$(printf '%s\n' "$out" | tail -n 1)
-field() { printf '%s' "$json" | sed -n "s/.*\"$1\":\([0-9.]*\).*/\1/p" | cut -d. -f1; }
-flash=$(field flash_bytes)
-ram=$(field ram_bytes)
-if [ -z "$flash" ] || [ -z "$ram" ]; then
-  echo "no size figures in the bench output" >&2
-  exit 1
-fi
-if [ "$flash" -gt $((48 * 1024)) ]; then
-  echo "STM32F103C8 flash $flash B exceeds the 48 KiB budget" >&2
-  exit 1
-fi
-if [ "$ram" -gt $((12 * 1024)) ]; then
-  echo "STM32F103C8 RAM $ram B (statics + measured stack) exceeds the 12 KiB budget" >&2
-  exit 1
-fi
-echo "firmware: flash $flash B <= 49152, RAM $ram B <= 12288"
+case $part in
+  boards) boards ;;
+  host) with_host ;;
+  all)
+    boards
+    node_on_host
+    with_host
+    ;;
+esac
