@@ -1,6 +1,7 @@
 //! SO(3): the rotation group, with the verbs of manif (`exp`, `log`, `inverse`, `compose`,
-//! `act`, `plus`, `minus`, `between`) as free functions on [`RotMat`], the Jacobians the IK
-//! needs, the paper's `lin` (eq. 10), and validation of untrusted matrices and quaternions.
+//! `act`, `plus`, `minus`, `between`) as free functions on [`RotMat`], the rotation [`angle`],
+//! the Jacobians and the fused `exp`-with-Jacobian forms the IK needs, the paper's `lin`
+//! (eq. 10), and validation of untrusted matrices and quaternions.
 //!
 //! Tangent vectors `ω` are rotation vectors in radians (axis × angle). Perturbations are
 //! *right* (local): `plus(R, δ) = R · exp(δ)`, `minus(A, B) = log(B⁻¹ A)` so that
@@ -18,12 +19,13 @@ use core::fmt;
 use nalgebra::Quaternion;
 
 /// Below this rotation angle θ (rad) every closed form in this module (exp, log, the
-/// Jacobians, on matrices and quaternions) switches to its Taylor series, kept to the θ² term.
+/// Jacobians, on matrices and quaternions, and the angle) switches to its Taylor series, kept to
+/// the θ² term.
 ///
 /// Why 1e-4: the first dropped term, relative to the leading one, is θ⁴/120 for sin θ/θ,
 /// θ⁴/360 for (1 − cos θ)/θ², θ⁴/840 for (θ − sin θ)/θ³, θ⁴/2520 for J_r⁻¹'s coefficient,
 /// θ⁴/384 and θ⁴/1920 for the quaternion's cos(θ/2) and sin(θ/2)/θ, 3θ⁴/40 for the log's
-/// θ/sin θ (in powers of sin θ) and θ⁴/80 for the quaternion log's atan(x)/x (x ≈ θ/2). The
+/// θ/sin θ and the angle's asin (in powers of sin θ) and θ⁴/80 for the quaternion log's atan(x)/x (x ≈ θ/2). The
 /// largest, 3θ⁴/40, is 7.5e-18 at 1e-4, below f64's ε = 2.2e-16 by a factor 30: the series is
 /// exact to rounding there (at 1.5e-4 the quaternion log's term would already reach ε/2). A
 /// threshold no smaller keeps the closed forms' cancellation small: above it, (θ − sin θ)/θ³
@@ -324,6 +326,36 @@ pub fn log_quat(q: &Quat) -> Vec3 {
         return v * (2.0 / w) * (1.0 - n * n / (3.0 * w * w));
     }
     v * (2.0 * math::atan2(n, w) / n)
+}
+
+/// The rotation angle `θ = |log R|` ∈ [0, π] of a rotation matrix, without its axis: cheaper
+/// than [`log`] (one `atan2`, none for small angles) and as accurate.
+#[inline]
+pub fn angle(r: &RotMat) -> f64 {
+    angle_mat(r.matrix())
+}
+
+/// [`angle`] of a matrix known (or assumed) to be a rotation, e.g. a residual `f⁻¹ A`.
+#[inline]
+pub(crate) fn angle_mat(m: &Mat3) -> f64 {
+    angle_from_sin_cos(
+        vee_skew(m).norm(),
+        0.5 * (m[(0, 0)] + m[(1, 1)] + m[(2, 2)] - 1.0),
+    )
+}
+
+/// The angle θ ∈ [0, π] from `sin_theta = sin θ ≥ 0` and `cos_theta = cos θ`. Below
+/// [`SMALL_ANGLE_RAD`] (with `cos θ > 0`) it is `asin(sin θ) = s + s³/6`, whose first dropped
+/// term, `3s⁵/40`, is 7.5e-18 relative there (the threshold's own argument), so no `atan2` runs
+/// for the small residuals of a converged solve; above it, `atan2`, accurate up to π.
+#[inline]
+pub fn angle_from_sin_cos(sin_theta: f64, cos_theta: f64) -> f64 {
+    let s = sin_theta;
+    if s < SMALL_ANGLE_RAD && cos_theta > 0.0 {
+        s + s * s * s / 6.0
+    } else {
+        math::atan2(s, cos_theta)
+    }
 }
 
 /// The right Jacobian of SO(3), `J_r(ω) = I − (1 − cos θ)/θ² [ω]× + (θ − sin θ)/θ³ [ω]×²`
