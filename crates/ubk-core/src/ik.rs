@@ -433,9 +433,9 @@ pub fn arm_jacobian(elbow_axis: &Vec3, q_s: &Vec3, q_e: f64) -> nalgebra::Matrix
 }
 
 /// The residual of eq. (9)–(10) for `D = f⁻¹ A`: `lin` (in vee order) while the angle is below
-/// the threshold whose cosine is `cos_lin`, the exact log beyond.
+/// the threshold whose cosine is `cos_lin`, the exact log beyond. The second value is true for
+/// `lin` (norm = sin θ), false for the log (norm = θ).
 #[inline(always)]
-/// The second value is true for `lin` (norm = sin θ), false for the log (norm = θ).
 fn residual(d: &Mat3, cos_lin: f64) -> (Vec3, bool) {
     let cos_theta = 0.5 * (d[(0, 0)] + d[(1, 1)] + d[(2, 2)] - 1.0);
     if cos_theta >= cos_lin {
@@ -450,14 +450,12 @@ fn residual(d: &Mat3, cos_lin: f64) -> (Vec3, bool) {
 fn residual_angle(r: &Vec3, is_lin: bool) -> f64 {
     let n = r.norm();
     if !is_lin {
-        n
-    } else if n < so3::SMALL_ANGLE_RAD {
-        // asin(n) = n + n³/6 + 3n⁵/40 + …: so3's threshold keeps the dropped term below ε.
-        n + n * n * n / 6.0
-    } else {
-        let n = if n > 1.0 { 1.0 } else { n };
-        math::atan2(n, math::sqrt(1.0 - n * n))
+        return n;
     }
+    // |lin| = sin θ, and `lin` is used only below `lin_below_rad` (0.3 rad by default, well
+    // inside π/2), so cos θ = √(1 − sin²θ).
+    let n = if n > 1.0 { 1.0 } else { n };
+    so3::angle_from_sin_cos(n, math::sqrt(1.0 - n * n))
 }
 
 /// The least-squares step `J⁺ [r_u; r_f]` of eq. (11), in closed form (module docs), given
@@ -477,19 +475,6 @@ fn body_step(axis: &Vec3, e: &Mat3, r_u: &Vec3, r_f: &Vec3) -> (Vec3, f64) {
     let alpha = ab1 - b2;
     let xi = (b1 - axis * ab1) * 0.5 + axis * alpha;
     (xi, 2.0 * b2 - ab1)
-}
-
-/// The rotation angle of a near-rotation, stable everywhere.
-#[inline]
-fn angle_of(d: &Mat3) -> f64 {
-    let s = so3::vee_skew(d).norm();
-    let c = 0.5 * (d[(0, 0)] + d[(1, 1)] + d[(2, 2)] - 1.0);
-    if s < so3::SMALL_ANGLE_RAD && c > 0.0 {
-        // θ = asin(s) = s + s³/6 + 3s⁵/40 + …: as in `residual_angle`, no atan2 needed.
-        s + s * s * s / 6.0
-    } else {
-        math::atan2(s, c)
-    }
 }
 
 /// Wraps a rotation vector into `|w| ≤ π` (same rotation).
@@ -586,7 +571,8 @@ fn solve_arm_mat(
         q_e = next_e;
     }
     let (_, q_s, q_e, d_u, d_f) = best;
-    let [res_u, res_f] = post_step_residual.unwrap_or_else(|| [angle_of(&d_u), angle_of(&d_f)]);
+    let [res_u, res_f] =
+        post_step_residual.unwrap_or_else(|| [so3::angle_mat(&d_u), so3::angle_mat(&d_f)]);
     ArmSolution {
         shoulder: q_s,
         elbow_rad: q_e,
