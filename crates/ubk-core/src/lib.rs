@@ -20,5 +20,6 @@ pub mod ik;
 pub mod kinematics;
 mod math;
 pub mod model;
+pub mod smooth;
 pub mod so3;
 pub mod types;
