@@ -161,18 +161,18 @@ impl<const N: usize> Default for Smoothed<N> {
     }
 }
 
-/// The smoother's working memory for one frame (the caller allocates one per frame).
+/// The smoother's working memory for one frame (the caller allocates one per frame): the
+/// filtered state. The backward pass recomputes each prediction from it (the prediction is a
+/// deterministic function of the previous filtered state), which halves the memory.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Scratch<const N: usize> {
     filtered: State<N>,
-    predicted: State<N>,
 }
 
 impl<const N: usize> Default for Scratch<N> {
     fn default() -> Self {
         Self {
             filtered: State::zero(),
-            predicted: State::zero(),
         }
     }
 }
@@ -400,14 +400,12 @@ fn run_segment<const N: usize>(
         vv: M::identity() * speed_var,
     };
     scratch[a].filtered = state;
-    scratch[a].predicted = state;
     for k in a + 1..=b {
         let dt = samples[k].t_secs - samples[k - 1].t_secs;
         let predicted = state.predict(dt, psd);
         state = usable(&samples[k].measurement)
             .and_then(|m| predicted.update(m))
             .unwrap_or(predicted);
-        scratch[k].predicted = predicted;
         scratch[k].filtered = state;
     }
     let mut next = scratch[b].filtered;
@@ -417,7 +415,7 @@ fn run_segment<const N: usize>(
         let dt = samples[k + 1].t_secs - samples[k].t_secs;
         let filtered = scratch[k].filtered;
         let smoothed = if next_ok {
-            backward(&filtered, &scratch[k + 1].predicted, &next, dt)
+            backward(&filtered, &filtered.predict(dt, psd), &next, dt)
         } else {
             None
         };

@@ -21,6 +21,7 @@ pub mod recording;
 pub mod refuse;
 pub mod sample_loss;
 pub mod serial;
+pub mod smooth;
 pub mod sto;
 pub mod stream;
 pub mod timeline;

@@ -1,0 +1,276 @@
+//! The offline smoother over solved frames: `ubk solve`'s default for offline input.
+//!
+//! The math (measurement model, motion prior, RTS smoother, noise estimate) is
+//! [`ubk_core::smooth`]'s, documented there and in docs/SMOOTHER.md. This module runs it over
+//! a take's [`BodyFrame`]s: per block (the waist, each arm) it
+//!
+//! 1. marks the frames that measure the block: the block's sensors have no gap, the joints
+//!    are finite, and the solve was not refused (a refused frame repeats the previous frame's
+//!    joints bit for bit with every residual exactly zero, which is how [`FrameSolver`]
+//!    reports it);
+//! 2. unwraps the exponential coordinates onto one continuous branch (a shoulder near
+//!    `|q_s| = π` may jump to the equivalent vector between frames);
+//! 3. measures σ, the orientation noise per sensor axis, from the take's own second
+//!    differences;
+//! 4. smooths in windows of [`WINDOW_FRAMES`] frames overlapping by [`OVERLAP_FRAMES`] on each
+//!    side (bounded memory on long takes; the smoother forgets within a few tens of ms, so
+//!    the seams are exact to rounding), wraps the result back to `|q| ≤ π` and recomputes the
+//!    pose by forward kinematics from the measured pelvis.
+//!
+//! Times, gap and magnetic flags and the per-sensor residuals are kept as the per-frame solve
+//! gave them (the residual is what that frame's IK could not explain). Frames the smoother
+//! has no estimate for (outside every measured span, e.g. inside a gap longer than
+//! [`SmootherConfig::max_gap_secs`]) keep their per-frame joints.
+//!
+//! [`FrameSolver`]: crate::pipeline::FrameSolver
+
+use crate::pipeline::BodyFrame;
+use nalgebra::{SMatrix, SVector, Vector4};
+use ubk_core::kinematics::{JointVariables, forward};
+use ubk_core::model::{BodyModel, Segment, Side};
+use ubk_core::smooth::{
+    self as core_smooth, Measurement, Sample, Scratch, Smoothed, SmootherConfig,
+};
+use ubk_core::types::Vec3;
+
+pub use ubk_core::smooth::SmootherConfig as Config;
+
+/// Frames smoothed at once (memory: about 0.5 kB per frame and arm).
+pub const WINDOW_FRAMES: usize = 16_384;
+
+/// Frames smoothed on each side of a window and then dropped.
+pub const OVERLAP_FRAMES: usize = 1_024;
+
+/// What the smoother found in a take.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SmoothReport {
+    /// σ measured per block (orientation noise per sensor axis, rad): waist, right arm, left
+    /// arm; `None` when the block had too few measured frames (it is then left per-frame).
+    pub sigma_rad: [Option<f64>; 3],
+    /// Frames whose joints the smoother replaced (in at least one block).
+    pub frames_smoothed: usize,
+}
+
+/// The blocks' names, in [`SmoothReport::sigma_rad`] order.
+pub const BLOCK_NAMES: [&str; 3] = ["waist", "right arm", "left arm"];
+
+/// Smooths a take's solved frames (module docs). `model` must be the one they were solved
+/// with (its elbow axes weight the arms' measurements).
+pub fn smooth_frames(
+    frames: &[BodyFrame],
+    model: &BodyModel,
+    config: &SmootherConfig,
+) -> (Vec<BodyFrame>, SmoothReport) {
+    smooth_windowed(frames, model, config, WINDOW_FRAMES)
+}
+
+/// [`smooth_frames`] in windows of `window` frames.
+fn smooth_windowed(
+    frames: &[BodyFrame],
+    model: &BodyModel,
+    config: &SmootherConfig,
+    window: usize,
+) -> (Vec<BodyFrame>, SmoothReport) {
+    let n = frames.len();
+    let mut joints: Vec<[f64; JointVariables::COUNT]> =
+        frames.iter().map(|f| f.joints.to_array()).collect();
+    let mut changed = vec![false; n];
+    let refused = refused_frames(frames);
+    let mut sigma_rad = [None; 3];
+
+    // The waist: pelvis and torso sensors.
+    let measured: Vec<bool> = (0..n)
+        .map(|k| {
+            !refused[k]
+                && !frames[k].gaps[Segment::Pelvis]
+                && !frames[k].gaps[Segment::Torso]
+                && frames[k].joints.waist.iter().all(|v| v.is_finite())
+        })
+        .collect();
+    sigma_rad[0] = smooth_block::<3>(
+        frames,
+        &measured,
+        config,
+        &mut joints,
+        &mut changed,
+        (0, window),
+        &Block {
+            unwrap: |q: Vec3, r: Vec3| core_smooth::unwrap_rotvec(&q, &r),
+            whiten: |mid: &Vec3, d: &Vec3| Some(core_smooth::waist_whitened(mid, d)),
+            cov: |q: &Vec3, s| core_smooth::waist_covariance(q, s),
+        },
+    );
+    for (b, side) in [(1, Side::Right), (2, Side::Left)] {
+        let axis = model.arms[side].elbow_axis_in_upper_arm;
+        let measured: Vec<bool> = (0..n)
+            .map(|k| {
+                let f = &frames[k];
+                !refused[k]
+                    && !f.gaps[Segment::Torso]
+                    && !f.gaps[side.upper_arm()]
+                    && !f.gaps[side.forearm()]
+                    && f.joints.shoulder[side].iter().all(|v| v.is_finite())
+                    && f.joints.elbow_rad[side].is_finite()
+            })
+            .collect();
+        sigma_rad[b] = smooth_block::<4>(
+            frames,
+            &measured,
+            config,
+            &mut joints,
+            &mut changed,
+            (core_smooth::BLOCKS[b].start, window),
+            &Block {
+                unwrap: |q: SVector<f64, 4>, r: SVector<f64, 4>| {
+                    let s = core_smooth::unwrap_rotvec(
+                        &Vec3::new(q[0], q[1], q[2]),
+                        &Vec3::new(r[0], r[1], r[2]),
+                    );
+                    Vector4::new(s.x, s.y, s.z, core_smooth::unwrap_angle(q[3], r[3]))
+                },
+                whiten: |mid: &SVector<f64, 4>, d: &SVector<f64, 4>| {
+                    core_smooth::arm_whitened(&axis, &Vec3::new(mid[0], mid[1], mid[2]), d)
+                },
+                cov: |q: &SVector<f64, 4>, s| {
+                    core_smooth::arm_covariance(&axis, &Vec3::new(q[0], q[1], q[2]), s)
+                },
+            },
+        );
+    }
+
+    let mut frames_smoothed = 0;
+    let out = frames
+        .iter()
+        .zip(&joints)
+        .zip(&changed)
+        .map(|((f, q), changed)| {
+            if !*changed {
+                return *f;
+            }
+            frames_smoothed += 1;
+            let q = core_smooth::wrap_joints(&JointVariables::from_array(q));
+            let pelvis = f.pose.world_from_segment[Segment::Pelvis];
+            BodyFrame {
+                joints: q,
+                pose: forward(model, &pelvis, &q),
+                ..*f
+            }
+        })
+        .collect();
+    (
+        out,
+        SmoothReport {
+            sigma_rad,
+            frames_smoothed,
+        },
+    )
+}
+
+/// The frames whose solve [`crate::pipeline::FrameSolver`] refused: the previous frame's
+/// joints repeated bit for bit, every residual exactly zero.
+fn refused_frames(frames: &[BodyFrame]) -> Vec<bool> {
+    let mut out = vec![false; frames.len()];
+    for k in 1..frames.len() {
+        let (a, b) = (&frames[k - 1], &frames[k]);
+        out[k] = b.joints.to_array().map(f64::to_bits) == a.joints.to_array().map(f64::to_bits)
+            && b.residual_rad.iter().all(|(_, r)| *r == 0.0);
+    }
+    out
+}
+
+/// How one block's variables are unwrapped, whitened and weighted.
+struct Block<U, W, C> {
+    /// The equivalent of the first argument closest to the second.
+    unwrap: U,
+    /// A second difference whitened at the middle frame's value.
+    whiten: W,
+    /// The measurement covariance at a value for a σ.
+    cov: C,
+}
+
+/// Smooths the `N` variables starting at `offset` of `joints` (in place, marking `changed`);
+/// returns the σ measured, `None` (block left as it is) when too few frames measure it.
+fn smooth_block<const N: usize>(
+    frames: &[BodyFrame],
+    measured: &[bool],
+    config: &SmootherConfig,
+    joints: &mut [[f64; JointVariables::COUNT]],
+    changed: &mut [bool],
+    (offset, window): (usize, usize),
+    block: &Block<
+        impl Fn(SVector<f64, N>, SVector<f64, N>) -> SVector<f64, N>,
+        impl Fn(&SVector<f64, N>, &SVector<f64, N>) -> Option<SVector<f64, N>>,
+        impl Fn(&SVector<f64, N>, f64) -> SMatrix<f64, N, N>,
+    >,
+) -> Option<f64> {
+    let n = frames.len();
+    let get = |q: &[f64; JointVariables::COUNT]| SVector::<f64, N>::from_fn(|i, _| q[offset + i]);
+    // One continuous branch: each frame's value closest to the previous frame's.
+    let mut unwrapped: Vec<SVector<f64, N>> = Vec::with_capacity(n);
+    for (k, q) in joints.iter().enumerate() {
+        let v = get(q);
+        let v = match unwrapped.last() {
+            Some(prev) if measured[k] => (block.unwrap)(v, *prev),
+            Some(prev) => *prev,
+            None => v,
+        };
+        unwrapped.push(v);
+    }
+    // σ from the whitened second differences of measured triplets.
+    let mut values = Vec::with_capacity(N * n);
+    for k in 1..n.saturating_sub(1) {
+        if !(measured[k - 1] && measured[k] && measured[k + 1]) {
+            continue;
+        }
+        let (dt0, dt1) = (
+            frames[k].t_secs - frames[k - 1].t_secs,
+            frames[k + 1].t_secs - frames[k].t_secs,
+        );
+        if !(dt0 > 0.0 && dt1 > 0.0 && dt0 <= config.max_gap_secs && dt1 <= config.max_gap_secs) {
+            continue;
+        }
+        let d = unwrapped[k + 1] - unwrapped[k] * 2.0 + unwrapped[k - 1];
+        if let Some(w) = (block.whiten)(&unwrapped[k], &d) {
+            values.extend(w.iter());
+        }
+    }
+    let sigma = core_smooth::sigma_from_whitened(&mut values)?;
+    let samples: Vec<Sample<N>> = (0..n)
+        .map(|k| Sample {
+            t_secs: frames[k].t_secs,
+            measurement: measured[k].then(|| Measurement {
+                q: unwrapped[k],
+                cov: (block.cov)(&unwrapped[k], sigma),
+            }),
+        })
+        .collect();
+    let window = window.clamp(1, n.max(1));
+    let mut scratch = vec![Scratch::<N>::default(); window + 2 * OVERLAP_FRAMES];
+    let mut out = vec![Smoothed::<N>::default(); window + 2 * OVERLAP_FRAMES];
+    let mut start = 0;
+    while start < n {
+        let end = (start + window).min(n);
+        let (a, b) = (
+            start.saturating_sub(OVERLAP_FRAMES),
+            (end + OVERLAP_FRAMES).min(n),
+        );
+        let len = b - a;
+        if core_smooth::smooth(&samples[a..b], config, &mut scratch[..len], &mut out[..len]).is_ok()
+        {
+            for k in start..end {
+                let s = &out[k - a];
+                if s.estimated {
+                    for i in 0..N {
+                        joints[k][offset + i] = s.q[i];
+                    }
+                    changed[k] = true;
+                }
+            }
+        }
+        start = end;
+    }
+    Some(sigma)
+}
+
+#[cfg(test)]
+mod tests;
