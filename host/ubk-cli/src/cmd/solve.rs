@@ -16,6 +16,7 @@ use ubk_host::export::{ExportFormat, export_file};
 use ubk_host::offline::{solve_capture, solve_capture_parallel, solve_rows};
 use ubk_host::pipeline::BodyFrame;
 use ubk_host::refuse::{ScaleCorrection, refuse_capture};
+use ubk_host::smooth::{BLOCK_NAMES, SmoothReport, SmootherConfig, smooth_frames};
 use ubk_host::sto::{UpAxis, default_sto_column, read_sto};
 
 /// Arguments of `ubk solve`.
@@ -86,6 +87,11 @@ pub struct Args {
     /// for each such segment instead of refusing.
     #[arg(long)]
     pub allow_missing: bool,
+    /// Solve every frame on its own, as the live pipeline does, instead of smoothing the
+    /// whole take (the default: see docs/SMOOTHER.md). With `--threads 1` this reproduces
+    /// the live pipeline's output bit for bit.
+    #[arg(long)]
+    pub per_frame: bool,
 }
 
 fn parse_window(s: &str) -> Result<(f64, f64), String> {
@@ -248,11 +254,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     };
     solving.finish_and_clear();
     let Solved {
-        frames,
+        mut frames,
         calibration,
         model,
         functional,
     } = solved.with_context(|| input.clone())?;
+    if !args.per_frame {
+        let (smoothed, report) = smooth_frames(&frames, &model, &SmootherConfig::default());
+        frames = smoothed;
+        eprintln!("{}", smooth_summary(&report));
+    }
     if frames.is_empty() {
         bail!(
             "{input}: no frames could be solved (no board streamed long enough to make one); \
@@ -496,6 +507,24 @@ fn solve_recording(
         model: used,
         functional,
     })
+}
+
+/// The smoother's line for the user: the noise it measured per block.
+fn smooth_summary(report: &SmoothReport) -> String {
+    let blocks: Vec<String> = BLOCK_NAMES
+        .iter()
+        .zip(report.sigma_rad)
+        .map(|(name, s)| match s {
+            Some(s) => format!("{name} {:.2}°", s.to_degrees()),
+            None => format!("{name} per-frame (too few frames)"),
+        })
+        .collect();
+    format!(
+        "smoother: {} frames smoothed; orientation noise measured from the take: {} \
+         (--per-frame to solve each frame on its own)",
+        report.frames_smoothed,
+        blocks.join(", ")
+    )
 }
 
 /// Seconds for a message: one decimal when that is exact (`30.0`), else in full (`0.25`).
