@@ -53,6 +53,9 @@ enum BenchCommand {
     Pipeline(cmd::bench_pipeline::Args),
     /// The firmware under QEMU: Cortex-M3 instructions per fusion update, flash and RAM.
     Firmware(cmd::bench_firmware::Args),
+    /// Offline solves: cost per frame (`.sto`, recording, smoother) and per-frame against
+    /// smoothed accuracy on synthetic takes.
+    Solve(cmd::bench_solve::Args),
 }
 
 #[derive(Subcommand)]
@@ -116,6 +119,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             BenchCommand::Fusion(args) => cmd::bench_fusion::run(args),
             BenchCommand::Pipeline(args) => cmd::bench_pipeline::run(args),
             BenchCommand::Firmware(args) => cmd::bench_firmware::run(args),
+            BenchCommand::Solve(args) => cmd::bench_solve::run(args),
         },
         Command::Eval(eval) => match eval {
             EvalCommand::Fusion(args) => cmd::eval_fusion::run(args),

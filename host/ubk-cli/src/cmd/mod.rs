@@ -5,6 +5,7 @@ pub mod bench_fusion;
 pub mod bench_ik;
 pub mod bench_pipeline;
 pub mod bench_proto;
+pub mod bench_solve;
 pub mod calibrate_boards;
 pub mod eval_fusion;
 pub mod eval_paper;

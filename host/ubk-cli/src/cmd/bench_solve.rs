@@ -1,0 +1,488 @@
+//! `ubk bench solve`: what an offline solve costs, and what the smoother buys.
+//!
+//! * **Cost** (one thread, process start excluded): the library calls `ubk solve` makes —
+//!   read the input, solve every frame, write a CSV to a temporary file — on a generated
+//!   `.sto` (100 Hz) and on a simulated recording (200 Hz), per-frame mode; and the
+//!   smoother's own cost per frame ([`ubk_host::smooth::smooth_frames`], everything included:
+//!   unwrap, noise estimate, the three blocks, forward kinematics).
+//! * **Accuracy**: synthetic takes made by forward kinematics of simulator motion at 100 Hz
+//!   (through non-trivial sensor mounts), with white orientation noise of σ = 0, 1, 2, 5° per
+//!   axis on every sensor, or with slowly varying (drift-like) errors of the same rms per axis
+//!   (each sensor's error a sum of three sinusoids per axis with periods of 4–30 s), solved
+//!   per frame and smoothed; RMS errors against the truth: elbows (angle), shoulders (angle
+//!   of the rotation between solved and true), wrists (cm, 3D). Motions: the simulator's
+//!   random script 1, the fastest of the simulator's scripts (by peak joint speed), and
+//!   real motion from BROAD (each shoulder moves as a trial's optically measured sensor
+//!   orientation, at its own 285.7 Hz) when `../shared/data/broad` is there.
+//!
+//! Deterministic (fixed seeds). Prints a table, then one JSON object as the last line.
+
+use std::hint::black_box;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{Context, anyhow, bail};
+use ubk_core::kinematics::{JointVariables, forward};
+use ubk_core::model::{BodyModel, Segment, SegmentMap, Side, Sides};
+use ubk_core::so3;
+use ubk_core::types::{Quat, Vec3};
+use ubk_host::capture::Capture;
+use ubk_host::export::export_file;
+use ubk_host::offline::{solve_capture, solve_rows};
+use ubk_host::pipeline::{BodyFrame, FrameSolver};
+use ubk_host::smooth::{SmootherConfig, smooth_frames};
+use ubk_host::sto::{UpAxis, default_sto_column, read_sto};
+use ubk_sim::motion::{Motion, MotionScript};
+use ubk_sim::rig::{OfflineRun, RigConfig};
+use ubk_sim::rng::SimRng;
+
+/// Arguments of `ubk bench solve`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// Frames of the generated `.sto` (100 Hz).
+    #[arg(long, default_value_t = 30_000)]
+    pub frames: usize,
+    /// Seconds of the simulated recording (200 Hz: 100 s is 20,000 frames).
+    #[arg(long, default_value_t = 100.0)]
+    pub recording_secs: f64,
+    /// Directory of the BROAD trials (skipped if absent).
+    #[arg(long, default_value = "../shared/data/broad")]
+    pub broad: PathBuf,
+}
+
+const RATE_HZ: f64 = 100.0;
+
+/// Non-trivial sensor mounts, as a calibration would find them.
+fn mounts() -> SegmentMap<Quat> {
+    SegmentMap::from_fn(|s| {
+        let i = s.index() as f64;
+        so3::exp_quat(&Vec3::new(0.3 * i - 0.7, 0.5 - 0.2 * i, 0.9 * (i - 2.5)))
+    })
+}
+
+/// A take's truth: times, pelvis orientations and joint variables.
+struct Truth {
+    name: String,
+    t_secs: Vec<f64>,
+    pelvis: Vec<Quat>,
+    joints: Vec<JointVariables>,
+}
+
+/// `frames` of a simulator script at 100 Hz.
+fn script_truth(script: MotionScript, frames: usize) -> Truth {
+    let motion = Motion::new(script);
+    let mut t = Truth {
+        name: script.name(),
+        t_secs: Vec::new(),
+        pelvis: Vec::new(),
+        joints: Vec::new(),
+    };
+    for k in 0..frames {
+        let time = k as f64 / RATE_HZ;
+        let p = motion.pose_at(time);
+        t.t_secs.push(time);
+        t.pelvis.push(p.world_from_pelvis);
+        t.joints.push(p.joints);
+    }
+    t
+}
+
+/// Peak joint speed of a script (rad/s, any variable).
+fn peak_speed(script: MotionScript) -> f64 {
+    let motion = Motion::new(script);
+    let dt = 0.01;
+    let mut peak = 0.0_f64;
+    let mut prev = motion.pose_at(0.0).joints.to_array();
+    let mut t = dt;
+    while t < motion.duration_secs() {
+        let q = motion.pose_at(t).joints.to_array();
+        for (a, b) in q.iter().zip(prev) {
+            peak = peak.max((a - b).abs() / dt);
+        }
+        prev = q;
+        t += dt;
+    }
+    peak
+}
+
+/// Real motion: each shoulder turns as a BROAD trial's optical reference orientation
+/// (relative to its first valid sample), the elbows and waist as the random script's.
+fn broad_truth(dir: &Path, right: &str, left: &str, frames: usize) -> anyhow::Result<Truth> {
+    let read = |name: &str| {
+        let path = dir.join(format!("{name}.csv.gz"));
+        ubk_host::broad::read_trial(&path).map_err(|e| anyhow!("{}: {e}", path.display()))
+    };
+    let (r, l) = (read(right)?, read(left)?);
+    let valid = |s: &ubk_host::broad::BroadSample| s.truth_wxyz.iter().all(|v| v.is_finite());
+    let to_quat = |w: &[f64; 4]| {
+        let mut q = Quat::identity().into_inner();
+        (q.w, q.i, q.j, q.k) = (w[0], w[1], w[2], w[3]);
+        Quat::from_quaternion(q)
+    };
+    let (Some(r0), Some(l0)) = (
+        r.samples.iter().find(|s| valid(s)),
+        l.samples.iter().find(|s| valid(s)),
+    ) else {
+        bail!("BROAD trials {right}, {left}: no optical reference");
+    };
+    let (r0, l0) = (to_quat(&r0.truth_wxyz), to_quat(&l0.truth_wxyz));
+    // A hanging arm: the trial's rotation applied about the relaxed shoulder pose.
+    let base = Vec3::new(0.0, -0.35, 0.0);
+    let other = Motion::new(MotionScript::Random { seed: 1 });
+    let mut t = Truth {
+        name: format!("broad {right} / {left}"),
+        t_secs: Vec::new(),
+        pelvis: Vec::new(),
+        joints: Vec::new(),
+    };
+    let mut last_r = Vec3::zeros();
+    let mut last_l = Vec3::zeros();
+    for (a, b) in r.samples.iter().zip(&l.samples) {
+        if t.t_secs.len() >= frames {
+            break;
+        }
+        if !valid(a) || !valid(b) {
+            continue;
+        }
+        let time = a.t_secs;
+        let p = other.pose_at(3.0 + time);
+        let mut q = p.joints;
+        let sr = so3::log_quat(&(so3::exp_quat(&base) * r0.inverse() * to_quat(&a.truth_wxyz)));
+        let sl = so3::log_quat(&(so3::exp_quat(&base) * l0.inverse() * to_quat(&b.truth_wxyz)));
+        last_r = ubk_core::smooth::unwrap_rotvec(&sr, &last_r);
+        last_l = ubk_core::smooth::unwrap_rotvec(&sl, &last_l);
+        q.shoulder = Sides {
+            right: last_r,
+            left: last_l,
+        };
+        t.t_secs.push(time);
+        t.pelvis.push(p.world_from_pelvis);
+        t.joints.push(q);
+    }
+    Ok(t)
+}
+
+/// An error on the sensors.
+#[derive(Debug, Clone, Copy)]
+enum Noise {
+    /// White, σ per axis (rad).
+    White(f64),
+    /// Slowly varying, rms per axis (rad).
+    Drift(f64),
+}
+
+impl Noise {
+    fn label(&self) -> String {
+        match self {
+            Noise::White(s) => format!("white {:.0}°", s.to_degrees()),
+            Noise::Drift(s) => format!("drift {:.0}°", s.to_degrees()),
+        }
+    }
+}
+
+/// The drift-like error of one sensor: per axis three sinusoids (periods 4–30 s, random
+/// phases), scaled to an rms of `rms` per axis.
+struct Drift {
+    terms: [[(f64, f64); 3]; 3],
+}
+
+impl Drift {
+    fn new(rng: &mut SimRng) -> Self {
+        Self {
+            terms: std::array::from_fn(|_| {
+                std::array::from_fn(|_| {
+                    (
+                        std::f64::consts::TAU / rng.range(4.0, 30.0),
+                        rng.range(0.0, std::f64::consts::TAU),
+                    )
+                })
+            }),
+        }
+    }
+
+    fn at(&self, t: f64, rms: f64) -> Vec3 {
+        // Three unit sinusoids have an rms of √(3/2).
+        let k = rms / 1.5f64.sqrt();
+        Vec3::from_fn(|i, _| {
+            k * self.terms[i]
+                .iter()
+                .map(|(w, p)| (w * t + p).sin())
+                .sum::<f64>()
+        })
+    }
+}
+
+/// Per-frame and smoothed RMS errors of one take.
+#[derive(Debug, Clone, Copy, Default)]
+struct Errors {
+    elbow_deg: f64,
+    shoulder_deg: f64,
+    wrist_cm: f64,
+}
+
+fn errors(frames: &[BodyFrame], truth: &Truth, model: &BodyModel) -> Errors {
+    let (mut e, mut s, mut w) = (0.0, 0.0, 0.0);
+    for ((f, q), pelvis) in frames.iter().zip(&truth.joints).zip(&truth.pelvis) {
+        let true_pose = forward(model, pelvis, q);
+        for side in Side::ALL {
+            e += (f.joints.elbow_rad[side] - q.elbow_rad[side]).powi(2);
+            s += so3::exp_quat(&f.joints.shoulder[side])
+                .angle_to(&so3::exp_quat(&q.shoulder[side]))
+                .powi(2);
+            w += (f.pose.wrist_in_world_m[side] - true_pose.wrist_in_world_m[side]).norm_squared();
+        }
+    }
+    let n = (2 * frames.len().max(1)) as f64;
+    Errors {
+        elbow_deg: (e / n).sqrt().to_degrees(),
+        shoulder_deg: (s / n).sqrt().to_degrees(),
+        wrist_cm: 100.0 * (w / n).sqrt(),
+    }
+}
+
+/// One accuracy row.
+struct Row {
+    take: String,
+    noise: String,
+    per_frame: Errors,
+    smoothed: Errors,
+}
+
+fn accuracy(truth: &Truth, noise: Noise, model: &BodyModel, seed: u64) -> Row {
+    let mut rng = SimRng::new(seed);
+    let drifts: Vec<Drift> = Segment::ALL.iter().map(|_| Drift::new(&mut rng)).collect();
+    let mut solver = FrameSolver::new(*model);
+    let no = SegmentMap::splat(false);
+    let frames: Vec<BodyFrame> = (0..truth.t_secs.len())
+        .map(|k| {
+            let t = truth.t_secs[k];
+            let clean = forward(model, &truth.pelvis[k], &truth.joints[k]).world_from_sensor(model);
+            let sensors = SegmentMap::from_fn(|s| {
+                let e = match noise {
+                    Noise::White(sigma) => rng.normal3(sigma),
+                    Noise::Drift(rms) => drifts[s.index()].at(t, rms),
+                };
+                clean[s] * so3::exp_quat(&e)
+            });
+            solver.solve(t, &sensors, no, no)
+        })
+        .collect();
+    let (smoothed, _) = smooth_frames(&frames, model, &SmootherConfig::default());
+    Row {
+        take: truth.name.clone(),
+        noise: noise.label(),
+        per_frame: errors(&frames, truth, model),
+        smoothed: errors(&smoothed, truth, model),
+    }
+}
+
+/// A 100 Hz `.sto` of `frames` rows (y up) of the random script with 1° of white noise.
+fn sto_text(model: &BodyModel, frames: usize) -> String {
+    let truth = script_truth(MotionScript::Random { seed: 1 }, frames);
+    let mut rng = SimRng::new(5);
+    let y_from_z = so3::exp_quat(&Vec3::new(-std::f64::consts::FRAC_PI_2, 0.0, 0.0));
+    let columns: Vec<&str> = Segment::ALL
+        .iter()
+        .map(|s| default_sto_column(*s))
+        .collect();
+    let mut text = format!(
+        "DataRate=100.000000\nDataType=Quaternion\nversion=3\nOpenSimVersion=4.4\nendheader\ntime\t{}\n",
+        columns.join("\t")
+    );
+    for k in 0..frames {
+        let pose = forward(model, &truth.pelvis[k], &truth.joints[k]);
+        text.push_str(&format!("{:.5}", truth.t_secs[k]));
+        for s in Segment::ALL {
+            let w = y_from_z
+                * model.world_from_sensor(s, &pose.world_from_segment[s])
+                * so3::exp_quat(&rng.normal3(1f64.to_radians()));
+            text.push_str(&format!("\t{:.9},{:.9},{:.9},{:.9}", w.w, w.i, w.j, w.k));
+        }
+        text.push('\n');
+    }
+    text
+}
+
+/// Microseconds per frame of `f`, which returns the frames it handled (best of `passes`).
+fn time_per_frame(
+    passes: usize,
+    mut f: impl FnMut() -> anyhow::Result<usize>,
+) -> anyhow::Result<f64> {
+    let mut best = f64::INFINITY;
+    for _ in 0..passes {
+        let t0 = Instant::now();
+        let n = f()?;
+        let dt = t0.elapsed().as_secs_f64();
+        best = best.min(1e6 * dt / n.max(1) as f64);
+    }
+    Ok(best)
+}
+
+/// Runs the benchmark.
+pub fn run(args: Args) -> anyhow::Result<()> {
+    if args.frames < 100 || args.recording_secs < 5.0 {
+        bail!("need at least 100 frames and 5 s of recording");
+    }
+    let model = BodyModel::from_height(1.75)
+        .context("body height")?
+        .with_mounts(mounts());
+    let tmp = std::env::temp_dir().join(format!("ubk-bench-solve-{}", std::process::id()));
+    std::fs::create_dir_all(&tmp).with_context(|| tmp.display().to_string())?;
+    let result = bench(&args, &model, &tmp);
+    let _ = std::fs::remove_dir_all(&tmp);
+    result
+}
+
+fn bench(args: &Args, model: &BodyModel, tmp: &Path) -> anyhow::Result<()> {
+    // Cost: the `.sto`.
+    let sto_path = tmp.join("take.sto");
+    std::fs::write(&sto_path, sto_text(model, args.frames))
+        .with_context(|| sto_path.display().to_string())?;
+    let csv = tmp.join("out.csv");
+    let names = SegmentMap::from_fn(|s| default_sto_column(s).to_string());
+    let mut sto_frames = Vec::new();
+    let sto_us = time_per_frame(3, || {
+        let text = std::fs::read_to_string(&sto_path)?;
+        let rows = read_sto(&text, &names, UpAxis::Y).map_err(|e| anyhow!("{e}"))?;
+        let (frames, _) = solve_rows(&rows, model, None, &mut |_| {});
+        export_file(&csv, &frames, model, &mut |_| {}).map_err(|e| anyhow!("{e}"))?;
+        let n = frames.len();
+        sto_frames = frames;
+        Ok(n)
+    })?;
+    let smooth_us = time_per_frame(3, || {
+        let (f, _) = smooth_frames(black_box(&sto_frames), model, &SmootherConfig::default());
+        Ok(f.len())
+    })?;
+
+    // Cost: a simulated recording.
+    let config = RigConfig::realistic(MotionScript::Random { seed: 1 }, 3);
+    let sim = OfflineRun::generate(&config, Some(args.recording_secs))
+        .ok_or_else(|| anyhow!("could not build the simulated rig"))?;
+    let rec_path = tmp.join("take.ubkrec");
+    Capture::from_simulation(&sim)
+        .write(&rec_path)
+        .map_err(|e| anyhow!("{}: {e}", rec_path.display()))?;
+    let mut recording_frames = 0;
+    let recording_us = time_per_frame(2, || {
+        let capture = Capture::read(&rec_path).map_err(|e| anyhow!("{e}"))?;
+        let m = capture
+            .calibrated_model
+            .or(capture.body_model)
+            .unwrap_or(*model);
+        let (frames, _) = solve_capture(&capture, &m, None, &mut |_| {});
+        export_file(&csv, &frames, &m, &mut |_| {}).map_err(|e| anyhow!("{e}"))?;
+        recording_frames = frames.len();
+        Ok(frames.len())
+    })?;
+
+    // Accuracy.
+    let take_frames = 6000;
+    let random = script_truth(MotionScript::Random { seed: 1 }, take_frames);
+    let candidates = MotionScript::PAPER
+        .into_iter()
+        .chain((1..=5).map(|seed| MotionScript::Random { seed }));
+    let fastest = candidates
+        .map(|s| (peak_speed(s), s))
+        .fold((0.0, MotionScript::ForearmRaise), |a, b| {
+            if b.0 > a.0 { b } else { a }
+        });
+    let fastest_truth = script_truth(fastest.1, take_frames);
+    let mut rows = Vec::new();
+    let deg = f64::to_radians;
+    for sigma in [0.0, 1.0, 2.0, 5.0] {
+        rows.push(accuracy(&random, Noise::White(deg(sigma)), model, 10));
+    }
+    for rms in [1.0, 2.0, 5.0] {
+        rows.push(accuracy(&random, Noise::Drift(deg(rms)), model, 11));
+    }
+    for noise in [Noise::White(deg(2.0)), Noise::Drift(deg(2.0))] {
+        rows.push(accuracy(&fastest_truth, noise, model, 12));
+    }
+    let broad = if args.broad.is_dir() {
+        let b = broad_truth(
+            &args.broad,
+            "21_undisturbed_fast_combined",
+            "07_undisturbed_fast_rotation_B",
+            12_000,
+        )?;
+        for noise in [Noise::White(deg(2.0)), Noise::Drift(deg(2.0))] {
+            rows.push(accuracy(&b, noise, model, 13));
+        }
+        true
+    } else {
+        eprintln!(
+            "warning: {}: no BROAD trials there; the real-motion rows are left out",
+            args.broad.display()
+        );
+        false
+    };
+
+    println!(
+        "ubk bench solve: .sto {} frames at {RATE_HZ} Hz, recording {} frames ({} s at 200 Hz), one thread",
+        sto_frames.len(),
+        recording_frames,
+        args.recording_secs
+    );
+    println!("{:<34} {:>10}", "figure", "value");
+    println!("{:<34} {:>10.2}", "sto_us_per_frame (per-frame)", sto_us);
+    println!(
+        "{:<34} {:>10.2}",
+        "recording_us_per_frame (per-frame)", recording_us
+    );
+    println!("{:<34} {:>10.2}", "smooth_us_per_frame", smooth_us);
+    println!(
+        "fastest simulator script: {} (peak joint speed {:.1} rad/s)",
+        fastest.1.name(),
+        fastest.0
+    );
+    println!();
+    println!(
+        "{:<44} {:<9} {:>21}   {:>21}",
+        "take", "error", "per-frame el/sh/wr", "smoothed el/sh/wr"
+    );
+    println!(
+        "{:<44} {:<9} {:>21}   {:>21}",
+        "", "", "(°, °, cm)", "(°, °, cm)"
+    );
+    for r in &rows {
+        let f = |e: &Errors| {
+            format!(
+                "{:>5.2} {:>5.2} {:>5.2}",
+                e.elbow_deg, e.shoulder_deg, e.wrist_cm
+            )
+        };
+        println!(
+            "{:<44} {:<9} {:>21}   {:>21}",
+            r.take,
+            r.noise,
+            f(&r.per_frame),
+            f(&r.smoothed)
+        );
+    }
+    let json_errors = |e: &Errors| {
+        serde_json::json!({
+            "elbow_rms_deg": e.elbow_deg,
+            "shoulder_rms_deg": e.shoulder_deg,
+            "wrist_rms_cm": e.wrist_cm,
+        })
+    };
+    let json = serde_json::json!({
+        "bench": "solve",
+        "sto_frames": sto_frames.len(),
+        "recording_frames": recording_frames,
+        "sto_us_per_frame": sto_us,
+        "recording_us_per_frame": recording_us,
+        "smooth_us_per_frame": smooth_us,
+        "fastest_script": fastest.1.name(),
+        "broad": broad,
+        "accuracy": rows.iter().map(|r| serde_json::json!({
+            "take": r.take,
+            "error": r.noise,
+            "per_frame": json_errors(&r.per_frame),
+            "smoothed": json_errors(&r.smoothed),
+        })).collect::<Vec<_>>(),
+    });
+    println!("{json}");
+    Ok(())
+}
