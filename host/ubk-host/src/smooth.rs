@@ -28,12 +28,12 @@ use crate::pipeline::BodyFrame;
 use nalgebra::{SMatrix, SVector, Vector4};
 use ubk_core::kinematics::{JointVariables, forward};
 use ubk_core::model::{BodyModel, Segment, Side};
-use ubk_core::smooth::{
-    self as core_smooth, Measurement, Sample, Scratch, Smoothed, SmootherConfig,
-};
+use ubk_core::smooth::{self as core_smooth, Measurement, Sample, Scratch, Smoothed};
+use ubk_core::so3;
 use ubk_core::types::Vec3;
 
-pub use ubk_core::smooth::SmootherConfig as Config;
+/// The smoother's settings (re-exported from ubk-core).
+pub use ubk_core::smooth::SmootherConfig;
 
 /// Frames smoothed at once (memory: about 0.5 kB per frame and arm).
 pub const WINDOW_FRAMES: usize = 16_384;
@@ -45,14 +45,18 @@ pub const OVERLAP_FRAMES: usize = 1_024;
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SmoothReport {
     /// σ measured per block (orientation noise per sensor axis, rad): waist, right arm, left
-    /// arm; `None` when the block had too few measured frames (it is then left per-frame).
-    pub sigma_rad: [Option<f64>; 3],
+    /// arm, pelvis; `None` when the block had too few measured frames (it is then left
+    /// per-frame).
+    pub sigma_rad: [Option<f64>; 4],
     /// Frames whose joints the smoother replaced (in at least one block).
     pub frames_smoothed: usize,
 }
 
 /// The blocks' names, in [`SmoothReport::sigma_rad`] order.
-pub const BLOCK_NAMES: [&str; 3] = ["waist", "right arm", "left arm"];
+pub const BLOCK_NAMES: [&str; 4] = ["waist", "right arm", "left arm", "pelvis"];
+
+/// Frames per chart of the pelvis orientation (module docs), and their overlap each side.
+pub const PELVIS_CHART_FRAMES: usize = 256;
 
 /// Smooths a take's solved frames (module docs). `model` must be the one they were solved
 /// with (its elbow axes weight the arms' measurements).
@@ -76,7 +80,7 @@ fn smooth_windowed(
         frames.iter().map(|f| f.joints.to_array()).collect();
     let mut changed = vec![false; n];
     let refused = refused_frames(frames);
-    let mut sigma_rad = [None; 3];
+    let mut sigma_rad = [None; 4];
 
     // The waist: pelvis and torso sensors.
     let measured: Vec<bool> = (0..n)
@@ -138,18 +142,25 @@ fn smooth_windowed(
         );
     }
 
+    let (pelvis, pelvis_sigma) = smooth_pelvis(frames, &refused, config, window);
+    sigma_rad[3] = pelvis_sigma;
+    for (c, p) in changed.iter_mut().zip(&pelvis) {
+        *c |= p.is_some();
+    }
+
     let mut frames_smoothed = 0;
     let out = frames
         .iter()
         .zip(&joints)
         .zip(&changed)
-        .map(|((f, q), changed)| {
+        .zip(&pelvis)
+        .map(|(((f, q), changed), smoothed_pelvis)| {
             if !*changed {
                 return *f;
             }
             frames_smoothed += 1;
             let q = core_smooth::wrap_joints(&JointVariables::from_array(q));
-            let pelvis = f.pose.world_from_segment[Segment::Pelvis];
+            let pelvis = smoothed_pelvis.unwrap_or(f.pose.world_from_segment[Segment::Pelvis]);
             BodyFrame {
                 joints: q,
                 pose: forward(model, &pelvis, &q),
@@ -164,6 +175,93 @@ fn smooth_windowed(
             frames_smoothed,
         },
     )
+}
+
+/// The pelvis orientation smoothed (the grounded root of forward kinematics: its own noise
+/// reaches every joint position). It turns freely, so it is smoothed in charts: per
+/// [`PELVIS_CHART_FRAMES`] frames, `x_k = log(R_c⁻¹ R_k)` about the chart's middle frame `R_c`
+/// (unwrapped along the chart), with covariance `σ² J_r⁻¹ J_r⁻ᵀ` of one sensor, and
+/// `R_c · exp(x̂_k)` back. Charts overlap by a quarter chart on each side (the smoother forgets
+/// within tens of ms). `None` where it has no estimate.
+fn smooth_pelvis(
+    frames: &[BodyFrame],
+    refused: &[bool],
+    config: &SmootherConfig,
+    window: usize,
+) -> (Vec<Option<ubk_core::types::Quat>>, Option<f64>) {
+    let n = frames.len();
+    let mut out = vec![None; n];
+    let rot = |k: usize| frames[k].pose.world_from_segment[Segment::Pelvis];
+    let measured: Vec<bool> = (0..n)
+        .map(|k| {
+            !refused[k]
+                && !frames[k].gaps[Segment::Pelvis]
+                && rot(k).coords.iter().all(|v| v.is_finite())
+        })
+        .collect();
+    // σ from the increments between neighbours (a local chart at each middle frame).
+    let mut values = Vec::with_capacity(3 * n);
+    for k in 1..n.saturating_sub(1) {
+        if !(measured[k - 1] && measured[k] && measured[k + 1]) {
+            continue;
+        }
+        let dt = (
+            frames[k].t_secs - frames[k - 1].t_secs,
+            frames[k + 1].t_secs - frames[k].t_secs,
+        );
+        if !(dt.0 > 0.0 && dt.1 > 0.0 && dt.0 <= config.max_gap_secs && dt.1 <= config.max_gap_secs)
+        {
+            continue;
+        }
+        let c = rot(k).inverse();
+        let (a, b) = (
+            so3::log_quat(&(c * rot(k - 1))),
+            so3::log_quat(&(c * rot(k + 1))),
+        );
+        // The second difference in the chart at k (x_k = 0): 6σ² per component for one
+        // sensor's white noise (J_r = I at the chart's origin).
+        values.extend((a + b).iter());
+    }
+    let Some(sigma) = core_smooth::sigma_from_whitened(&mut values) else {
+        return (out, None);
+    };
+    let chart = PELVIS_CHART_FRAMES.min(window.max(1));
+    let overlap = chart / 4;
+    let mut scratch = vec![Scratch::<3>::default(); chart + 2 * overlap];
+    let mut smoothed = vec![Smoothed::<3>::default(); chart + 2 * overlap];
+    let mut start = 0;
+    while start < n {
+        let end = (start + chart).min(n);
+        let (a, b) = (start.saturating_sub(overlap), (end + overlap).min(n));
+        let centre = rot((start + end) / 2);
+        let from_centre = centre.inverse();
+        let mut prev = Vec3::zeros();
+        let samples: Vec<Sample<3>> = (a..b)
+            .map(|k| {
+                let x = core_smooth::unwrap_rotvec(&so3::log_quat(&(from_centre * rot(k))), &prev);
+                prev = x;
+                Sample {
+                    t_secs: frames[k].t_secs,
+                    measurement: measured[k].then(|| Measurement {
+                        q: x,
+                        cov: core_smooth::waist_covariance(&x, sigma) * 0.5,
+                    }),
+                }
+            })
+            .collect();
+        let len = b - a;
+        if core_smooth::smooth(&samples, config, &mut scratch[..len], &mut smoothed[..len]).is_ok()
+        {
+            for k in start..end {
+                let s = &smoothed[k - a];
+                if s.estimated {
+                    out[k] = Some(centre * so3::exp_quat(&s.q));
+                }
+            }
+        }
+        start = end;
+    }
+    (out, Some(sigma))
 }
 
 /// The frames whose solve [`crate::pipeline::FrameSolver`] refused: the previous frame's

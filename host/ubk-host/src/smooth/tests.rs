@@ -89,7 +89,7 @@ fn rms_deg(frames: &[BodyFrame], truths: &[JointVariables], joint: usize) -> f64
 #[test]
 fn noise_free_frames_come_back_as_solved() {
     let (frames, _) = take(600, 0.0, false, 1);
-    let (smoothed, report) = smooth_frames(&frames, &model(), &Config::default());
+    let (smoothed, report) = smooth_frames(&frames, &model(), &SmootherConfig::default());
     assert_eq!(report.frames_smoothed, frames.len());
     for (a, b) in frames.iter().zip(&smoothed) {
         let (x, y) = (a.joints.to_array(), b.joints.to_array());
@@ -109,7 +109,7 @@ fn the_noise_is_measured_from_the_take_within_ten_percent() {
     for (deg, seed) in [(1.0, 2u64), (3.0, 3)] {
         let sigma = f64::to_radians(deg);
         let (frames, _) = take(3000, sigma, false, seed);
-        let (_, report) = smooth_frames(&frames, &model(), &Config::default());
+        let (_, report) = smooth_frames(&frames, &model(), &SmootherConfig::default());
         for (name, s) in BLOCK_NAMES.iter().zip(report.sigma_rad) {
             let s = s.unwrap();
             assert!(
@@ -124,7 +124,7 @@ fn the_noise_is_measured_from_the_take_within_ten_percent() {
 #[test]
 fn two_degrees_of_white_noise_lose_more_than_a_third() {
     let (frames, truths) = take(3000, 2f64.to_radians(), false, 4);
-    let (smoothed, _) = smooth_frames(&frames, &model(), &Config::default());
+    let (smoothed, _) = smooth_frames(&frames, &model(), &SmootherConfig::default());
     for joint in 0..5 {
         let (raw, s) = (
             rms_deg(&frames, &truths, joint),
@@ -146,7 +146,7 @@ fn a_shoulder_through_pi_is_smoothed_on_one_branch() {
         .filter(|w| (w[1].joints.shoulder.right - w[0].joints.shoulder.right).norm() > 1.0)
         .count();
     assert!(jumps > 2, "{jumps}");
-    let (smoothed, _) = smooth_frames(&frames, &model(), &Config::default());
+    let (smoothed, _) = smooth_frames(&frames, &model(), &SmootherConfig::default());
     let (raw, s) = (rms_deg(&frames, &truths, 1), rms_deg(&smoothed, &truths, 1));
     assert!(s < raw, "per-frame {raw:.2}° smoothed {s:.2}°");
     for f in &smoothed {
@@ -169,7 +169,7 @@ fn gaps_and_refused_frames_are_bridged_and_keep_their_flags() {
         residual_rad: SegmentMap::splat(0.0),
         ..held
     };
-    let (smoothed, _) = smooth_frames(&frames, &model(), &Config::default());
+    let (smoothed, _) = smooth_frames(&frames, &model(), &SmootherConfig::default());
     for k in 200..205 {
         assert!(smoothed[k].gaps[Segment::ForearmL]);
         // Bridged by the prior from the noisy frames on each side (the stale readings are
@@ -185,11 +185,11 @@ fn gaps_and_refused_frames_are_bridged_and_keep_their_flags() {
 fn empty_and_tiny_takes_are_returned_as_they_are() {
     for n in 0..3 {
         let (frames, _) = take(n, 1f64.to_radians(), false, 7);
-        let (smoothed, report) = smooth_frames(&frames, &model(), &Config::default());
+        let (smoothed, report) = smooth_frames(&frames, &model(), &SmootherConfig::default());
         assert_eq!(smoothed.len(), n);
         assert!(smoothed.iter().all(|f| f.joints.is_finite()));
         if n < 3 {
-            assert_eq!(report.sigma_rad, [None; 3]);
+            assert_eq!(report.sigma_rad, [None; 4]);
             assert_eq!(smoothed, frames);
         }
     }
@@ -198,8 +198,8 @@ fn empty_and_tiny_takes_are_returned_as_they_are() {
 #[test]
 fn windows_join_without_seams() {
     let (frames, _) = take(3000, 2f64.to_radians(), false, 8);
-    let (whole, _) = smooth_windowed(&frames, &model(), &Config::default(), 3000);
-    let (windowed, _) = smooth_windowed(&frames, &model(), &Config::default(), 700);
+    let (whole, _) = smooth_windowed(&frames, &model(), &SmootherConfig::default(), 3000);
+    let (windowed, _) = smooth_windowed(&frames, &model(), &SmootherConfig::default(), 700);
     for (a, b) in whole.iter().zip(&windowed) {
         let (x, y) = (a.joints.to_array(), b.joints.to_array());
         let d = x
