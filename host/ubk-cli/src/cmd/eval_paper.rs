@@ -51,6 +51,10 @@ pub struct Args {
     /// existed).
     #[arg(long, value_enum, default_value_t = Boards::Calibrated)]
     pub boards: Boards,
+    /// Smooth each solved take (`ubk solve`'s default for offline input, see
+    /// docs/SMOOTHER.md) before comparing it with the truth, instead of the per-frame solve.
+    #[arg(long)]
+    pub smooth: bool,
     /// Instead of the figures, decompose the joint error of one experiment (`--script`):
     /// the chain re-run at the boards with parts replaced by the simulator's truth.
     #[arg(long, hide = true)]
@@ -199,6 +203,7 @@ pub fn run_experiment(
     pose_error_deg: f64,
     functional: bool,
     boards: &BoardSetup,
+    smooth: bool,
 ) -> anyhow::Result<ExperimentResult> {
     let mut config = RigConfig::realistic(script, seed);
     config.errors = boards.errors;
@@ -237,13 +242,20 @@ pub fn run_experiment(
             calib.map_or(f64::NAN, |c| c.max_rate_rad_s.to_degrees())
         );
     }
-    let frames = match (functional, calib.as_ref().and_then(|c| c.model)) {
+    let calibrated = calib.as_ref().and_then(|c| c.model);
+    let (frames, solved_with) = match (functional, calibrated) {
         (true, Some(calibrated)) => {
             let streamed = streamed_orientations(&config)?;
             let (m, _) = ubk_host::calibration::functional_elbows(&calibrated, &streamed);
-            solve_capture(&capture, &m, None, &mut |_| {}).0
+            (solve_capture(&capture, &m, None, &mut |_| {}).0, m)
         }
-        _ => frames,
+        _ => (frames, calibrated.unwrap_or(host_model)),
+    };
+    let frames = if smooth {
+        let config = ubk_host::smooth::SmootherConfig::default();
+        ubk_host::smooth::smooth_frames(&frames, &solved_with, &config).0
+    } else {
+        frames
     };
     // The mapped host time runs the link's minimum delay behind the truth.
     let lag_secs = config.link.delay_mean_secs;
@@ -414,6 +426,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             args.pose_error_deg,
             args.functional,
             &boards,
+            args.smooth,
         )?);
         bar.inc(1);
     }
@@ -430,9 +443,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
     );
     println!(
-        "calibration pose error {}° per joint, functional step {}",
+        "calibration pose error {}° per joint, functional step {}, {}",
         args.pose_error_deg,
-        if args.functional { "on" } else { "off" }
+        if args.functional { "on" } else { "off" },
+        if args.smooth {
+            "smoothed (offline smoother)"
+        } else {
+            "per-frame solve"
+        }
     );
     match protocol {
         Protocol::OnePose => println!("calibration: {protocol_name}, seed {}", args.seed),
@@ -477,6 +495,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         "calibration": protocol_name,
         "pose_error_deg": args.pose_error_deg,
         "functional": args.functional,
+        "smoothed": args.smooth,
         "boards": match args.boards {
             Boards::Calibrated => "calibrated",
             Boards::Uncalibrated => "uncalibrated",

@@ -515,7 +515,7 @@ fn smooth_summary(report: &SmoothReport) -> String {
         .iter()
         .zip(report.sigma_rad)
         .map(|(name, s)| match s {
-            Some(s) => format!("{name} {:.2}°", s.to_degrees()),
+            Some(s) => format!("{name} {:.3}°", s.to_degrees()),
             None => format!("{name} per-frame (too few frames)"),
         })
         .collect();
