@@ -509,7 +509,7 @@ pub fn sigma_from_whitened(values: &mut [f64]) -> Option<f64> {
 /// continuous through `|q| = π`.
 pub fn unwrap_rotvec(q: &Vec3, reference: &Vec3) -> Vec3 {
     let n = q.norm();
-    if !(n > 1e-9) || !n.is_finite() {
+    if !n.is_finite() || n <= 1e-9 {
         return *q;
     }
     let unit = q / n;
@@ -539,7 +539,7 @@ pub fn unwrap_angle(a: f64, reference: f64) -> f64 {
 /// The rotation vector with `|q| ≤ π` for the same rotation (the IK's convention).
 pub fn wrap_rotvec(q: &Vec3) -> Vec3 {
     let n = q.norm();
-    if !(n > PI) || !n.is_finite() {
+    if !n.is_finite() || n <= PI {
         return *q;
     }
     // Remove whole turns, then take the equivalent vector of the other sign if past π.

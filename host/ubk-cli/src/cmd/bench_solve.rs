@@ -382,11 +382,12 @@ fn bench(args: &Args, model: &BodyModel, tmp: &Path) -> anyhow::Result<()> {
     let candidates = MotionScript::PAPER
         .into_iter()
         .chain((1..=5).map(|seed| MotionScript::Random { seed }));
-    let fastest = candidates
-        .map(|s| (peak_speed(s), s))
-        .fold((0.0, MotionScript::ForearmRaise), |a, b| {
-            if b.0 > a.0 { b } else { a }
-        });
+    let fastest =
+        candidates
+            .map(|s| (peak_speed(s), s))
+            .fold((0.0, MotionScript::ForearmRaise), |a, b| {
+                if b.0 > a.0 { b } else { a }
+            });
     let fastest_truth = script_truth(fastest.1, take_frames);
     let mut rows = Vec::new();
     let deg = f64::to_radians;

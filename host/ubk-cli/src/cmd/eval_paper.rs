@@ -195,6 +195,8 @@ pub enum Protocol {
 
 /// Runs one experiment: simulate with realistic errors, calibrate from the static window(s)
 /// of `protocol`, solve, compare from the start of the experiment's movement.
+// Each argument is one of `ubk eval paper`'s own settings, passed through as given.
+#[allow(clippy::too_many_arguments)]
 pub fn run_experiment(
     script: MotionScript,
     seed: u64,
