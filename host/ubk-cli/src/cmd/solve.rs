@@ -259,11 +259,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         model,
         functional,
     } = solved.with_context(|| input.clone())?;
-    if !args.per_frame {
-        let (smoothed, report) = smooth_frames(&frames, &model, &SmootherConfig::default());
-        frames = smoothed;
-        eprintln!("{}", smooth_summary(&report));
-    }
+
     if frames.is_empty() {
         bail!(
             "{input}: no frames could be solved (no board streamed long enough to make one); \
@@ -282,6 +278,21 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .with_context(|| input.clone())?;
     for w in coverage.warnings(args.allow_missing) {
         eprintln!("warning: {input}: {w}");
+    }
+    // Smoothed only once the input passed every check; reported once the output is written
+    // (a refusal stays one line).
+    let mut smoothed_summary = None;
+    if !args.per_frame {
+        let (smoothed, report) = smooth_frames(&frames, &model, &SmootherConfig::default());
+        if let Some(f) = smoothed.iter().find(|f| !f.joints.is_finite()) {
+            bail!(
+                "{input}: the smoother gave non-finite joint angles at {:.3} s; nothing was \
+                 written (--per-frame solves without it)",
+                f.t_secs
+            );
+        }
+        frames = smoothed;
+        smoothed_summary = Some(smooth_summary(&report));
     }
     if let Some(c) = &calibration {
         let heading = if c.heading_from_trunk_sensors {
@@ -323,6 +334,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         // A half-written export would pass for a result: take it away.
         let _ = std::fs::remove_file(&args.out);
         return Err(anyhow!("{}: {e}", args.out.display()));
+    }
+    if let Some(line) = smoothed_summary {
+        eprintln!("{line}");
     }
     let gaps = frames.iter().filter(|f| f.any_gap()).count();
     println!(
