@@ -93,7 +93,9 @@ report() {
 # docs, the fuzzer) run in the background at the lowest CPU priority while the host's tests
 # run: those tests wait on ptys and timers much of the time, and the niced jobs take only the
 # idle CPU, so the tests keep their pace. Each job writes its lines, stamped, to its own log;
-# bg_wait prints the log and books the job and its "==> " sub-steps in the table.
+# bg_wait prints the log and books the job and its "==> " sub-steps in the table. A job runs
+# without the clippy wrapper set below: the firmware, the fuzzer and the docs have their own
+# target directories, and the wrapper would only lint (or rebuild) them a second time.
 bg_names=()
 bg_pids=()
 bg_logs=()
@@ -112,7 +114,7 @@ bg_start() {
   bg_starts+=("$(now_ms)")
   (
     rc=0
-    nice -n 19 "$@" 2>&1 | stamp_lines || rc=$?
+    nice -n 19 env -u RUSTC_WORKSPACE_WRAPPER -u CLIPPY_ARGS "$@" 2>&1 | stamp_lines || rc=$?
     exit "$rc"
   ) >"$log" &
   bg_pids+=($!)
@@ -159,9 +161,6 @@ bg_stop_all() {
   done
   return 0
 }
-# A background job runs without the clippy wrapper below: the firmware, the fuzzer and the
-# docs have their own target directories and would only lint (or rebuild) twice with it.
-plain() { env -u RUSTC_WORKSPACE_WRAPPER -u CLIPPY_ARGS "$@"; }
 
 trap 'report $?' EXIT
 
@@ -192,7 +191,7 @@ step "clippy and the test build (host workspace, warnings are errors)"
 cargo test --workspace --all-targets --locked --no-run
 
 bg_start "firmware: both boards (format, clippy, release build with sizes); no_std gate" \
-  plain bash -c '
+  bash -c '
     set -euo pipefail
     bash firmware/scripts/ci.sh boards
     echo "==> no_std gate: the shared crates for the Cortex-M3"
@@ -201,7 +200,7 @@ bg_start "firmware: both boards (format, clippy, release build with sizes); no_s
     cargo build --locked -p ubk-proto -p ubk-drivers --target thumbv7m-none-eabi
   ' _ "$target_dir"
 bg_start "fuzz (the ubk-proto decoder for 60 s, cargo-fuzz on nightly); docs" \
-  plain bash -c '
+  bash -c '
     set -euo pipefail
     bash scripts/fuzz-proto.sh 60
     echo "==> docs: cargo doc, warnings are errors"
