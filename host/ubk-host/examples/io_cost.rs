@@ -20,7 +20,7 @@ use ubk_core::model::{BodyModel, Segment, SegmentMap, Sides};
 use ubk_core::so3;
 use ubk_core::types::Vec3;
 use ubk_host::capture::Capture;
-use ubk_host::export::export_file;
+use ubk_host::export::{export_file, write_bvh, write_csv, write_joints_mot, write_mot, write_sto};
 use ubk_host::offline::{solve_capture, solve_rows};
 use ubk_host::pipeline::BodyFrame;
 use ubk_host::sto::{UpAxis, default_sto_column, read_sto};
@@ -104,6 +104,22 @@ fn line(stage: &str, secs: f64, frames: usize) {
     );
 }
 
+/// Writes the export of `ending`'s format to `out` (no file: the cost of the text alone).
+fn write_to(
+    ending: &str,
+    out: &mut dyn std::io::Write,
+    frames: &[BodyFrame],
+    model: &BodyModel,
+) -> Result<(), ubk_host::export::ExportError> {
+    match ending {
+        ".csv" => write_csv(out, frames, &mut |_| {}),
+        ".mot" => write_mot(out, frames, &mut |_| {}),
+        "_joints.mot" => write_joints_mot(out, frames, &mut |_| {}),
+        ".sto" => write_sto(out, frames, model, &mut |_| {}),
+        _ => write_bvh(out, frames, model, &mut |_| {}),
+    }
+}
+
 /// Times every export of `frames` into `dir` (named `stem` + each format's ending); returns
 /// the CSV's seconds.
 fn time_exports(dir: &Path, stem: &str, frames: &[BodyFrame], model: &BodyModel) -> f64 {
@@ -121,6 +137,8 @@ fn time_exports(dir: &Path, stem: &str, frames: &[BodyFrame], model: &BodyModel)
             secs,
             frames.len(),
         );
+        let (text_secs, _) = fastest(|| write_to(ending, &mut std::io::sink(), frames, model));
+        line("  of which text (no file)", text_secs, frames.len());
         if ending == ".csv" {
             csv_secs = secs;
         }

@@ -1,6 +1,7 @@
 //! The BVH export.
 
 use super::grid::Grid;
+use super::text::Rows;
 use super::{ExportError, report};
 use std::io::Write;
 use ubk_core::model::{BodyModel, Segment, Side};
@@ -85,19 +86,24 @@ pub(super) fn write(
         (Some(Segment::UpperArmL), Segment::ForearmL),
     ];
     let n = grid.slots.len();
+    let mut row = Rows::new(out);
     for (i, slot) in grid.slots.iter().enumerate() {
         let w = &slot.frame.pose.world_from_segment;
-        let mut row = String::from("0.0000 0.0000 0.0000");
+        // The root's position: the pelvis stays at the origin.
+        row.text("0.0000 0.0000 0.0000");
         for (parent, child) in order {
             let local = match parent {
                 None => w[child],
                 Some(p) => w[p].inverse() * w[child],
             };
-            let [a, b, c] = euler_zxy_deg(&rot_bvh(&local));
-            row.push_str(&format!(" {a:.4} {b:.4} {c:.4}"));
+            for angle in euler_zxy_deg(&rot_bvh(&local)) {
+                row.byte(b' ');
+                row.fixed(angle, 4);
+            }
         }
-        writeln!(out, "{row}")?;
+        row.end_row()?;
         report(progress, i, n);
     }
+    row.finish()?;
     Ok(())
 }

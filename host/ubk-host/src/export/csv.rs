@@ -2,10 +2,10 @@
 
 use super::grid::Grid;
 use super::hold::{ANGLE_DEPENDS_ON, Point, orientation_depends_on, presentable, validity_cells};
+use super::text::Rows;
 use super::{
     CLINICAL_FULL_NAMES, ExportError, JOINT_NAMES, clinical_angles_full, continuous_wxyz, report,
 };
-use std::fmt::Write as _;
 use std::io::Write;
 use ubk_core::kinematics::BodyPose;
 use ubk_core::model::{Segment, SegmentMap, Side};
@@ -13,11 +13,10 @@ use ubk_core::types::{Quat, Vec3};
 
 /// Appends `,value` with `decimals`, or `,` (an empty cell, read as missing) when the value
 /// is not presentable or not finite.
-fn cell(row: &mut String, value: f64, decimals: usize, presentable: bool) {
-    row.push(',');
+fn cell(row: &mut Rows<'_>, value: f64, decimals: usize, presentable: bool) {
+    row.byte(b',');
     if presentable && value.is_finite() {
-        // Writing to a String cannot fail.
-        let _ = write!(row, "{value:.decimals$}");
+        row.fixed(value, decimals);
     }
 }
 
@@ -47,7 +46,7 @@ pub(super) fn header() -> Vec<String> {
 }
 
 /// Appends the three cells of a position.
-fn position(row: &mut String, p: &Vec3, presentable: bool) {
+fn position(row: &mut Rows<'_>, p: &Vec3, presentable: bool) {
     for v in [p.x, p.y, p.z] {
         cell(row, v, 5, presentable);
     }
@@ -71,12 +70,11 @@ pub(super) fn write(
 ) -> Result<(), ExportError> {
     writeln!(out, "{}", header().join(","))?;
     let n = grid.slots.len();
-    let mut row = String::new();
+    let mut row = Rows::new(out);
     let mut last_quat: SegmentMap<Option<Quat>> = SegmentMap::splat(None);
     for (i, slot) in grid.slots.iter().enumerate() {
         let f = slot.frame;
-        row.clear();
-        let _ = write!(row, "{:.6}", slot.t_secs);
+        row.fixed(slot.t_secs, 6);
         let shown = ANGLE_DEPENDS_ON.map(|d| presentable(slot, d));
         for (v, shown) in f.joints.to_array().into_iter().zip(shown) {
             cell(&mut row, v, 6, shown);
@@ -100,9 +98,10 @@ pub(super) fn write(
                 cell(&mut row, v, 8, shown);
             }
         }
-        validity_cells(&mut row, slot, ',');
-        writeln!(out, "{row}")?;
+        validity_cells(&mut row, slot, b',');
+        row.end_row()?;
         report(progress, i, n);
     }
+    row.finish()?;
     Ok(())
 }

@@ -2,6 +2,7 @@
 //! value depends on.
 
 use super::grid::GridFrame;
+use super::text::Rows;
 use ubk_core::model::{Segment, Side};
 
 /// The longest a segment may be invalid (held) while the values that depend on it are still
@@ -112,10 +113,9 @@ pub(super) fn presentable(slot: &GridFrame<'_>, depends_on: &[Segment]) -> bool 
 
 /// Appends the validity cells of `slot` to `row`, each after `separator`: `valid` (every
 /// segment), then one per segment in [`Segment::ALL`] order.
-pub(super) fn validity_cells(row: &mut String, slot: &GridFrame<'_>, separator: char) {
-    use std::fmt::Write as _;
-    let _ = write!(row, "{separator}{}", u8::from(slot.all_valid()));
-    for v in slot.valid.0 {
-        let _ = write!(row, "{separator}{}", u8::from(v));
+pub(super) fn validity_cells(row: &mut Rows<'_>, slot: &GridFrame<'_>, separator: u8) {
+    for v in std::iter::once(slot.all_valid()).chain(slot.valid.0) {
+        row.byte(separator);
+        row.byte(if v { b'1' } else { b'0' });
     }
 }

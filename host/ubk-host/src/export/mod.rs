@@ -58,6 +58,7 @@ pub mod opensim;
 mod orientations;
 #[cfg(test)]
 mod tests;
+mod text;
 
 pub use bvh::euler_zxy_deg;
 pub use grid::{FALLBACK_PERIOD_SECS, Grid, GridFrame, MAX_FILL_SECS, on_grid};

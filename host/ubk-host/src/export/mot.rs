@@ -4,18 +4,19 @@
 use super::grid::Grid;
 use super::hold::{ANGLE_DEPENDS_ON, RAJAGOPAL_DEPENDS_ON, presentable, validity_cells};
 use super::opensim::{RAJAGOPAL_COORDINATES, rajagopal_coordinates_rad};
+use super::text::Rows;
 use super::{CLINICAL_FULL_NAMES, ExportError, JOINT_NAMES, clinical_angles_full, report};
-use std::fmt::Write as _;
 use std::io::Write;
 use ubk_core::model::Segment;
 
 /// Appends `\tvalue` with four decimals, or `\tNaN` when the value is not presentable or not
 /// finite (OpenSim's reader for `version=2` files reads it as missing).
-fn cell(row: &mut String, value: f64, presentable: bool) {
+fn cell(row: &mut Rows<'_>, value: f64, presentable: bool) {
     if presentable && value.is_finite() {
-        let _ = write!(row, "\t{value:.4}");
+        row.byte(b'\t');
+        row.fixed(value, 4);
     } else {
-        row.push_str("\tNaN");
+        row.text("\tNaN");
     }
 }
 
@@ -54,20 +55,20 @@ pub(super) fn write_rajagopal(
     columns.extend(validity_columns());
     let n = grid.slots.len();
     header(out, n, &columns)?;
-    let mut row = String::new();
+    let mut row = Rows::new(out);
     let mut previous: Option<[f64; 16]> = None;
     for (i, slot) in grid.slots.iter().enumerate() {
         let q = rajagopal_coordinates_rad(&slot.frame.pose.world_from_segment, previous.as_ref());
         previous = Some(q);
-        row.clear();
-        let _ = write!(row, "{:.6}", slot.t_secs);
+        row.fixed(slot.t_secs, 6);
         for (v, depends_on) in q.into_iter().zip(RAJAGOPAL_DEPENDS_ON) {
             cell(&mut row, v.to_degrees(), presentable(slot, depends_on));
         }
-        validity_cells(&mut row, slot, '\t');
-        writeln!(out, "{row}")?;
+        validity_cells(&mut row, slot, b'\t');
+        row.end_row()?;
         report(progress, i, n);
     }
+    row.finish()?;
     Ok(())
 }
 
@@ -87,11 +88,10 @@ pub(super) fn write_joints(
     columns.extend(validity_columns());
     let n = grid.slots.len();
     header(out, n, &columns)?;
-    let mut row = String::new();
+    let mut row = Rows::new(out);
     for (i, slot) in grid.slots.iter().enumerate() {
         let f = slot.frame;
-        row.clear();
-        let _ = write!(row, "{:.6}", slot.t_secs);
+        row.fixed(slot.t_secs, 6);
         let shown = ANGLE_DEPENDS_ON.map(|d| presentable(slot, d));
         for (v, shown) in f.joints.to_array().into_iter().zip(shown) {
             cell(&mut row, v.to_degrees(), shown);
@@ -99,9 +99,10 @@ pub(super) fn write_joints(
         for (v, shown) in clinical_angles_full(f).into_iter().zip(shown) {
             cell(&mut row, v, shown);
         }
-        validity_cells(&mut row, slot, '\t');
-        writeln!(out, "{row}")?;
+        validity_cells(&mut row, slot, b'\t');
+        row.end_row()?;
         report(progress, i, n);
     }
+    row.finish()?;
     Ok(())
 }

@@ -16,9 +16,9 @@
 use super::grid::Grid;
 use super::hold::{orientation_depends_on, presentable};
 use super::opensim::ground_from_world;
+use super::text::Rows;
 use super::{ExportError, continuous_wxyz, report};
 use crate::sto::default_sto_column;
-use std::fmt::Write as _;
 use std::io::Write;
 use ubk_core::model::{BodyModel, Segment, SegmentMap};
 use ubk_core::types::Quat;
@@ -60,18 +60,21 @@ pub(super) fn write(
     writeln!(out, "{}", names.join("\t"))?;
     let ground = ground_from_world();
     let mut last: SegmentMap<Option<Quat>> = SegmentMap::splat(None);
-    let mut row = String::new();
+    let mut row = Rows::new(out);
     for (i, k) in rows.iter().enumerate() {
         let slot = &grid.slots[*k];
         let world_from_sensor = slot.frame.pose.world_from_sensor(model);
-        row.clear();
-        let _ = write!(row, "{:.6}", slot.t_secs);
+        row.fixed(slot.t_secs, 6);
         for s in &columns {
-            let [w, x, y, z] = continuous_wxyz(&(ground * world_from_sensor[*s]), &mut last[*s]);
-            let _ = write!(row, "\t{w:.9},{x:.9},{y:.9},{z:.9}");
+            let wxyz = continuous_wxyz(&(ground * world_from_sensor[*s]), &mut last[*s]);
+            for (part, separator) in wxyz.into_iter().zip([b'\t', b',', b',', b',']) {
+                row.byte(separator);
+                row.fixed(part, 9);
+            }
         }
-        writeln!(out, "{row}")?;
+        row.end_row()?;
         report(progress, i, rows.len());
     }
+    row.finish()?;
     Ok(())
 }

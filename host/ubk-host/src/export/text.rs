@@ -1,0 +1,267 @@
+//! Writing export text fast: numbers with a fixed number of decimals appended to a reused
+//! byte buffer, handed to the writer in large blocks.
+//!
+//! The exports used `write!(row, "{v:.6}")`: the standard library formats a fixed number of
+//! decimals exactly (the decimal nearest the binary value, ties to even), which costs about
+//! 100–200 ns a number (Grisu's exact mode, falling back to big-number arithmetic). An
+//! export row has up to 75 numbers, so formatting was most of an export's time.
+//! [`push_fixed`] writes the very same bytes in a fraction of that: it scales the value by
+//! `10^d` in floating point and rounds to an integer, and falls back to the standard library
+//! whenever that rounding could differ from the exact one (see [`push_fixed`]). The files
+//! are therefore byte for byte what they were, and OpenSim, pandas and numpy read them as
+//! before.
+
+use std::io::Write;
+
+/// `10^d` for the decimals [`push_fixed`] formats itself; every one is exact in an `f64`.
+const POW10: [f64; 10] = [1.0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9];
+
+/// The scaled magnitudes `|value · 10^d|` formatted on the fast path are below 2^52: there
+/// every half-integer is an `f64`, and an integer converts to `u64` exactly.
+const FAST_LIMIT: f64 = 4_503_599_627_370_496.0;
+
+/// Appends `value` with `decimals` digits after the point: the same bytes as
+/// `format!("{value:.decimals$}")` (a `-` for every negative value, `-0.000` included; `NaN`
+/// and `inf` as the standard library writes them).
+///
+/// The fast path: `p = fl(value · 10^d)` is the exact product rounded once (`10^d` is
+/// exact), and rounding is monotonic, so where `p` lies strictly between `n − 1/2` and
+/// `n + 1/2` (both `f64`s) the exact product does too: its nearest integer is `n`, the digits
+/// the standard library writes. Only when `p` is exactly a half-integer may the exact
+/// product be on either side of it, or be the tie itself (which the standard library rounds
+/// to even); that case, a magnitude of 2^52 or more, a value not finite, or more than 9
+/// decimals, is left to the standard library.
+pub(super) fn push_fixed(buf: &mut Vec<u8>, value: f64, decimals: usize) {
+    if let Some(&scale) = POW10.get(decimals) {
+        let p = value * scale;
+        if p.abs() < FAST_LIMIT {
+            let n = p.round();
+            // Exact: `p` and `n` are multiples of `p`'s spacing, at most 1/2 apart.
+            if (p - n).abs() != 0.5 {
+                if value.is_sign_negative() {
+                    buf.push(b'-');
+                }
+                // |n| ≤ 2^52: exact as an integer.
+                push_scaled(buf, n.abs() as u64, decimals);
+                return;
+            }
+        }
+    }
+    // Writing to a `Vec` cannot fail.
+    let _ = write!(buf, "{value:.decimals$}");
+}
+
+/// Appends `n / 10^decimals` with `decimals` digits after the point (no point for 0), at
+/// least one digit before it.
+fn push_scaled(buf: &mut Vec<u8>, mut n: u64, decimals: usize) {
+    // u64 has at most 20 digits, plus the point and a leading zero.
+    let mut digits = [0u8; 24];
+    let mut at = digits.len();
+    for _ in 0..decimals {
+        at -= 1;
+        digits[at] = b'0' + (n % 10) as u8;
+        n /= 10;
+    }
+    if decimals > 0 {
+        at -= 1;
+        digits[at] = b'.';
+    }
+    loop {
+        at -= 1;
+        digits[at] = b'0' + (n % 10) as u8;
+        n /= 10;
+        if n == 0 {
+            break;
+        }
+    }
+    buf.extend_from_slice(&digits[at..]);
+}
+
+/// How many bytes [`Rows`] gathers before handing them to its writer.
+const BLOCK_BYTES: usize = 64 * 1024;
+
+/// Rows of an export, gathered in one reused buffer and written in blocks of about
+/// [`BLOCK_BYTES`]: no allocation per row or cell, and few calls into the writer (which may
+/// be a caller's unbuffered one).
+pub(super) struct Rows<'a> {
+    out: &'a mut dyn Write,
+    /// The text not yet written; the row being built is at its end.
+    pub(super) buf: Vec<u8>,
+}
+
+impl<'a> Rows<'a> {
+    /// Rows for `out`.
+    pub(super) fn new(out: &'a mut dyn Write) -> Self {
+        Self {
+            out,
+            buf: Vec::with_capacity(BLOCK_BYTES + 4096),
+        }
+    }
+
+    /// Appends `value` with `decimals` (see [`push_fixed`]).
+    pub(super) fn fixed(&mut self, value: f64, decimals: usize) {
+        push_fixed(&mut self.buf, value, decimals);
+    }
+
+    /// Appends `text` as it is.
+    pub(super) fn text(&mut self, text: &str) {
+        self.buf.extend_from_slice(text.as_bytes());
+    }
+
+    /// Appends one byte (a separator).
+    pub(super) fn byte(&mut self, byte: u8) {
+        self.buf.push(byte);
+    }
+
+    /// Ends the row with a newline, and writes the gathered rows once there are many.
+    pub(super) fn end_row(&mut self) -> std::io::Result<()> {
+        self.buf.push(b'\n');
+        if self.buf.len() >= BLOCK_BYTES {
+            self.out.write_all(&self.buf)?;
+            self.buf.clear();
+        }
+        Ok(())
+    }
+
+    /// Writes what is left.
+    pub(super) fn finish(mut self) -> std::io::Result<()> {
+        self.out.write_all(&self.buf)?;
+        self.buf.clear();
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn fixed(value: f64, decimals: usize) -> String {
+        let mut buf = Vec::new();
+        push_fixed(&mut buf, value, decimals);
+        String::from_utf8(buf).unwrap()
+    }
+
+    fn assert_as_std(value: f64, decimals: usize) {
+        assert_eq!(
+            fixed(value, decimals),
+            format!("{value:.decimals$}"),
+            "{value:e} with {decimals} decimals"
+        );
+    }
+
+    #[test]
+    fn ties_and_their_neighbours_round_as_the_standard_library() {
+        // Exact ties round to even in std (0.125 → 0.12), and a value just off a decimal tie
+        // may scale onto it exactly: the cases a rounded product could get wrong.
+        for decimals in 0..=9 {
+            let scale = POW10[decimals];
+            for k in [0.0, 1.0, 2.0, 3.0, 12.0, 123_456.0, 4_503_599.0] {
+                for tie in [(k + 0.5) / scale, -(k + 0.5) / scale] {
+                    let mut below = tie;
+                    let mut above = tie;
+                    for _ in 0..4 {
+                        assert_as_std(below, decimals);
+                        assert_as_std(above, decimals);
+                        below = below.next_down();
+                        above = above.next_up();
+                    }
+                }
+            }
+        }
+        for v in [
+            0.125,
+            0.375,
+            2.5,
+            0.5,
+            1.5,
+            0.0000005,
+            1.0000005,
+            0.000_000_000_5,
+        ] {
+            for decimals in 0..=9 {
+                assert_as_std(v, decimals);
+                assert_as_std(-v, decimals);
+            }
+        }
+    }
+
+    #[test]
+    fn signs_zeros_extremes_and_non_finite_values_are_as_the_standard_library() {
+        let specials = [
+            0.0,
+            -0.0,
+            1e-9,
+            -1e-9,
+            -4e-7,
+            f64::MIN_POSITIVE,
+            -5e-324,
+            f64::MAX,
+            f64::MIN,
+            f64::NAN,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            FAST_LIMIT,
+            FAST_LIMIT.next_down(),
+            FAST_LIMIT / 1e6,
+            (FAST_LIMIT / 1e6).next_up(),
+            1e15,
+            123_456_789.987_654_321,
+        ];
+        for v in specials {
+            for decimals in 0..=12 {
+                assert_as_std(v, decimals);
+            }
+        }
+    }
+
+    #[test]
+    fn a_sweep_of_magnitudes_is_as_the_standard_library() {
+        // Deterministic: a multiplicative sweep over 30 decades, both signs, with an
+        // irrational step so the digits do not repeat.
+        let mut v = 1e-12;
+        while v < 1e18 {
+            for decimals in [0, 1, 3, 4, 5, 6, 8, 9] {
+                assert_as_std(v, decimals);
+                assert_as_std(-v, decimals);
+            }
+            v *= 1.000_731_9;
+        }
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(20_000))]
+
+        #[test]
+        fn any_value_is_as_the_standard_library(bits in any::<u64>(), decimals in 0usize..=10) {
+            let v = f64::from_bits(bits);
+            prop_assert_eq!(fixed(v, decimals), format!("{v:.decimals$}"));
+        }
+
+        #[test]
+        fn export_range_values_are_as_the_standard_library(
+            v in -2000.0f64..2000.0,
+            decimals in 0usize..=9,
+        ) {
+            prop_assert_eq!(fixed(v, decimals), format!("{v:.decimals$}"));
+        }
+    }
+
+    #[test]
+    fn rows_reach_the_writer_whole_and_in_order() {
+        let mut out = Vec::new();
+        let mut rows = Rows::new(&mut out);
+        for i in 0..20_000 {
+            rows.text("r");
+            rows.byte(b',');
+            rows.fixed(f64::from(i) / 8.0, 3);
+            rows.end_row().unwrap();
+        }
+        rows.finish().unwrap();
+        let text = String::from_utf8(out).unwrap();
+        let lines: Vec<&str> = text.lines().collect();
+        assert_eq!(lines.len(), 20_000);
+        assert_eq!(lines[0], "r,0.000");
+        assert_eq!(lines[19_999], format!("r,{:.3}", 19_999.0 / 8.0));
+    }
+}
