@@ -6,6 +6,8 @@
 //! OpenSim's ground frame unless told otherwise). Every fault in the data is an error that
 //! names the 1-based line of the file, so that a user can find and fix it.
 
+mod decimal;
+
 use ubk_core::model::{Segment, SegmentMap};
 use ubk_core::so3;
 use ubk_core::types::{Quat, Vec3};
@@ -163,12 +165,15 @@ pub fn read_sto(
         UpAxis::Z => Quat::identity(),
     };
     let mut rows: Vec<StoRow> = Vec::new();
+    // One buffer of cells for every row: they all borrow from `text`.
+    let mut cells: Vec<&str> = Vec::with_capacity(names.len());
     for (line, text) in lines {
         // A blank line (the file's trailing newline, or a stray one) carries no sample.
         if text.trim().is_empty() {
             continue;
         }
-        let cells: Vec<&str> = text.split('\t').collect();
+        cells.clear();
+        cells.extend(text.split('\t'));
         if cells.len() != names.len() {
             return Err(StoError::FieldCount {
                 line,
@@ -204,9 +209,7 @@ pub fn read_sto(
 
 /// A row's time field: a finite number of seconds.
 fn parse_time(cell: &str, line: usize) -> Result<f64, StoError> {
-    cell.trim()
-        .parse::<f64>()
-        .ok()
+    decimal::parse(cell)
         .filter(|t| t.is_finite())
         .ok_or_else(|| StoError::BadTime {
             line,
@@ -227,7 +230,7 @@ fn parse_quat(cell: &str, column: &str, line: usize) -> Result<Quat, StoError> {
     for x in &mut v {
         *x = parts
             .next()
-            .and_then(|p| p.trim().parse::<f64>().ok())
+            .and_then(decimal::parse)
             .filter(|x| x.is_finite())
             .ok_or_else(bad)?;
     }
@@ -419,6 +422,67 @@ mod tests {
                 "{:?}",
                 read(&text)
             );
+        }
+    }
+
+    #[test]
+    fn crlf_line_ends_read_as_lf_ones() {
+        let rows = [
+            row("0.00", "2,0,0,0"),
+            row("0.01", "0,0,0,1"),
+            row("0.02", "0.5,0.5,-0.5,0.5"),
+        ];
+        let lf = file(&rows.iter().map(String::as_str).collect::<Vec<_>>());
+        let crlf = lf.replace('\n', "\r\n");
+        assert_eq!(read(&crlf).unwrap(), read(&lf).unwrap());
+        // And the last line without its line end.
+        assert_eq!(read(crlf.trim_end()).unwrap(), read(&lf).unwrap());
+    }
+
+    #[test]
+    fn a_truncated_last_line_is_an_error_at_that_line() {
+        let good = file(&[&row("0.00", "1,0,0,0"), &row("0.01", "1,0,0,0")]);
+        // Cut inside the last row's last cell, and before its last cell: a file whose
+        // writer was stopped.
+        let last = row("0.02", "1,0,0,0");
+        for cut in [last.len() - 2, last.len() - 8] {
+            let text = format!("{good}{}", &last[..cut]);
+            let err = read(&text).unwrap_err();
+            assert!(
+                matches!(
+                    err,
+                    StoError::BadCell { line: 7, .. } | StoError::FieldCount { line: 7, .. }
+                ),
+                "cut at {cut}: {err:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn a_large_file_reads_every_row_exactly() {
+        // 100,000 rows of distinct nine-decimal components: each reads back to the number
+        // `str::parse` gives for its text, normalized.
+        let n = 100_000;
+        let mut text = file(&[]);
+        let mut cells = Vec::with_capacity(n);
+        for i in 0..n {
+            let a = (i as f64 * 1e-5).sin();
+            let cell = format!("{:.9},{:.9},0.5,-0.25", 0.75 + 0.1 * a, a);
+            text.push_str(&row(&format!("{:.6}", i as f64 * 0.005), &cell));
+            text.push('\n');
+            cells.push(cell);
+        }
+        let rows = read(&text).unwrap();
+        assert_eq!(rows.len(), n);
+        for (i, (r, cell)) in rows.iter().zip(&cells).enumerate().step_by(997) {
+            assert_eq!(
+                r.t_secs,
+                format!("{:.6}", i as f64 * 0.005).parse::<f64>().unwrap()
+            );
+            let v: Vec<f64> = cell.split(',').map(|p| p.parse().unwrap()).collect();
+            let raw = nalgebra::Quaternion::new(v[0], v[1], v[2], v[3]);
+            let want = Quat::new_unchecked(raw / raw.norm());
+            assert_eq!(r.world_from_sensor[Segment::Pelvis], want, "row {i}");
         }
     }
 
