@@ -211,7 +211,7 @@ impl Record {
             kind::FRAME => Self::Frame(FrameRecord {
                 port: r.u8()?,
                 t_micros: r.u64()?,
-                bytes: r.0.to_vec(),
+                bytes: with_spare_byte(r.0),
             }),
             kind::EVENT => Self::Event(EventRecord {
                 port: r.u8()?,
@@ -225,6 +225,14 @@ impl Record {
             },
         })
     }
+}
+
+/// `bytes` in a vector with room for one more: a capture appends each frame's 0x00
+/// delimiter (`Capture::read`), which would otherwise reallocate every frame of a recording.
+fn with_spare_byte(bytes: &[u8]) -> Vec<u8> {
+    let mut v = Vec::with_capacity(bytes.len() + 1);
+    v.extend_from_slice(bytes);
+    v
 }
 
 /// Little-endian field reader that returns `None` past the end.

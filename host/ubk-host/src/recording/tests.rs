@@ -367,3 +367,20 @@ fn killed_writer_reads_back_to_its_last_record() {
     // How often the kill landed inside a record (informative; timing decides).
     println!("kills inside a record: {truncated} of 4");
 }
+
+#[test]
+fn a_read_frame_has_room_for_its_delimiter() {
+    // A capture appends the 0x00 delimiter to every frame it reads: the reader leaves room
+    // for it, so that append does not reallocate each frame.
+    let path = TempPath::new("spare");
+    write_file(&path.0, 30);
+    let (_, records, _) = read_recording(&path.0).unwrap();
+    let mut frames = 0;
+    for r in records {
+        if let Record::Frame(f) = r {
+            assert!(f.bytes.capacity() > f.bytes.len(), "{}", f.bytes.len());
+            frames += 1;
+        }
+    }
+    assert!(frames > 20);
+}
