@@ -11,7 +11,9 @@
 //! unless `UBK_IO_COST_KEEP` names a directory to keep the exports in (to compare the bytes
 //! two builds write).
 //! Each stage runs a few times and the fastest pass is kept: the machine is shared, and the
-//! fastest pass is the one least disturbed by other work.
+//! fastest pass is the one least disturbed by other work. Two columns: wall clock, and the
+//! thread's own CPU time (`CLOCK_THREAD_CPUTIME_ID`), which a loaded machine
+//! disturbs less but which leaves out waiting for the disk (an export's `fsync`).
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -79,14 +81,54 @@ fn sto_text(model: &BodyModel, rows: usize) -> String {
     text
 }
 
-/// Runs `f` [`PASSES`] times; the fastest pass's seconds and its result.
-fn fastest<T>(mut f: impl FnMut() -> T) -> (f64, T) {
-    let mut best = f64::INFINITY;
+/// What a stage cost, seconds: wall clock, and the thread's own time on a CPU (which leaves
+/// out the time other processes had the CPU, and the time spent waiting for the disk).
+#[derive(Debug, Clone, Copy)]
+struct Cost {
+    wall_secs: f64,
+    cpu_secs: f64,
+}
+
+impl std::ops::Add for Cost {
+    type Output = Cost;
+    fn add(self, other: Cost) -> Cost {
+        Cost {
+            wall_secs: self.wall_secs + other.wall_secs,
+            cpu_secs: self.cpu_secs + other.cpu_secs,
+        }
+    }
+}
+
+/// This thread's time on a CPU so far, seconds (`CLOCK_THREAD_CPUTIME_ID`); NaN if the
+/// clock cannot be read.
+fn thread_cpu_secs() -> f64 {
+    let mut t = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: `t` is a valid, writable timespec for the duration of the call.
+    let status = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut t) };
+    if status == 0 {
+        t.tv_sec as f64 + t.tv_nsec as f64 * 1e-9
+    } else {
+        f64::NAN
+    }
+}
+
+/// Runs `f` [`PASSES`] times; the fastest pass's cost (wall and CPU each the least of the
+/// passes) and the last result.
+fn fastest<T>(mut f: impl FnMut() -> T) -> (Cost, T) {
+    let mut best = Cost {
+        wall_secs: f64::INFINITY,
+        cpu_secs: f64::INFINITY,
+    };
     let mut result = None;
     for _ in 0..PASSES {
+        let cpu0 = thread_cpu_secs();
         let t0 = Instant::now();
         let r = f();
-        best = best.min(t0.elapsed().as_secs_f64());
+        best.wall_secs = best.wall_secs.min(t0.elapsed().as_secs_f64());
+        best.cpu_secs = best.cpu_secs.min(thread_cpu_secs() - cpu0);
         result = Some(r);
     }
     match result {
@@ -96,11 +138,21 @@ fn fastest<T>(mut f: impl FnMut() -> T) -> (f64, T) {
 }
 
 /// One row of the table.
-fn line(stage: &str, secs: f64, frames: usize) {
+fn line(stage: &str, cost: Cost, frames: usize) {
+    let per_frame = |secs: f64| secs * 1e6 / frames.max(1) as f64;
     println!(
-        "  {stage:<28} {:>9.3} µs/frame   ({:.1} ms)",
-        secs * 1e6 / frames.max(1) as f64,
-        secs * 1e3
+        "  {stage:<30} {:>9.3} {:>9.3}   ({:.1} ms wall)",
+        per_frame(cost.wall_secs),
+        per_frame(cost.cpu_secs),
+        cost.wall_secs * 1e3
+    );
+}
+
+/// The table's column heads.
+fn head(title: &str) {
+    println!(
+        "{title}\n  {:<30} {:>9} {:>9}   µs/frame",
+        "stage", "wall", "cpu"
     );
 }
 
@@ -121,9 +173,12 @@ fn write_to(
 }
 
 /// Times every export of `frames` into `dir` (named `stem` + each format's ending); returns
-/// the CSV's seconds.
-fn time_exports(dir: &Path, stem: &str, frames: &[BodyFrame], model: &BodyModel) -> f64 {
-    let mut csv_secs = 0.0;
+/// the CSV's cost.
+fn time_exports(dir: &Path, stem: &str, frames: &[BodyFrame], model: &BodyModel) -> Cost {
+    let mut csv = Cost {
+        wall_secs: f64::NAN,
+        cpu_secs: f64::NAN,
+    };
     for ending in FORMATS {
         let path: PathBuf = dir.join(format!("{stem}{ending}"));
         let (secs, result) = fastest(|| export_file(&path, frames, model, &mut |_| {}));
@@ -140,7 +195,7 @@ fn time_exports(dir: &Path, stem: &str, frames: &[BodyFrame], model: &BodyModel)
         let (text_secs, _) = fastest(|| write_to(ending, &mut std::io::sink(), frames, model));
         line("  of which text (no file)", text_secs, frames.len());
         if ending == ".csv" {
-            csv_secs = secs;
+            csv = secs;
         }
         match std::env::var_os("UBK_IO_COST_KEEP") {
             Some(keep) => {
@@ -154,7 +209,7 @@ fn time_exports(dir: &Path, stem: &str, frames: &[BodyFrame], model: &BodyModel)
             }
         }
     }
-    csv_secs
+    csv
 }
 
 fn main() {
@@ -178,10 +233,10 @@ fn main() {
         eprintln!("{}: {e}", sto_path.display());
         std::process::exit(1);
     }
-    println!(
+    head(&format!(
         ".sto: {rows} rows, six sensors ({:.1} MB)",
         text.len() as f64 / 1e6
-    );
+    ));
     let names = SegmentMap::from_fn(|s| default_sto_column(s).to_string());
     let (read_secs, read) = fastest(|| {
         std::fs::read_to_string(&sto_path)
@@ -196,11 +251,16 @@ fn main() {
         }
     };
     line("read (file + parse)", read_secs, rows);
+    let (parse_secs, _) = fastest(|| read_sto(&text, &names, UpAxis::Y).map(|r| r.len()));
+    line("  of which parse (in memory)", parse_secs, rows);
     let (solve_secs, (frames, _)) = fastest(|| solve_rows(&sto_rows, &model, None, &mut |_| {}));
     line("solve (per frame, 1 thread)", solve_secs, rows);
-    let csv_secs = time_exports(&dir, "sto-out", &frames, &model);
-    let total = read_secs + solve_secs + csv_secs;
-    line("end to end (read+solve+csv)", total, rows);
+    let csv = time_exports(&dir, "sto-out", &frames, &model);
+    line(
+        "end to end (read+solve+csv)",
+        read_secs + solve_secs + csv,
+        rows,
+    );
     let _ = std::fs::remove_file(&sto_path);
 
     // The recording.
@@ -227,17 +287,17 @@ fn main() {
     };
     let (solve_secs, (frames, _)) = fastest(|| solve_capture(&capture, &model, None, &mut |_| {}));
     let n = frames.len();
-    println!(
+    head(&format!(
         "recording: {recording_secs} s simulated, {} chunks, {n} body frames ({:.1} MB)",
         capture.chunks.len(),
         size as f64 / 1e6
-    );
+    ));
     line("read (file + decode)", read_secs, n);
     line("solve (pipeline, 1 thread)", solve_secs, n);
-    let csv_secs = time_exports(&dir, "rec-out", &frames, &model);
+    let csv = time_exports(&dir, "rec-out", &frames, &model);
     line(
         "end to end (read+solve+csv)",
-        read_secs + solve_secs + csv_secs,
+        read_secs + solve_secs + csv,
         n,
     );
     let _ = std::fs::remove_file(&rec_path);

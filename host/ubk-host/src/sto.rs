@@ -7,6 +7,7 @@
 //! names the 1-based line of the file, so that a user can find and fix it.
 
 mod decimal;
+mod fast_row;
 
 use ubk_core::model::{Segment, SegmentMap};
 use ubk_core::so3;
@@ -132,6 +133,17 @@ pub fn read_sto(
     columns: &SegmentMap<String>,
     up: UpAxis,
 ) -> Result<Vec<StoRow>, StoError> {
+    read_rows(text, columns, up, true)
+}
+
+/// [`read_sto`], with well-formed rows read by the fast path ([`fast_row`]) when
+/// `fast_path`, else every row the general way (the two must agree: the tests compare them).
+fn read_rows(
+    text: &str,
+    columns: &SegmentMap<String>,
+    up: UpAxis,
+    fast_path: bool,
+) -> Result<Vec<StoRow>, StoError> {
     let mut lines = text.lines().enumerate().map(|(i, l)| (i + 1, l));
     if !lines
         .by_ref()
@@ -164,6 +176,7 @@ pub fn read_sto(
         UpAxis::Y => so3::exp_quat(&Vec3::new(core::f64::consts::FRAC_PI_2, 0.0, 0.0)),
         UpAxis::Z => Quat::identity(),
     };
+    let fast = fast_row::FastRows::new(names.len(), time_col, &cols).filter(|_| fast_path);
     let mut rows: Vec<StoRow> = Vec::new();
     // One buffer of cells for every row: they all borrow from `text`.
     let mut cells: Vec<&str> = Vec::with_capacity(names.len());
@@ -172,39 +185,82 @@ pub fn read_sto(
         if text.trim().is_empty() {
             continue;
         }
-        cells.clear();
-        cells.extend(text.split('\t'));
-        if cells.len() != names.len() {
-            return Err(StoError::FieldCount {
-                line,
-                found: cells.len(),
-                expected: names.len(),
-            });
-        }
-        let t_secs = parse_time(cells[time_col], line)?;
-        if let Some(previous) = rows.last()
-            && t_secs <= previous.t_secs
+        let previous_secs = rows.last().map(|r| r.t_secs);
+        let (t_secs, input_from_sensor) = match fast.as_ref().and_then(|f| f.read(text.as_bytes()))
         {
-            return Err(StoError::TimeNotIncreasing {
-                line,
-                t_secs,
-                previous_secs: previous.t_secs,
-            });
-        }
-        let mut world_from_sensor = SegmentMap::splat(Quat::identity());
-        for s in Segment::ALL {
-            let input_from_sensor = parse_quat(cells[cols[s.index()]], &columns[s], line)?;
-            world_from_sensor[s] = z_from_input * input_from_sensor;
-        }
+            Some((t_secs, quats)) => {
+                // The one fault a well-formed row can still have.
+                if let Some(previous_secs) = previous_secs
+                    && t_secs <= previous_secs
+                {
+                    return Err(StoError::TimeNotIncreasing {
+                        line,
+                        t_secs,
+                        previous_secs,
+                    });
+                }
+                (t_secs, quats)
+            }
+            None => {
+                cells.clear();
+                cells.extend(text.split('\t'));
+                general_row(
+                    &cells,
+                    names.len(),
+                    time_col,
+                    &cols,
+                    columns,
+                    line,
+                    previous_secs,
+                )?
+            }
+        };
         rows.push(StoRow {
             t_secs,
-            world_from_sensor,
+            world_from_sensor: input_from_sensor.map(|_, q| z_from_input * q),
         });
     }
     if rows.is_empty() {
         return Err(StoError::NoRows { line: header_line });
     }
     Ok(rows)
+}
+
+/// A data row read the general way (any number syntax `str::parse` takes, spaces around
+/// numbers): its time and every segment's quaternion as in the file's frame, or the first
+/// fault in the order the format's checks go (field count, time, time order, cells in
+/// segment order).
+fn general_row(
+    cells: &[&str],
+    expected: usize,
+    time_col: usize,
+    cols: &[usize; Segment::COUNT],
+    columns: &SegmentMap<String>,
+    line: usize,
+    previous_secs: Option<f64>,
+) -> Result<(f64, SegmentMap<Quat>), StoError> {
+    if cells.len() != expected {
+        return Err(StoError::FieldCount {
+            line,
+            found: cells.len(),
+            expected,
+        });
+    }
+    let t_secs = parse_time(cells[time_col], line)?;
+    if let Some(previous_secs) = previous_secs
+        && t_secs <= previous_secs
+    {
+        return Err(StoError::TimeNotIncreasing {
+            line,
+            t_secs,
+            previous_secs,
+        });
+    }
+    let mut input_from_sensor = SegmentMap::splat(Quat::identity());
+    for s in Segment::ALL {
+        input_from_sensor[s] = parse_quat(cells[cols[s.index()]], &columns[s], line)?;
+    }
+    Ok((t_secs, input_from_sensor))
 }
 
 /// A row's time field: a finite number of seconds.
@@ -237,18 +293,21 @@ fn parse_quat(cell: &str, column: &str, line: usize) -> Result<Quat, StoError> {
     if parts.next().is_some() {
         return Err(bad());
     }
+    quat_from_parts(v).ok_or_else(|| StoError::ZeroQuaternion {
+        line,
+        column: column.to_string(),
+        cell: cell.to_string(),
+    })
+}
+
+/// The rotation of a cell's four finite parts `w, x, y, z`, normalized; `None` when their
+/// norm is below [`MIN_QUAT_NORM`] or overflows.
+fn quat_from_parts(v: [f64; 4]) -> Option<Quat> {
     let raw = nalgebra::Quaternion::new(v[0], v[1], v[2], v[3]);
     let norm = raw.norm();
     // Four finite parts can still overflow the norm (1e300 squared); that is no rotation
     // either.
-    if !(norm.is_finite() && norm >= MIN_QUAT_NORM) {
-        return Err(StoError::ZeroQuaternion {
-            line,
-            column: column.to_string(),
-            cell: cell.to_string(),
-        });
-    }
-    Ok(Quat::new_unchecked(raw / norm))
+    (norm.is_finite() && norm >= MIN_QUAT_NORM).then(|| Quat::new_unchecked(raw / norm))
 }
 
 #[cfg(test)]
@@ -483,6 +542,72 @@ mod tests {
             let raw = nalgebra::Quaternion::new(v[0], v[1], v[2], v[3]);
             let want = Quat::new_unchecked(raw / raw.norm());
             assert_eq!(r.world_from_sensor[Segment::Pelvis], want, "row {i}");
+        }
+    }
+
+    /// Both ways of reading `text` with `columns` give the same rows, or the same error.
+    fn assert_paths_agree_with(text: &str, columns: &SegmentMap<String>) {
+        for up in [UpAxis::Y, UpAxis::Z] {
+            let fast = read_rows(text, columns, up, true);
+            let general = read_rows(text, columns, up, false);
+            assert_eq!(format!("{fast:?}"), format!("{general:?}"), "{text:?}");
+        }
+    }
+
+    fn assert_paths_agree(text: &str) {
+        assert_paths_agree_with(text, &names());
+    }
+
+    #[test]
+    fn the_fast_path_reads_what_the_general_one_reads() {
+        let cells = [
+            "1,0,0,0",
+            "0.5,0.5,-0.5,0.5",
+            "0.123456789,-0.987654321,0.000000001,-0.1",
+            " 1, 0 ,0,0",
+            "1e0,0,0,0",
+            "+1,0,0,0",
+            ".5,-.5,.5,.5",
+            "0,0,0,0",
+            "1,0,0",
+            "1,0,0,0,0",
+            "nan,0,0,0",
+            "1,,0,0",
+            "x",
+            "",
+        ];
+        let times = ["0.01", " 0.01", "1e-2", "abc", "0.0", "-1", "0.01\r"];
+        for first in cells {
+            for t in times {
+                assert_paths_agree(&file(&[&row("0.00", "1,0,0,0"), &row(t, first)]));
+            }
+        }
+        // Wrong field counts, blank lines, a column used by two segments, CRLF.
+        assert_paths_agree(&file(&[&row("0", "1,0,0,0"), "0.01\t1,0,0,0", ""]));
+        assert_paths_agree(&file(&[&format!("{}\t1,0,0,0", row("0", "1,0,0,0"))]));
+        assert_paths_agree(
+            &file(&[&row("0", "1,0,0,0"), &row("0.01", "0,1,0,0")]).replace('\n', "\r\n"),
+        );
+        let mut shared = names();
+        shared[Segment::Torso] = "pelvis_imu".into();
+        let text = file(&[&row("0", "0,1,0,0"), &row("0.01", "0,0,1,0")]);
+        assert_paths_agree_with(&text, &shared);
+        let rows = read_rows(&text, &shared, UpAxis::Z, true).unwrap();
+        assert_eq!(
+            rows[1].world_from_sensor[Segment::Torso],
+            rows[1].world_from_sensor[Segment::Pelvis]
+        );
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(2_000))]
+
+        #[test]
+        fn any_row_of_number_characters_reads_the_same_both_ways(
+            t in "[-+. 0-9e]{0,8}",
+            cell in "[-+., 0-9e\t]{0,24}",
+        ) {
+            assert_paths_agree(&file(&[&row("-5", "1,0,0,0"), &row(&t, &cell)]));
         }
     }
 

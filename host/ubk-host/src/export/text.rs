@@ -24,7 +24,7 @@ const FAST_LIMIT: f64 = 4_503_599_627_370_496.0;
 /// `format!("{value:.decimals$}")` (a `-` for every negative value, `-0.000` included; `NaN`
 /// and `inf` as the standard library writes them).
 ///
-/// The fast path: `p = fl(value · 10^d)` is the exact product rounded once (`10^d` is
+/// The fast path: `p = fl(|value| · 10^d)` is the exact product rounded once (`10^d` is
 /// exact), and rounding is monotonic, so where `p` lies strictly between `n − 1/2` and
 /// `n + 1/2` (both `f64`s) the exact product does too: its nearest integer is `n`, the digits
 /// the standard library writes. Only when `p` is exactly a half-integer may the exact
@@ -33,16 +33,18 @@ const FAST_LIMIT: f64 = 4_503_599_627_370_496.0;
 /// decimals, is left to the standard library.
 pub(super) fn push_fixed(buf: &mut Vec<u8>, value: f64, decimals: usize) {
     if let Some(&scale) = POW10.get(decimals) {
-        let p = value * scale;
-        if p.abs() < FAST_LIMIT {
-            let n = p.round();
-            // Exact: `p` and `n` are multiples of `p`'s spacing, at most 1/2 apart.
-            if (p - n).abs() != 0.5 {
+        // Rounding is symmetric: the magnitude is rounded, the sign written apart.
+        let p = value.abs() * scale;
+        // False for NaN and infinities too.
+        if p < FAST_LIMIT {
+            // Truncation and the remainder are exact below 2^52 (no call to `round`).
+            let whole = p as u64;
+            let fraction = p - whole as f64;
+            if fraction != 0.5 {
                 if value.is_sign_negative() {
                     buf.push(b'-');
                 }
-                // |n| ≤ 2^52: exact as an integer.
-                push_scaled(buf, n.abs() as u64, decimals);
+                push_scaled(buf, whole + u64::from(fraction > 0.5), decimals);
                 return;
             }
         }
@@ -51,13 +53,36 @@ pub(super) fn push_fixed(buf: &mut Vec<u8>, value: f64, decimals: usize) {
     let _ = write!(buf, "{value:.decimals$}");
 }
 
+/// The two-digit numbers `00` to `99`, back to back: digits are written two at a time.
+const PAIRS: [u8; 200] = {
+    let mut pairs = [0u8; 200];
+    let mut i = 0;
+    while i < 100 {
+        pairs[2 * i] = b'0' + (i / 10) as u8;
+        pairs[2 * i + 1] = b'0' + (i % 10) as u8;
+        i += 1;
+    }
+    pairs
+};
+
 /// Appends `n / 10^decimals` with `decimals` digits after the point (no point for 0), at
 /// least one digit before it.
 fn push_scaled(buf: &mut Vec<u8>, mut n: u64, decimals: usize) {
     // u64 has at most 20 digits, plus the point and a leading zero.
     let mut digits = [0u8; 24];
     let mut at = digits.len();
-    for _ in 0..decimals {
+    let pair = |digits: &mut [u8; 24], at: &mut usize, two: u64| {
+        *at -= 2;
+        let i = 2 * two as usize;
+        digits[*at..*at + 2].copy_from_slice(&PAIRS[i..i + 2]);
+    };
+    let mut left = decimals;
+    while left >= 2 {
+        pair(&mut digits, &mut at, n % 100);
+        n /= 100;
+        left -= 2;
+    }
+    if left == 1 {
         at -= 1;
         digits[at] = b'0' + (n % 10) as u8;
         n /= 10;
@@ -66,13 +91,15 @@ fn push_scaled(buf: &mut Vec<u8>, mut n: u64, decimals: usize) {
         at -= 1;
         digits[at] = b'.';
     }
-    loop {
+    while n >= 100 {
+        pair(&mut digits, &mut at, n % 100);
+        n /= 100;
+    }
+    if n >= 10 {
+        pair(&mut digits, &mut at, n);
+    } else {
         at -= 1;
-        digits[at] = b'0' + (n % 10) as u8;
-        n /= 10;
-        if n == 0 {
-            break;
-        }
+        digits[at] = b'0' + n as u8;
     }
     buf.extend_from_slice(&digits[at..]);
 }

@@ -30,7 +30,7 @@ pub(super) fn parse(cell: &str) -> Option<f64> {
 /// The fast path: `-?digits*(.digits*)?` with at least one digit, at most
 /// [`MAX_DIGITS`] digits, a mantissa of at most 2^53 and at most 22 decimals; `None` for
 /// anything else (which may still be a number: the caller asks `str::parse`).
-fn fast(bytes: &[u8]) -> Option<f64> {
+pub(super) fn fast(bytes: &[u8]) -> Option<f64> {
     let (negative, rest) = match bytes.split_first() {
         Some((b'-', rest)) => (true, rest),
         _ => (false, bytes),
