@@ -181,8 +181,7 @@ mod tests {
     fn ties_and_their_neighbours_round_as_the_standard_library() {
         // Exact ties round to even in std (0.125 → 0.12), and a value just off a decimal tie
         // may scale onto it exactly: the cases a rounded product could get wrong.
-        for decimals in 0..=9 {
-            let scale = POW10[decimals];
+        for (decimals, &scale) in POW10.iter().enumerate() {
             for k in [0.0, 1.0, 2.0, 3.0, 12.0, 123_456.0, 4_503_599.0] {
                 for tie in [(k + 0.5) / scale, -(k + 0.5) / scale] {
                     let mut below = tie;
@@ -233,7 +232,7 @@ mod tests {
             FAST_LIMIT / 1e6,
             (FAST_LIMIT / 1e6).next_up(),
             1e15,
-            123_456_789.987_654_321,
+            123_456_789.987_654_33,
         ];
         for v in specials {
             for decimals in 0..=12 {
