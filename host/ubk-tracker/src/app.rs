@@ -117,6 +117,8 @@ pub struct TrackerApp {
     pub stream: crate::stream::StreamSwitch,
     /// The 3D view's last scene, reused while nothing moved.
     pub scene_cache: crate::scene::SceneCache,
+    /// The 3D view's OpenGL renderer (made on the first paint).
+    pub gl_view: crate::render3d::GlView,
     /// A replay waits (paused) for its boards to be listed: the fallback segments by board
     /// index, as they were when the last recording was made (see `prepare_replay`).
     pending_replay: Option<Vec<Option<Segment>>>,
@@ -177,6 +179,7 @@ impl TrackerApp {
             tab: settings_tab,
             stream: crate::stream::StreamSwitch::default(),
             scene_cache: crate::scene::SceneCache::default(),
+            gl_view: crate::render3d::GlView::default(),
             pending_replay: None,
             replay_grace_until_secs: 0.0,
             ctx: ctx.clone(),

@@ -5,7 +5,7 @@
 //! it above the horizon.
 
 use egui::{Pos2, Rect};
-use glam::Vec3;
+use glam::{Mat4, Vec3};
 use serde::{Deserialize, Serialize};
 
 /// A named viewpoint.
@@ -59,6 +59,11 @@ pub struct Projected {
 
 const PITCH_LIMIT: f32 = 89.0 * std::f32::consts::PI / 180.0;
 
+/// The closest the camera comes to its target, metres.
+const MIN_DISTANCE_M: f32 = 0.3;
+/// The farthest, metres.
+const MAX_DISTANCE_M: f32 = 30.0;
+
 impl OrbitCamera {
     /// Moves the camera to a preset, keeping target and distance.
     pub fn apply_preset(&mut self, preset: ViewPreset) {
@@ -80,7 +85,7 @@ impl OrbitCamera {
     /// Zooms by a factor (> 1 comes closer).
     pub fn zoom(&mut self, factor: f32) {
         if factor.is_finite() && factor > 0.0 {
-            self.distance_m = (self.distance_m / factor).clamp(0.3, 30.0);
+            self.distance_m = (self.distance_m / factor).clamp(MIN_DISTANCE_M, MAX_DISTANCE_M);
         }
     }
 
@@ -128,8 +133,85 @@ impl OrbitCamera {
     }
 }
 
-/// Nearest depth drawn, metres.
-const NEAR_M: f32 = 0.05;
+/// Nearest depth drawn, metres: the camera stops 0.3 m from its target, so nothing the
+/// view frames is ever this close, and a 24-bit depth buffer keeps millimetres at 5 m.
+pub const NEAR_M: f32 = 0.05;
+
+/// How far behind the target the far plane lies, metres (the 4 m floor grid fits).
+const FAR_BEYOND_TARGET_M: f32 = 10.0;
+
+impl OrbitCamera {
+    /// The camera with every non-finite or out-of-range field (from an old or edited
+    /// settings file) replaced by the default's: the view never draws NaN.
+    pub fn sanitized(&self) -> Self {
+        let d = Self::default();
+        let ok = |x: f32| x.is_finite();
+        Self {
+            yaw_rad: if ok(self.yaw_rad) {
+                self.yaw_rad
+            } else {
+                d.yaw_rad
+            },
+            pitch_rad: if ok(self.pitch_rad) {
+                self.pitch_rad.clamp(-PITCH_LIMIT, PITCH_LIMIT)
+            } else {
+                d.pitch_rad
+            },
+            distance_m: if ok(self.distance_m) {
+                self.distance_m.clamp(MIN_DISTANCE_M, MAX_DISTANCE_M)
+            } else {
+                d.distance_m
+            },
+            target_in_world: if self.target_in_world.iter().all(|x| ok(*x)) {
+                self.target_in_world
+            } else {
+                d.target_in_world
+            },
+            fov_y_rad: if ok(self.fov_y_rad) && (0.1..=2.5).contains(&self.fov_y_rad) {
+                self.fov_y_rad
+            } else {
+                d.fov_y_rad
+            },
+        }
+    }
+
+    /// View (eye) coordinates from world coordinates: OpenGL's convention, x right, y up,
+    /// looking down −z. The same basis as [`Projector`], so GL and painter overlays agree.
+    pub fn view_from_world(&self) -> Mat4 {
+        let (right, up, forward) = self.basis();
+        let eye = self.eye_in_world();
+        let back = -forward;
+        Mat4::from_cols(
+            right.extend(0.0),
+            up.extend(0.0),
+            back.extend(0.0),
+            glam::Vec4::W,
+        )
+        .transpose()
+            * Mat4::from_translation(-eye)
+    }
+
+    /// OpenGL clip coordinates from world coordinates for a view `aspect` (width / height)
+    /// wide: the pinhole of [`Projector`], with a near plane at [`NEAR_M`].
+    pub fn clip_from_world(&self, aspect: f32) -> Mat4 {
+        let aspect = if aspect.is_finite() && aspect > 0.0 {
+            aspect
+        } else {
+            1.0
+        };
+        let far_m = self.distance_m.max(MIN_DISTANCE_M) + FAR_BEYOND_TARGET_M;
+        // gluPerspective: eye z in [-near, -far] to clip z / w in [-1, 1].
+        let f = 1.0 / (0.5 * self.fov_y_rad).tan().max(1e-3);
+        let (n, fa) = (NEAR_M, far_m);
+        let projection = Mat4::from_cols(
+            glam::Vec4::new(f / aspect, 0.0, 0.0, 0.0),
+            glam::Vec4::new(0.0, f, 0.0, 0.0),
+            glam::Vec4::new(0.0, 0.0, (fa + n) / (n - fa), -1.0),
+            glam::Vec4::new(0.0, 0.0, 2.0 * fa * n / (n - fa), 0.0),
+        );
+        projection * self.view_from_world()
+    }
+}
 
 /// Projects world points into one view rectangle.
 #[derive(Debug, Clone, Copy)]
@@ -201,6 +283,52 @@ mod tests {
         assert!(cam.distance_m >= 0.3);
         cam.zoom(f32::NAN);
         assert!(cam.distance_m.is_finite());
+    }
+
+    /// The GL matrix puts a point where the painter's projector does, and orders depth the
+    /// same way (nearer is smaller in clip z / w).
+    #[test]
+    fn the_gl_matrix_agrees_with_the_projector() {
+        let mut cam = OrbitCamera::default();
+        cam.orbit(-40.0, 25.0);
+        let r = rect();
+        let proj = cam.projector(r);
+        let clip = cam.clip_from_world(r.width() / r.height());
+        let ndc = |p: Vec3| clip.project_point3(p);
+        for p in [
+            Vec3::ZERO,
+            Vec3::new(0.2, -0.3, 0.5),
+            Vec3::new(-0.4, 0.1, -0.8),
+        ] {
+            let a = proj.project(p).unwrap();
+            let n = ndc(p);
+            let x = r.center().x + n.x * 0.5 * r.width();
+            let y = r.center().y - n.y * 0.5 * r.height();
+            assert!(
+                (x - a.pos.x).abs() < 0.05 && (y - a.pos.y).abs() < 0.05,
+                "{p}"
+            );
+            assert!(n.z > -1.0 && n.z < 1.0, "inside the depth range: {n}");
+        }
+        let eye = cam.eye_in_world();
+        let t = Vec3::from(cam.target_in_world);
+        let near = t + (eye - t) * 0.5;
+        assert!(ndc(near).z < ndc(t).z, "nearer is smaller depth");
+    }
+
+    #[test]
+    fn a_corrupt_camera_is_sanitized() {
+        let cam = OrbitCamera {
+            yaw_rad: f32::NAN,
+            pitch_rad: f32::INFINITY,
+            distance_m: -1.0,
+            target_in_world: [0.0, f32::NAN, 0.0],
+            fov_y_rad: 0.0,
+        }
+        .sanitized();
+        let m = cam.clip_from_world(f32::NAN);
+        assert!(m.is_finite(), "{m}");
+        assert!(cam.distance_m >= 0.3);
     }
 
     #[test]

@@ -15,6 +15,7 @@ pub mod history;
 pub mod messages;
 pub mod moveid;
 pub mod plot_style;
+pub mod render3d;
 pub mod scene;
 pub mod session;
 pub mod settings;
@@ -77,7 +78,10 @@ impl eframe::App for TrackerApp {
         eframe::set_value(storage, SETTINGS_KEY, &self.settings);
     }
 
-    fn on_exit(&mut self, _gl: Option<&eframe::glow::Context>) {
+    fn on_exit(&mut self, gl: Option<&eframe::glow::Context>) {
+        if let Some(gl) = gl {
+            self.gl_view.destroy(gl);
+        }
         // Stop the source here, not on a thread the exiting process would not wait for: a
         // simulator's boards and their temporary folder go with it.
         self.sessions.stop_now();

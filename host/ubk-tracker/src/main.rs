@@ -41,6 +41,8 @@ fn main() -> anyhow::Result<()> {
             .with_title("ubk tracker")
             .with_inner_size([1280.0, 800.0])
             .with_position([0.0, 0.0]),
+        // The 3D view's depth test (egui itself needs none).
+        depth_buffer: 24,
         ..Default::default()
     };
     let fresh = args.fresh || args.bench_frames.is_some();

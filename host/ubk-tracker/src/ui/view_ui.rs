@@ -2,6 +2,7 @@
 
 use crate::app::TrackerApp;
 use crate::camera::ViewPreset;
+use crate::render3d::ViewFrame;
 use crate::scene::SceneInputs;
 use egui::{Color32, Sense};
 use ubk_core::model::ratios;
@@ -43,8 +44,22 @@ pub(super) fn view_ui(app: &mut TrackerApp, ui: &mut egui::Ui) {
         }
     }
     let painter = ui.painter_at(rect);
-    painter.rect_filled(rect, 0.0, VIEW_BACKGROUND);
+    if !(app.gl_view.is_ready() && app.latest.is_some()) {
+        // Otherwise the GL drawing clears to this colour: filling it here too would shade
+        // every pixel of the view once more, each frame, on a software rasteriser.
+        painter.rect_filled(rect, 0.0, VIEW_BACKGROUND);
+    }
     app.view_rect = Some(rect);
+    if let Some(e) = app.gl_view.error() {
+        painter.text(
+            rect.center(),
+            egui::Align2::CENTER_CENTER,
+            format!("{e}\nThe 3D view needs OpenGL 3 (or OpenGL ES 3)."),
+            egui::FontId::proportional(14.0),
+            Color32::LIGHT_RED,
+        );
+        return;
+    }
     let Some(frame) = &app.latest else {
         painter.text(
             rect.center(),
@@ -58,14 +73,19 @@ pub(super) fn view_ui(app: &mut TrackerApp, ui: &mut egui::Ui) {
     let inputs = SceneInputs {
         frame: *frame,
         model: app.model,
-        camera: *cam,
-        rect,
         floor_z_m: -(ratios::HIP_HEIGHT * app.settings.body.height_m) as f32,
     };
-    let (mesh, grid, axes) = app.scene_cache.get(&inputs);
-    painter.extend(grid.iter().cloned());
-    painter.add(egui::Shape::Mesh(mesh));
-    painter.extend(axes.iter().cloned());
+    let (geometry, generation) = app.scene_cache.get(&inputs);
+    let cam = app.settings.camera.sanitized();
+    let view = ViewFrame {
+        geometry,
+        generation,
+        clip_from_world: cam.clip_from_world(rect.width() / rect.height().max(1.0)),
+        eye_in_world: cam.eye_in_world(),
+        target_distance_m: cam.distance_m,
+        background: VIEW_BACKGROUND,
+    };
+    painter.add(app.gl_view.callback(rect, view));
     if app.options.print_view_rect && !app.view_rect_printed {
         let ppp = ui.ctx().pixels_per_point();
         println!(
