@@ -220,13 +220,29 @@ struct Joints {
 /// Builds the scene of `frame` with `model` (for the sensor mounts). `floor_z_m` is the
 /// floor's height in the world frame (the pelvis origin is at 0).
 pub fn build_scene(frame: &BodyFrame, model: &BodyModel, floor_z_m: f32) -> SceneGeometry {
-    let pose = &frame.pose;
     let mut g = SceneGeometry {
         vertices: Vec::with_capacity(8192),
         triangles: Vec::with_capacity(3 * 8192),
         parts: Vec::with_capacity(48),
         lines: Vec::with_capacity(72),
     };
+    build_scene_into(&mut g, frame, model, floor_z_m);
+    g
+}
+
+/// [`build_scene`] into `g`, whose contents are replaced and whose buffers are reused (a
+/// new scene 200 times a second would otherwise map and unmap a few hundred kB each time).
+pub fn build_scene_into(
+    g: &mut SceneGeometry,
+    frame: &BodyFrame,
+    model: &BodyModel,
+    floor_z_m: f32,
+) {
+    g.vertices.clear();
+    g.triangles.clear();
+    g.parts.clear();
+    g.lines.clear();
+    let pose = &frame.pose;
     let sides = |f: &dyn Fn(Side) -> Vec3| [f(Side::Right), f(Side::Left)];
     let hips = sides(&|s| v(&pose.hip_in_world_m[s]));
     let j = Joints {
@@ -322,7 +338,6 @@ pub fn build_scene(frame: &BodyFrame, model: &BodyModel, floor_z_m: f32) -> Scen
         }
     }
     floor_grid(&mut g.lines, floor_z_m);
-    g
 }
 
 /// A 4 m × 4 m floor grid, 25 cm pitch, at `floor_z_m`; every metre a brighter line.
@@ -383,7 +398,14 @@ impl SceneCache {
         match &self.built {
             Some((i, g)) if i == inputs => (Arc::clone(g), self.generation),
             _ => {
-                let g = Arc::new(build_scene(&inputs.frame, &inputs.model, inputs.floor_z_m));
+                // The last scene's buffers, when the renderer no longer holds it (it is
+                // shared only while a frame is painted).
+                let mut g = match self.built.take().map(|(_, g)| Arc::try_unwrap(g)) {
+                    Some(Ok(g)) => g,
+                    _ => SceneGeometry::default(),
+                };
+                build_scene_into(&mut g, &inputs.frame, &inputs.model, inputs.floor_z_m);
+                let g = Arc::new(g);
                 self.generation += 1;
                 self.built = Some((*inputs, Arc::clone(&g)));
                 (g, self.generation)
@@ -624,7 +646,15 @@ mod tests {
         assert!(Arc::ptr_eq(&first, &again) && gen1 == gen2, "reused");
         inputs.frame.t_secs = 1.0;
         inputs.frame.pose.elbow_in_world_m.right.x += 0.1;
+        let first_copy = (*first).clone();
+        drop((first, again));
         let (moved, gen3) = cache.get(&inputs);
-        assert!(!Arc::ptr_eq(&first, &moved) && gen3 != gen1, "rebuilt");
+        assert!(gen3 != gen1, "rebuilt");
+        assert_ne!(*moved, first_copy);
+        assert_eq!(
+            *moved,
+            build_scene(&inputs.frame, &inputs.model, inputs.floor_z_m),
+            "a scene built into reused buffers is the scene built afresh"
+        );
     }
 }
