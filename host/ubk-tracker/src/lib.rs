@@ -15,11 +15,13 @@ pub mod history;
 pub mod messages;
 pub mod moveid;
 pub mod plot_style;
+pub mod raster;
 pub mod render3d;
 pub mod scene;
 pub mod session;
 pub mod settings;
 pub mod stream;
+pub mod test_pose;
 pub mod ui;
 pub mod wizard;
 

@@ -419,7 +419,7 @@ mod tests {
     use super::*;
     use crate::camera::{OrbitCamera, ViewPreset};
     use egui::{Pos2, Rect};
-    use glam::{Mat4, Vec4Swizzles as _};
+    use glam::Mat4;
     use ubk_core::kinematics::{self, JointVariables};
     use ubk_core::model::SegmentMap;
 
@@ -438,62 +438,22 @@ mod tests {
         frame_with(model, JointVariables::ZERO)
     }
 
-    /// A reference depth-buffered rasteriser (what the GL renderer does, on the CPU): for
-    /// each pixel of a `w` × `h` image, the part nearest the camera, or `None`.
+    /// What the GL renderer shows at each pixel (the CPU reference rasteriser).
     fn rasterise(
         g: &SceneGeometry,
         clip_from_world: Mat4,
         w: usize,
         h: usize,
     ) -> Vec<Option<Part>> {
-        let mut depth = vec![f32::INFINITY; w * h];
-        let mut id = vec![None; w * h];
-        let screen = |p: Vec3| -> Option<Vec3> {
-            let c = clip_from_world * p.extend(1.0);
-            (c.w > 1e-6).then(|| {
-                let n = c.xyz() / c.w;
-                Vec3::new(
-                    (n.x + 1.0) * 0.5 * w as f32,
-                    (1.0 - n.y) * 0.5 * h as f32,
-                    n.z,
-                )
-            })
-        };
-        for (t, tri) in g.triangles.chunks_exact(3).enumerate() {
-            let s = [tri[0], tri[1], tri[2]].map(|i| screen(g.vertices[i as usize].pos_in_world_m));
-            let [Some(a), Some(b), Some(c)] = s else {
-                continue;
-            };
-            let area = (b - a).truncate().perp_dot((c - a).truncate());
-            if area.abs() < 1e-9 {
-                continue;
-            }
-            let (x0, x1) = (
-                a.x.min(b.x).min(c.x).floor().max(0.0) as usize,
-                (a.x.max(b.x).max(c.x).ceil() as usize).min(w),
-            );
-            let (y0, y1) = (
-                a.y.min(b.y).min(c.y).floor().max(0.0) as usize,
-                (a.y.max(b.y).max(c.y).ceil() as usize).min(h),
-            );
-            for y in y0..y1 {
-                for x in x0..x1 {
-                    let p = glam::Vec2::new(x as f32 + 0.5, y as f32 + 0.5);
-                    let wa = (c - b).truncate().perp_dot(p - b.truncate()) / area;
-                    let wb = (a - c).truncate().perp_dot(p - c.truncate()) / area;
-                    let wc = 1.0 - wa - wb;
-                    if wa < 0.0 || wb < 0.0 || wc < 0.0 {
-                        continue;
-                    }
-                    let z = wa * a.z + wb * b.z + wc * c.z;
-                    if z < depth[y * w + x] {
-                        depth[y * w + x] = z;
-                        id[y * w + x] = g.part_of_triangle(t);
-                    }
-                }
-            }
-        }
-        id
+        crate::raster::rasterise(
+            g,
+            clip_from_world,
+            w,
+            h,
+            crate::raster::Order::DepthBuffer,
+            |_| true,
+        )
+        .parts
     }
 
     #[test]
