@@ -21,6 +21,11 @@ pub struct RunOptions {
     pub bench_frames: Option<u32>,
     /// Print the 3D view's rectangle (physical pixels) to stdout, for the screenshot check.
     pub print_view_rect: bool,
+    /// Show this fixed pose instead of starting a source (the screenshot check).
+    pub test_pose: Option<crate::test_pose::TestPose>,
+    /// Write what the 3D view should show, per pixel, here once it is drawn
+    /// ([`crate::view_check`]).
+    pub view_reference: Option<PathBuf>,
 }
 
 /// The control panel's tabs.
@@ -119,6 +124,11 @@ pub struct TrackerApp {
     pub scene_cache: crate::scene::SceneCache,
     /// The 3D view's OpenGL renderer (made on the first paint).
     pub gl_view: crate::render3d::GlView,
+    /// The 3D view's zoom animation.
+    pub zoom: crate::zoom::SmoothZoom,
+    /// The view rectangle (pixels: x, y, width, height) whose expected pixels were last
+    /// written (`--view-reference`).
+    pub view_reference_rect: Option<[i64; 4]>,
     /// A replay waits (paused) for its boards to be listed: the fallback segments by board
     /// index, as they were when the last recording was made (see `prepare_replay`).
     pending_replay: Option<Vec<Option<Segment>>>,
@@ -180,6 +190,8 @@ impl TrackerApp {
             stream: crate::stream::StreamSwitch::default(),
             scene_cache: crate::scene::SceneCache::default(),
             gl_view: crate::render3d::GlView::default(),
+            zoom: crate::zoom::SmoothZoom::default(),
+            view_reference_rect: None,
             pending_replay: None,
             replay_grace_until_secs: 0.0,
             ctx: ctx.clone(),
@@ -189,7 +201,13 @@ impl TrackerApp {
             waker,
         };
         app.refresh_ports();
-        app.apply_source();
+        if let Some(pose) = app.options.test_pose {
+            // One static frame and its camera; no source, so nothing replaces it.
+            app.latest = Some(pose.frame(&app.model));
+            app.settings.camera = pose.camera();
+        } else {
+            app.apply_source();
+        }
         Ok(app)
     }
 

@@ -59,12 +59,13 @@ pub struct Projected {
 
 const PITCH_LIMIT: f32 = 89.0 * std::f32::consts::PI / 180.0;
 
-/// The closest the camera comes to its target, metres.
-const MIN_DISTANCE_M: f32 = 0.3;
-/// The farthest, metres.
-const MAX_DISTANCE_M: f32 = 30.0;
-
 impl OrbitCamera {
+    /// The closest the camera comes to its target, metres, whatever the body ([`crate::zoom`]
+    /// keeps it farther, outside the body).
+    pub const MIN_DISTANCE_M: f32 = 0.3;
+    /// The farthest, metres.
+    pub const MAX_DISTANCE_M: f32 = 30.0;
+
     /// Moves the camera to a preset, keeping target and distance.
     pub fn apply_preset(&mut self, preset: ViewPreset) {
         let (yaw, pitch) = match preset {
@@ -80,13 +81,6 @@ impl OrbitCamera {
     pub fn orbit(&mut self, drag_x: f32, drag_y: f32) {
         self.yaw_rad -= drag_x * 0.01;
         self.pitch_rad = (self.pitch_rad + drag_y * 0.01).clamp(-PITCH_LIMIT, PITCH_LIMIT);
-    }
-
-    /// Zooms by a factor (> 1 comes closer).
-    pub fn zoom(&mut self, factor: f32) {
-        if factor.is_finite() && factor > 0.0 {
-            self.distance_m = (self.distance_m / factor).clamp(MIN_DISTANCE_M, MAX_DISTANCE_M);
-        }
     }
 
     /// Pans by a screen drag (points) within a view `height_pts` tall.
@@ -133,9 +127,10 @@ impl OrbitCamera {
     }
 }
 
-/// Nearest depth drawn, metres: the camera stops 0.3 m from its target, so nothing the
-/// view frames is ever this close, and a 24-bit depth buffer keeps millimetres at 5 m.
-pub const NEAR_M: f32 = 0.05;
+/// Nearest depth drawn, metres: the zoom keeps the eye [`crate::zoom::BODY_CLEARANCE_M`]
+/// outside the body's bounding sphere, so the body is never cut, and a 24-bit depth buffer
+/// resolves well under a millimetre at 5 m with it (z² / (near · 2²⁴) = 15 µm).
+pub const NEAR_M: f32 = 0.1;
 
 /// How far behind the target the far plane lies, metres (the 4 m floor grid fits).
 const FAR_BEYOND_TARGET_M: f32 = 10.0;
@@ -158,7 +153,8 @@ impl OrbitCamera {
                 d.pitch_rad
             },
             distance_m: if ok(self.distance_m) {
-                self.distance_m.clamp(MIN_DISTANCE_M, MAX_DISTANCE_M)
+                self.distance_m
+                    .clamp(Self::MIN_DISTANCE_M, Self::MAX_DISTANCE_M)
             } else {
                 d.distance_m
             },
@@ -199,7 +195,7 @@ impl OrbitCamera {
         } else {
             1.0
         };
-        let far_m = self.distance_m.max(MIN_DISTANCE_M) + FAR_BEYOND_TARGET_M;
+        let far_m = self.distance_m.max(Self::MIN_DISTANCE_M) + FAR_BEYOND_TARGET_M;
         // gluPerspective: eye z in [-near, -far] to clip z / w in [-1, 1].
         let f = 1.0 / (0.5 * self.fov_y_rad).tan().max(1e-3);
         let (n, fa) = (NEAR_M, far_m);
@@ -275,14 +271,10 @@ mod tests {
     }
 
     #[test]
-    fn points_behind_the_camera_are_culled_and_zoom_is_bounded() {
-        let mut cam = OrbitCamera::default();
+    fn points_behind_the_camera_are_culled() {
+        let cam = OrbitCamera::default();
         let behind = cam.eye_in_world() * 2.0 - Vec3::from(cam.target_in_world);
         assert!(cam.projector(rect()).project(behind).is_none());
-        cam.zoom(1e9);
-        assert!(cam.distance_m >= 0.3);
-        cam.zoom(f32::NAN);
-        assert!(cam.distance_m.is_finite());
     }
 
     /// The GL matrix puts a point where the painter's projector does, and orders depth the

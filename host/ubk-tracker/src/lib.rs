@@ -23,7 +23,9 @@ pub mod settings;
 pub mod stream;
 pub mod test_pose;
 pub mod ui;
+pub mod view_check;
 pub mod wizard;
+pub mod zoom;
 
 use app::TrackerApp;
 
@@ -77,6 +79,10 @@ impl eframe::App for TrackerApp {
     }
 
     fn save(&mut self, storage: &mut dyn eframe::Storage) {
+        if self.options.test_pose.is_some() {
+            // A test pose's camera and empty source are not the user's settings.
+            return;
+        }
         eframe::set_value(storage, SETTINGS_KEY, &self.settings);
     }
 

@@ -5,6 +5,7 @@ use clap::Parser;
 use ubk_tracker::SETTINGS_KEY;
 use ubk_tracker::app::{RunOptions, TrackerApp};
 use ubk_tracker::settings::{Settings, SourceKind};
+use ubk_tracker::test_pose::TestPose;
 
 /// ubk's desktop tracker: live 3D body, sensors, calibration, plots, record and replay.
 #[derive(Parser, Debug)]
@@ -28,13 +29,35 @@ struct Args {
     /// Print the 3D view's rectangle to stdout once the body is drawn (screenshot check).
     #[arg(long)]
     print_view_rect: bool,
+    /// Show a fixed pose instead of a source (screenshot check): `arms-crossed`.
+    #[arg(long, hide = true, value_name = "NAME", conflicts_with_all = ["script", "replay", "bench_frames"])]
+    test_pose: Option<String>,
+    /// With --test-pose: write the 3D view's expected part at each pixel to this PGM once
+    /// the view is drawn (screenshot check).
+    #[arg(long, hide = true, value_name = "PGM", requires = "test_pose")]
+    view_reference: Option<std::path::PathBuf>,
+    /// Compare a screenshot of the 3D view (binary PPM, cropped to the view) against a
+    /// reference written by --view-reference, print the result and exit (no window).
+    #[arg(long, hide = true, num_args = 2, value_names = ["SHOT_PPM", "REFERENCE_PGM"])]
+    compare_view: Option<Vec<std::path::PathBuf>>,
 }
 
 fn main() -> anyhow::Result<()> {
     let args = Args::parse();
+    if let Some(paths) = &args.compare_view {
+        return compare_view(paths);
+    }
+    let test_pose = match &args.test_pose {
+        Some(name) => Some(TestPose::parse(name).ok_or_else(|| {
+            anyhow::anyhow!("unknown --test-pose `{name}` (there is: arms-crossed)")
+        })?),
+        None => None,
+    };
     let options = RunOptions {
         bench_frames: args.bench_frames,
         print_view_rect: args.print_view_rect,
+        test_pose,
+        view_reference: args.view_reference.clone(),
     };
     let native = eframe::NativeOptions {
         viewport: egui::ViewportBuilder::default()
@@ -45,7 +68,7 @@ fn main() -> anyhow::Result<()> {
         depth_buffer: 24,
         ..Default::default()
     };
-    let fresh = args.fresh || args.bench_frames.is_some();
+    let fresh = args.fresh || args.bench_frames.is_some() || test_pose.is_some();
     eframe::run_native(
         "ubk-tracker",
         native,
@@ -73,4 +96,29 @@ fn main() -> anyhow::Result<()> {
     )
     .map_err(|e| anyhow::anyhow!("{e}"))
     .context("running the tracker window")
+}
+
+/// `--compare-view SHOT REFERENCE`: the screenshot check of the 3D view's overlaps.
+fn compare_view(paths: &[std::path::PathBuf]) -> anyhow::Result<()> {
+    let [shot, reference] = paths else {
+        anyhow::bail!("--compare-view takes two files: the screenshot PPM and the reference PGM");
+    };
+    let report = ubk_tracker::view_check::compare_files(shot, reference)?;
+    println!(
+        "3D view against its depth-buffered reference: {}",
+        report.summary()
+    );
+    let failures = report.failures();
+    if failures.is_empty() {
+        return Ok(());
+    }
+    for f in &failures {
+        eprintln!("  {f}");
+    }
+    anyhow::bail!(
+        "{} shows overlap artefacts ({} of the checks failed; compare it with {})",
+        shot.display(),
+        failures.len(),
+        reference.display()
+    )
 }

@@ -65,11 +65,13 @@ impl TestPose {
         }
     }
 
-    /// The camera the pose is checked from: in front of the subject, at the default
-    /// distance and target.
+    /// The camera the pose is checked from: in front of the subject, close enough that
+    /// the forearms are some twenty pixels thick in the tracker's view.
     pub fn camera(self) -> OrbitCamera {
         let mut cam = OrbitCamera::default();
         cam.apply_preset(ViewPreset::Front);
+        cam.distance_m = 1.5;
+        cam.target_in_world = [0.0, 0.0, 0.35];
         cam
     }
 }
@@ -78,22 +80,36 @@ impl TestPose {
 mod tests {
     use super::*;
 
+    /// The forearms lie in front of the chest and the hands reach across the midline, each
+    /// to the other side, the right forearm a little in front of the left.
     #[test]
-    fn explore() {
+    fn the_arms_cross_in_front_of_the_chest() {
         let model = BodyModel::from_height(1.75).unwrap();
         let f = TestPose::ArmsCrossed.frame(&model);
         let p = &f.pose;
-        for (n, x) in [
-            ("sh R", p.shoulder_in_world_m.right),
-            ("el R", p.elbow_in_world_m.right),
-            ("wr R", p.wrist_in_world_m.right),
-            ("sh L", p.shoulder_in_world_m.left),
-            ("el L", p.elbow_in_world_m.left),
-            ("wr L", p.wrist_in_world_m.left),
-            ("waist", p.waist_in_world_m),
-            ("neck", p.neck_in_world_m),
-        ] {
-            println!("{n}: {:.3} {:.3} {:.3}", x.x, x.y, x.z);
+        let (wr, wl) = (p.wrist_in_world_m.right, p.wrist_in_world_m.left);
+        let (hr, hl) = (p.hand_tip_in_world_m.right, p.hand_tip_in_world_m.left);
+        let (er, el) = (p.elbow_in_world_m.right, p.elbow_in_world_m.left);
+        assert!(hr.y > 0.05 && hl.y < -0.05, "hands across: {hr} {hl}");
+        assert!(
+            er.y < -0.15 && el.y > 0.15,
+            "elbows at the sides: {er} {el}"
+        );
+        for w in [wr, wl, er, el] {
+            assert!(w.x > 0.08, "in front of the chest: {w}");
+            assert!(
+                w.z > p.waist_in_world_m.z && w.z < p.neck_in_world_m.z,
+                "{w}"
+            );
         }
+        assert!(wr.x + er.x > wl.x + el.x, "right in front: {wr} {wl}");
+        assert_eq!(TestPose::parse("arms-crossed"), Some(TestPose::ArmsCrossed));
+        assert_eq!(TestPose::parse("arms"), None);
+        assert!(
+            TestPose::ArmsCrossed
+                .camera()
+                .clip_from_world(2.0)
+                .is_finite()
+        );
     }
 }

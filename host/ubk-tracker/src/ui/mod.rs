@@ -9,6 +9,7 @@ mod sensors_ui;
 mod sources_ui;
 mod stream_ui;
 mod view_ui;
+pub use view_ui::VIEW_BACKGROUND;
 
 use crate::app::{Tab, TrackerApp};
 use egui::{Color32, RichText};

@@ -3,8 +3,11 @@
 use crate::app::TrackerApp;
 use crate::camera::ViewPreset;
 use crate::render3d::ViewFrame;
-use crate::scene::SceneInputs;
+use crate::scene::{SceneGeometry, SceneInputs};
+use crate::view_check;
+use crate::zoom::bounding_sphere;
 use egui::{Color32, Sense};
+use std::sync::Arc;
 use ubk_core::model::ratios;
 
 /// The view's background colour (the screenshot check looks for anything else).
@@ -37,12 +40,14 @@ pub(super) fn view_ui(app: &mut TrackerApp, ui: &mut egui::Ui) {
     } else if response.dragged_by(egui::PointerButton::Primary) {
         cam.orbit(d.x, d.y);
     }
-    if response.hovered() {
-        let scroll = ui.input(|i| i.smooth_scroll_delta.y + (i.zoom_delta() - 1.0) * 200.0);
-        if scroll != 0.0 {
-            cam.zoom((scroll * 0.003).exp());
-        }
-    }
+    let scene = app.latest.map(|frame| {
+        app.scene_cache.get(&SceneInputs {
+            frame,
+            model: app.model,
+            floor_z_m: -(ratios::HIP_HEIGHT * app.settings.body.height_m) as f32,
+        })
+    });
+    zoom(app, ui, &response, scene.as_ref().map(|(g, _)| &**g));
     let painter = ui.painter_at(rect);
     if !(app.gl_view.is_ready() && app.latest.is_some()) {
         // Otherwise the GL drawing clears to this colour: filling it here too would shade
@@ -60,7 +65,7 @@ pub(super) fn view_ui(app: &mut TrackerApp, ui: &mut egui::Ui) {
         );
         return;
     }
-    let Some(frame) = &app.latest else {
+    let Some((geometry, generation)) = scene else {
         painter.text(
             rect.center(),
             egui::Align2::CENTER_CENTER,
@@ -70,31 +75,80 @@ pub(super) fn view_ui(app: &mut TrackerApp, ui: &mut egui::Ui) {
         );
         return;
     };
-    let inputs = SceneInputs {
-        frame: *frame,
-        model: app.model,
-        floor_z_m: -(ratios::HIP_HEIGHT * app.settings.body.height_m) as f32,
-    };
-    let (geometry, generation) = app.scene_cache.get(&inputs);
     let cam = app.settings.camera.sanitized();
+    let clip_from_world = cam.clip_from_world(rect.width() / rect.height().max(1.0));
     let view = ViewFrame {
-        geometry,
+        geometry: Arc::clone(&geometry),
         generation,
-        clip_from_world: cam.clip_from_world(rect.width() / rect.height().max(1.0)),
+        clip_from_world,
         eye_in_world: cam.eye_in_world(),
         target_distance_m: cam.distance_m,
         background: VIEW_BACKGROUND,
     };
     painter.add(app.gl_view.callback(rect, view));
+    // The view's pixels as egui's paint callback gets them (`ViewportInPixels`).
+    let ppp = ui.ctx().pixels_per_point();
+    let px = |x: f32| (x * ppp).round() as i64;
+    let (x, y) = (px(rect.min.x), px(rect.min.y));
+    let (w, h) = (px(rect.max.x) - x, px(rect.max.y) - y);
     if app.options.print_view_rect && !app.view_rect_printed {
-        let ppp = ui.ctx().pixels_per_point();
-        println!(
-            "UBK_VIEW3D_RECT {} {} {} {}",
-            (rect.min.x * ppp).round(),
-            (rect.min.y * ppp).round(),
-            (rect.width() * ppp).round(),
-            (rect.height() * ppp).round()
-        );
+        println!("UBK_VIEW3D_RECT {x} {y} {w} {h}");
         app.view_rect_printed = true;
     }
+    // Written again if the layout moves the view (the check crops to the last rectangle).
+    if let Some(path) = app.options.view_reference.clone()
+        && app.view_reference_rect != Some([x, y, w, h])
+    {
+        if app.view_reference_rect.is_some() {
+            println!("UBK_VIEW3D_RECT {x} {y} {w} {h}");
+        }
+        app.view_reference_rect = Some([x, y, w, h]);
+        write_view_reference(geometry, clip_from_world, w, h, path);
+    }
+}
+
+/// Wheel and pinch zoom, smoothed ([`crate::zoom`]): asks for frames only while the camera
+/// still moves.
+fn zoom(
+    app: &mut TrackerApp,
+    ui: &egui::Ui,
+    response: &egui::Response,
+    geometry: Option<&crate::scene::SceneGeometry>,
+) {
+    let (scroll_pts, pinch, dt_secs) = ui.input(|i| {
+        if response.hovered() {
+            (i.smooth_scroll_delta.y, i.zoom_delta(), i.stable_dt)
+        } else {
+            (0.0, 1.0, i.stable_dt)
+        }
+    });
+    let body = geometry.and_then(|g| bounding_sphere(g.vertices.iter().map(|v| v.pos_in_world_m)));
+    let cam = &mut app.settings.camera;
+    app.zoom.input(cam, scroll_pts, pinch);
+    if app.zoom.advance(cam, dt_secs, body.as_ref()) {
+        ui.ctx().request_repaint();
+    }
+}
+
+/// Renders what the view should show on the CPU and writes it to `path`, off the UI
+/// thread; prints `UBK_VIEW3D_REFERENCE path` when written (the screenshot check waits for
+/// it), or why not to stderr.
+fn write_view_reference(
+    geometry: Arc<SceneGeometry>,
+    clip_from_world: glam::Mat4,
+    w: i64,
+    h: i64,
+    path: std::path::PathBuf,
+) {
+    let (Ok(w), Ok(h)) = (usize::try_from(w), usize::try_from(h)) else {
+        eprintln!("UBK_VIEW3D_REFERENCE_FAILED the 3D view has no size ({w}×{h})");
+        return;
+    };
+    std::thread::spawn(move || {
+        let reference = view_check::reference(&geometry, clip_from_world, w, h);
+        match view_check::write_reference(&reference, &path) {
+            Ok(()) => println!("UBK_VIEW3D_REFERENCE {}", path.display()),
+            Err(e) => eprintln!("UBK_VIEW3D_REFERENCE_FAILED {e}"),
+        }
+    });
 }
