@@ -8,7 +8,7 @@
 # part drawn over the one in front of it, or the trunk over the forearms fail.
 #
 #   host/ubk-tracker/scripts/screenshot.sh            # writes target/screenshots/tracker.png
-#                                                     # and tracker-arms-crossed.png beside it
+#                                                     # and tracker-arms-crossed*.png/pgm/ppm beside it
 #
 # Environment: UBK_SCREENSHOT (output path), UBK_SCREENSHOT_SECS (wait, default 8),
 # UBK_TRACKER_BIN (a built binary; otherwise `cargo build -p ubk-tracker`),
@@ -68,9 +68,10 @@ fi
 # The overlap check: one static frame, so the screenshot is taken as soon as the tracker has
 # written its reference (and the view has been painted since).
 pose_out="${out%.png}-arms-crossed.png"
-reference="$scratch/arms-crossed.pgm"
+reference="${pose_out%.png}-reference.pgm"
+view_ppm="${pose_out%.png}-view.ppm"
 pose_log="$scratch/tracker-pose.log"
-rm -f "$pose_out"
+rm -f "$pose_out" "$reference" "$view_ppm"
 xvfb-run -a -s "-screen 0 1280x800x24" bash -c '
   "$1" --test-pose arms-crossed --view-reference "$2" --print-view-rect >"$3" 2>&1 &
   pid=$!
@@ -91,10 +92,10 @@ if ! grep -q '^UBK_VIEW3D_REFERENCE ' "$pose_log" || [ ! -s "$pose_out" ]; then
   exit 1
 fi
 read -r _ x y w h <<<"$(grep '^UBK_VIEW3D_RECT ' "$pose_log" | tail -n 1)"
-"$convert" "$pose_out" -crop "${w}x${h}+${x}+${y}" +repage -depth 8 "ppm:$scratch/view.ppm"
+"$convert" "$pose_out" -crop "${w}x${h}+${x}+${y}" +repage -depth 8 "ppm:$view_ppm"
 "$convert" "$reference" "${pose_out%.png}-reference.png"
 echo "screenshot: $pose_out (expected parts, grey levels: ${pose_out%.png}-reference.png)"
-if "$bin" --compare-view "$scratch/view.ppm" "$reference"; then
+if RUST_BACKTRACE=0 "$bin" --compare-view "$view_ppm" "$reference"; then
   echo "overlap check: ok"
 else
   echo "overlap check: FAILED (the 3D view does not match its depth-buffered reference)" >&2

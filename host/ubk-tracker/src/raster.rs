@@ -133,7 +133,7 @@ pub fn rasterise(
 fn fill(tri: &ScreenTriangle, width: usize, height: usize, mut plot: impl FnMut(usize, f32)) {
     let [a, b, c] = *tri;
     let area = (b - a).truncate().perp_dot((c - a).truncate());
-    if !(area.abs() > 1e-9) {
+    if area.is_nan() || area.abs() <= 1e-9 {
         return;
     }
     let lo = a.min(b).min(c);
@@ -230,11 +230,13 @@ mod tests {
         let img = rasterise(&g, camera_on_x(), 64, 64, Order::BackToFront, |_| true);
         assert_eq!(img.at(32, 32), Some(Part::Segment(Segment::ForearmR)));
         // Seen from behind, both squares are back faces.
-        let mut cam = crate::camera::OrbitCamera::default();
-        cam.yaw_rad = std::f32::consts::PI;
-        cam.pitch_rad = 0.0;
-        cam.target_in_world = [0.0; 3];
-        cam.distance_m = 1.5;
+        let cam = crate::camera::OrbitCamera {
+            yaw_rad: std::f32::consts::PI,
+            pitch_rad: 0.0,
+            target_in_world: [0.0; 3],
+            distance_m: 1.5,
+            ..Default::default()
+        };
         let behind = rasterise(
             &g,
             cam.clip_from_world(1.0),

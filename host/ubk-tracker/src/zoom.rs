@@ -79,7 +79,8 @@ pub fn min_distance_m(cam: &OrbitCamera, body: Option<&BoundingSphere>) -> f32 {
     let b = offset.dot(dir);
     let c = offset.length_squared() - r * r;
     let disc = b * b - c;
-    if !(disc >= 0.0) {
+    // The line misses the sphere (or the sums overflowed to NaN).
+    if disc.is_nan() || disc < 0.0 {
         return floor;
     }
     // The far root: where the eye, coming in from far away, first touches the sphere.

@@ -86,10 +86,17 @@ fn wheel_notches_over_the_view_never_enter_the_body_and_then_go_quiet() {
     let glide = settle(&mut h, 120);
     assert!(!h.ctx.has_requested_repaint(), "still asking for frames");
     let moved: Vec<_> = glide.windows(2).filter(|w| w[1] < w[0]).collect();
-    assert!(moved.len() >= 4, "one notch in {} frames: {glide:?}", moved.len());
+    assert!(
+        moved.len() >= 4,
+        "one notch in {} frames: {glide:?}",
+        moved.len()
+    );
     let first_step = start - glide[0];
     let total = start - glide.last().unwrap();
-    assert!(total > 0.0 && first_step < 0.5 * total, "{start} → {glide:?}");
+    assert!(
+        total > 0.0 && first_step < 0.5 * total,
+        "{start} → {glide:?}"
+    );
 
     // The six notches, then many more: never inside the body's sphere.
     let mut closest = f32::INFINITY;
@@ -111,6 +118,9 @@ fn wheel_notches_over_the_view_never_enter_the_body_and_then_go_quiet() {
         "the eye came {closest} m from the centre of a body {} m in radius",
         body.radius_m
     );
-    assert!(app(&h).settings.camera.distance_m < start, "zoomed in at all");
+    assert!(
+        app(&h).settings.camera.distance_m < start,
+        "zoomed in at all"
+    );
     assert!(!h.ctx.has_requested_repaint(), "idle after the zoom");
 }
