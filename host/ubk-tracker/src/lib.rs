@@ -15,12 +15,17 @@ pub mod history;
 pub mod messages;
 pub mod moveid;
 pub mod plot_style;
+pub mod raster;
+pub mod render3d;
 pub mod scene;
 pub mod session;
 pub mod settings;
 pub mod stream;
+pub mod test_pose;
 pub mod ui;
+pub mod view_check;
 pub mod wizard;
+pub mod zoom;
 
 use app::TrackerApp;
 
@@ -74,10 +79,17 @@ impl eframe::App for TrackerApp {
     }
 
     fn save(&mut self, storage: &mut dyn eframe::Storage) {
+        if self.options.test_pose.is_some() {
+            // A test pose's camera and empty source are not the user's settings.
+            return;
+        }
         eframe::set_value(storage, SETTINGS_KEY, &self.settings);
     }
 
-    fn on_exit(&mut self, _gl: Option<&eframe::glow::Context>) {
+    fn on_exit(&mut self, gl: Option<&eframe::glow::Context>) {
+        if let Some(gl) = gl {
+            self.gl_view.destroy(gl);
+        }
         // Stop the source here, not on a thread the exiting process would not wait for: a
         // simulator's boards and their temporary folder go with it.
         self.sessions.stop_now();
