@@ -319,6 +319,28 @@ fn events_of(path: &Path) -> Vec<(usize, f64, String)> {
     events
 }
 
+/// Every board sample's (port, arrival seconds) in a recording, in arrival order.
+fn sample_arrivals(path: &Path) -> Vec<(usize, f64)> {
+    let Ok(capture) = Capture::read(path) else {
+        return Vec::new();
+    };
+    let mut decoder = ubk_proto::FrameDecoder::new();
+    let mut out = Vec::new();
+    for chunk in &capture.chunks {
+        decoder.reset();
+        let mut bytes: &[u8] = &chunk.bytes;
+        while let Some(frame) = decoder.feed(&mut bytes) {
+            let Ok(frame) = frame else { continue };
+            if let Ok(ubk_proto::Message::Sample(_)) =
+                ubk_proto::Message::decode_payload(frame.payload)
+            {
+                out.push((chunk.port, chunk.arrival_secs));
+            }
+        }
+    }
+    out
+}
+
 fn fail_with(problems: &[String], context: &str) {
     assert!(
         problems.is_empty(),
@@ -555,9 +577,19 @@ fn check_reboot(tag: &str, take: &RebootTake, rebooted: &[usize]) {
             .map(|(_, t, _)| *t)
             .fold(None, |m: Option<f64>, t| Some(m.map_or(t, |m| m.max(t))))
     };
+    // A rebooted board's filter starts cold with its first sample after the reconnection,
+    // which can come well after the `connected` event on a loaded machine (the host sends
+    // StartStreaming first): the restart is that first sample's arrival.
+    let samples = sample_arrivals(&take_path);
     let restarts: Vec<Option<f64>> = rebooted
         .iter()
-        .map(|&p| last_event(p, "connected", f64::INFINITY))
+        .map(|&p| {
+            let connected = last_event(p, "connected", f64::INFINITY)?;
+            samples
+                .iter()
+                .find(|(port, t)| *port == p && *t >= connected)
+                .map(|(_, t)| *t)
+        })
         .collect();
     let restart_secs = if restarts.iter().all(|r| r.is_some_and(|t| t > 1.0)) {
         restarts.iter().flatten().fold(0.0_f64, |a, b| a.max(*b))
