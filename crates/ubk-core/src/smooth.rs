@@ -458,14 +458,18 @@ pub fn arm_covariance(elbow_axis: &Vec3, q_s: &Vec3, sigma_rad: f64) -> Matrix4<
     d.fixed_view_mut::<3, 3>(0, 0)
         .copy_from(&so3::right_jacobian_inv(q_s));
     let c = arm_body_covariance(elbow_axis);
-    let s2 = sigma_rad.max(MIN_SIGMA_RAD).powi(2);
+    // `powi` is not in `core`: the Cortex-M3 build has no std.
+    let sigma = sigma_rad.max(MIN_SIGMA_RAD);
+    let s2 = sigma * sigma;
     sym(&(d * c * d.transpose() * s2))
 }
 
 /// The covariance of the per-frame waist `q_w` (rad²), `2σ² J_r⁻¹ J_r⁻ᵀ` (module docs).
 pub fn waist_covariance(q_w: &Vec3, sigma_rad: f64) -> Mat3 {
     let d = so3::right_jacobian_inv(q_w);
-    let s2 = sigma_rad.max(MIN_SIGMA_RAD).powi(2);
+    // `powi` is not in `core`: the Cortex-M3 build has no std.
+    let sigma = sigma_rad.max(MIN_SIGMA_RAD);
+    let s2 = sigma * sigma;
     sym(&(d * d.transpose() * (2.0 * s2)))
 }
 
