@@ -9,6 +9,7 @@ pub mod calibration;
 pub mod capture;
 pub mod clock_sync;
 pub mod command_id;
+pub mod confidence;
 pub mod export;
 pub mod gyro_bias;
 pub mod imu_csv;

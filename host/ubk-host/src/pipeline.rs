@@ -6,6 +6,7 @@
 //! joint variables, every segment's orientation, the joint positions by forward kinematics
 //! and the per-sensor residuals.
 
+use crate::confidence::{self, FrameQuality};
 use ubk_core::ik::IkSolver;
 use ubk_core::kinematics::{self, BodyPose, JointVariables};
 use ubk_core::model::{BodyModel, Segment, SegmentMap};
@@ -29,6 +30,9 @@ pub struct BodyFrame {
     pub gaps: SegmentMap<bool>,
     /// Per sensor: the board reported a disturbed magnetic field.
     pub mag_disturbed: SegmentMap<bool>,
+    /// Each arm's IK residual and every joint's confidence ([`crate::confidence`]); every
+    /// joint unknown (confidence 0) for a refused solve.
+    pub quality: FrameQuality,
 }
 
 impl BodyFrame {
@@ -111,10 +115,18 @@ impl FrameSolver {
             .model
             .world_from_segment(Segment::Pelvis, &world_from_sensor[Segment::Pelvis]);
         let mut residual_rad = SegmentMap::splat(0.0);
+        let mut quality = FrameQuality::default();
         match self.ik.solve(&self.model, world_from_sensor) {
             Ok(solution) if solution.joints.is_finite() => {
                 self.joints = solution.joints;
                 residual_rad = solution.residual_deg.map(|_, d| d.to_radians());
+                quality = confidence::frame_quality(
+                    &residual_rad,
+                    &gaps,
+                    &mag_disturbed,
+                    confidence::FUSION_SIGMA_RAD,
+                    None,
+                );
             }
             // The IK never returns non-finite joints for valid input; should it, the next
             // solve must not start from them.
@@ -131,6 +143,7 @@ impl FrameSolver {
             residual_rad,
             gaps,
             mag_disturbed,
+            quality,
         }
     }
 }

@@ -24,6 +24,7 @@
 //!
 //! [`FrameSolver`]: crate::pipeline::FrameSolver
 
+use crate::confidence::{self, SmoothedRatios};
 use crate::pipeline::BodyFrame;
 use nalgebra::{SMatrix, SVector, Vector4};
 use ubk_core::kinematics::{JointVariables, forward};
@@ -79,6 +80,8 @@ fn smooth_windowed(
     let mut joints: Vec<[f64; JointVariables::COUNT]> =
         frames.iter().map(|f| f.joints.to_array()).collect();
     let mut changed = vec![false; n];
+    // Per frame, the smoother's variance ratios (crate::confidence) per block.
+    let mut ratios = vec![SmoothedRatios::default(); n];
     let refused = refused_frames(frames);
     let mut sigma_rad = [None; 4];
 
@@ -98,10 +101,13 @@ fn smooth_windowed(
         &mut joints,
         &mut changed,
         (0, window),
-        &Block {
+        &mut Block {
             unwrap: |q: Vec3, r: Vec3| core_smooth::unwrap_rotvec(&q, &r),
             whiten: |mid: &Vec3, d: &Vec3| Some(core_smooth::waist_whitened(mid, d)),
             cov: |q: &Vec3, s| core_smooth::waist_covariance(q, s),
+            ratio: |k: usize, q: &Vec3, p: &nalgebra::Matrix3<f64>, s| {
+                ratios[k].waist = confidence::waist_ratio(q, p, s);
+            },
         },
     );
     for (b, side) in [(1, Side::Right), (2, Side::Left)] {
@@ -124,7 +130,7 @@ fn smooth_windowed(
             &mut joints,
             &mut changed,
             (core_smooth::BLOCKS[b].start, window),
-            &Block {
+            &mut Block {
                 unwrap: |q: SVector<f64, 4>, r: SVector<f64, 4>| {
                     let s = core_smooth::unwrap_rotvec(
                         &Vec3::new(q[0], q[1], q[2]),
@@ -138,6 +144,12 @@ fn smooth_windowed(
                 cov: |q: &SVector<f64, 4>, s| {
                     core_smooth::arm_covariance(&axis, &Vec3::new(q[0], q[1], q[2]), s)
                 },
+                ratio: |k: usize, q: &SVector<f64, 4>, p: &SMatrix<f64, 4, 4>, s| {
+                    let (shoulder, elbow) =
+                        confidence::arm_ratios(&Vec3::new(q[0], q[1], q[2]), p, s);
+                    ratios[k].shoulder[side] = shoulder;
+                    ratios[k].elbow[side] = elbow;
+                },
             },
         );
     }
@@ -148,13 +160,20 @@ fn smooth_windowed(
         *c |= p.is_some();
     }
 
+    // The sensors' noise for the confidence: the largest σ the take showed in any block.
+    let noise_rad = sigma_rad
+        .iter()
+        .flatten()
+        .copied()
+        .fold(confidence::FUSION_SIGMA_RAD, f64::max);
     let mut frames_smoothed = 0;
     let out = frames
         .iter()
         .zip(&joints)
         .zip(&changed)
         .zip(&pelvis)
-        .map(|(((f, q), changed), smoothed_pelvis)| {
+        .zip(&ratios)
+        .map(|((((f, q), changed), smoothed_pelvis), ratios)| {
             if !*changed {
                 return *f;
             }
@@ -164,6 +183,13 @@ fn smooth_windowed(
             BodyFrame {
                 joints: q,
                 pose: forward(model, &pelvis, &q),
+                quality: confidence::frame_quality(
+                    &f.residual_rad,
+                    &f.gaps,
+                    &f.mag_disturbed,
+                    noise_rad,
+                    Some(ratios),
+                ),
                 ..*f
             }
         })
@@ -277,13 +303,15 @@ fn refused_frames(frames: &[BodyFrame]) -> Vec<bool> {
 }
 
 /// How one block's variables are unwrapped, whitened and weighted.
-struct Block<U, W, C> {
+struct Block<U, W, C, R> {
     /// The equivalent of the first argument closest to the second.
     unwrap: U,
     /// A second difference whitened at the middle frame's value.
     whiten: W,
     /// The measurement covariance at a value for a σ.
     cov: C,
+    /// Takes frame `k`'s smoothed value and covariance at the σ used (for the confidence).
+    ratio: R,
 }
 
 /// Smooths the `N` variables starting at `offset` of `joints` (in place, marking `changed`);
@@ -295,10 +323,11 @@ fn smooth_block<const N: usize>(
     joints: &mut [[f64; JointVariables::COUNT]],
     changed: &mut [bool],
     (offset, window): (usize, usize),
-    block: &Block<
+    block: &mut Block<
         impl Fn(SVector<f64, N>, SVector<f64, N>) -> SVector<f64, N>,
         impl Fn(&SVector<f64, N>, &SVector<f64, N>) -> Option<SVector<f64, N>>,
         impl Fn(&SVector<f64, N>, f64) -> SMatrix<f64, N, N>,
+        impl FnMut(usize, &SVector<f64, N>, &SMatrix<f64, N, N>, f64),
     >,
 ) -> Option<f64> {
     let n = frames.len();
@@ -362,6 +391,7 @@ fn smooth_block<const N: usize>(
                         joints[k][offset + i] = s.q[i];
                     }
                     changed[k] = true;
+                    (block.ratio)(k, &s.q, &s.cov, sigma);
                 }
             }
         }

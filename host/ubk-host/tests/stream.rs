@@ -214,6 +214,7 @@ fn plain_osc_carries_every_joint_by_name() {
         residual_rad: SegmentMap::splat(0.0),
         gaps: SegmentMap::splat(false),
         mag_disturbed: SegmentMap::splat(false),
+        quality: Default::default(),
     };
     sender.publish(frame);
     let start = Instant::now();

@@ -93,6 +93,7 @@ mod tests {
             residual_rad: SegmentMap::splat(0.0),
             gaps: SegmentMap::splat(false),
             mag_disturbed: SegmentMap::splat(false),
+            quality: Default::default(),
         }
     }
 

@@ -132,6 +132,7 @@ mod tests {
             residual_rad: SegmentMap::splat(0.0),
             gaps: SegmentMap::splat(false),
             mag_disturbed: SegmentMap::splat(false),
+            quality: Default::default(),
         };
         s.publish(&frame, true);
         let mut buf = [0u8; 2048];

@@ -26,6 +26,7 @@ fn frame_of(t_secs: f64, world_from_pelvis: &Quat, joints: &JointVariables) -> B
         residual_rad: SegmentMap::splat(0.0),
         gaps: SegmentMap::splat(false),
         mag_disturbed: SegmentMap::splat(false),
+        quality: Default::default(),
     }
 }
 

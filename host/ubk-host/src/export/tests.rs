@@ -24,6 +24,7 @@ fn frame(t_secs: f64, elbow_rad: f64) -> BodyFrame {
         residual_rad: SegmentMap::splat(0.0),
         gaps: SegmentMap::splat(false),
         mag_disturbed: SegmentMap::splat(false),
+        quality: Default::default(),
     }
 }
 

@@ -209,3 +209,43 @@ fn windows_join_without_seams() {
         assert!(d < 1e-9, "t {}: {d}", a.t_secs);
     }
 }
+
+#[test]
+fn the_smoother_s_covariance_reaches_the_confidence() {
+    let (mut frames, _) = take(1000, 2f64.to_radians(), false, 11);
+    for f in &mut frames[500..510] {
+        f.gaps[Segment::UpperArmL] = true;
+    }
+    let (smoothed, report) = smooth_frames(&frames, &model(), &SmootherConfig::default());
+    let k = 300;
+    // The same frame alone, at the noise the take showed.
+    let noise = report
+        .sigma_rad
+        .iter()
+        .flatten()
+        .copied()
+        .fold(0.0, f64::max);
+    let f = &frames[k];
+    let alone =
+        crate::confidence::frame_quality(&f.residual_rad, &f.gaps, &f.mag_disturbed, noise, None);
+    for (a, b) in [
+        (alone.elbow.right, smoothed[k].quality.elbow.right),
+        (alone.shoulder.left, smoothed[k].quality.shoulder.left),
+        (alone.waist, smoothed[k].quality.waist),
+    ] {
+        // Fused with its neighbours, a frame is known better than alone.
+        assert!(b.sigma_rad < 0.8 * a.sigma_rad, "{a:?} {b:?}");
+        assert!(b.confidence > a.confidence);
+    }
+    // Inside the bridged gap: less sure than around it, but not unknown (alone, it is).
+    let inside = smoothed[505].quality.elbow.left;
+    assert!(
+        inside.confidence > 0.0 && inside.confidence < smoothed[480].quality.elbow.left.confidence
+    );
+    for f in &smoothed {
+        for j in f.quality.joints() {
+            assert!(j.confidence.is_finite() && (0.0..=1.0).contains(&j.confidence));
+            assert!(j.sigma_rad.is_finite());
+        }
+    }
+}
