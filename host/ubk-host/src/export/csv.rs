@@ -43,6 +43,11 @@ pub(super) fn header() -> Vec<String> {
     }
     header.push("valid".to_string());
     header.extend(Segment::ALL.iter().map(|s| format!("valid_{}", s.name())));
+    header.extend(["arm_residual_r_rad".to_string(), "arm_residual_l_rad".to_string()]);
+    for joint in crate::confidence::JOINT_NAMES {
+        header.push(format!("confidence_{joint}"));
+        header.push(format!("sigma_{joint}_rad"));
+    }
     header
 }
 
@@ -60,6 +65,23 @@ fn point_in_world_m(pose: &BodyPose, point: Point, side: Side) -> Vec3 {
         Point::Shoulder => pose.shoulder_in_world_m[side],
         Point::Elbow => pose.elbow_in_world_m[side],
         Point::Wrist => pose.wrist_in_world_m[side],
+    }
+}
+
+/// Appends the arm residuals and every joint's confidence and σ. A slot filled over a hole
+/// holds a frame that was not measured there: its joints are unknown.
+fn quality_cells(row: &mut String, slot: &super::grid::GridFrame<'_>) {
+    let q = if slot.filled {
+        crate::confidence::FrameQuality::default()
+    } else {
+        slot.frame.quality
+    };
+    for r in [q.arm_residual_rad.right, q.arm_residual_rad.left] {
+        cell(row, r, 6, true);
+    }
+    for j in q.joints() {
+        cell(row, j.confidence, 4, true);
+        cell(row, j.sigma_rad, 6, true);
     }
 }
 
@@ -101,6 +123,7 @@ pub(super) fn write(
             }
         }
         validity_cells(&mut row, slot, ',');
+        quality_cells(&mut row, slot);
         writeln!(out, "{row}")?;
         report(progress, i, n);
     }

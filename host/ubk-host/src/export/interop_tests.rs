@@ -501,13 +501,14 @@ fn the_csv_explains_itself_and_reads_back_with_the_csv_crate() {
             .unwrap_or_else(|| panic!("no {n} in {header:?}"))
     };
     assert_eq!(header[0], "time_s");
-    // Every column says its unit or is a quaternion part or a 0/1 flag.
+    // Every column says its unit or is a quaternion part, a 0/1 flag or a 0–1 confidence.
     for h in &header {
         let ok = ["_s", "_rad", "_deg", "_m", "_w", "_x", "_y", "_z"]
             .iter()
             .any(|u| h.ends_with(u))
             || h == "valid"
-            || h.starts_with("valid_");
+            || h.starts_with("valid_")
+            || h.starts_with("confidence_");
         assert!(ok, "{h}");
     }
     let rows: Vec<::csv::StringRecord> = reader.records().map(Result::unwrap).collect();

@@ -379,3 +379,54 @@ fn a_segment_never_valid_has_no_value_to_hold_from_the_first_row() {
         );
     }
 }
+
+#[test]
+fn csv_ends_with_the_arm_residuals_and_every_joint_s_confidence() {
+    let mut frames = run_with_a_six_second_hole();
+    let mut mag = SegmentMap::splat(false);
+    mag[Segment::ForearmR] = true;
+    let quality = crate::confidence::frame_quality(
+        &SegmentMap::splat(0.01),
+        &SegmentMap::splat(false),
+        &mag,
+        crate::confidence::FUSION_SIGMA_RAD,
+        None,
+    );
+    for f in &mut frames {
+        f.quality = quality;
+    }
+    let (header, rows) = table(&csv_text(&frames), ',');
+    let names: Vec<&str> = header.iter().map(String::as_str).collect();
+    assert_eq!(
+        names[names.len() - 12..],
+        [
+            "arm_residual_r_rad",
+            "arm_residual_l_rad",
+            "confidence_waist",
+            "sigma_waist_rad",
+            "confidence_shoulder_r",
+            "sigma_shoulder_r_rad",
+            "confidence_elbow_r",
+            "sigma_elbow_r_rad",
+            "confidence_shoulder_l",
+            "sigma_shoulder_l_rad",
+            "confidence_elbow_l",
+            "sigma_elbow_l_rad",
+        ]
+    );
+    assert_eq!(names.len(), 87);
+    let value = |row: &[String], name: &str| row[column(&header, name)].parse::<f64>().unwrap();
+    let row = &rows[10];
+    assert!((value(row, "arm_residual_l_rad") - 0.01).abs() < 1e-9);
+    assert!((value(row, "confidence_elbow_r") - quality.elbow.right.confidence).abs() < 1e-4);
+    assert!((value(row, "sigma_elbow_l_rad") - quality.elbow.left.sigma_rad).abs() < 1e-6);
+    assert!(value(row, "confidence_elbow_r") < value(row, "confidence_elbow_l"));
+    // A slot filled over the hole held a frame that measured nothing there.
+    let held = &rows[400 + 150];
+    assert_eq!(value(held, "confidence_waist"), 0.0);
+    for row in &rows {
+        for name in &names[names.len() - 12..] {
+            assert!(value(row, name).is_finite(), "{name}: {row:?}");
+        }
+    }
+}
