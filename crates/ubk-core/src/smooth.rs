@@ -81,6 +81,8 @@
 //! per-frame solution (no worse than it); fusion output whose noise is correlated in time
 //! looks smoother than it is, which also errs on the side of the per-frame solution.
 
+pub mod fixed_lag;
+
 use crate::kinematics::JointVariables;
 use crate::math;
 use crate::so3;
