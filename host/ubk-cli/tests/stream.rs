@@ -89,3 +89,64 @@ fn an_unresolvable_address_is_one_line_naming_it_and_fails() {
     );
     assert!(out.stdout.is_empty());
 }
+
+#[test]
+fn smooth_lag_streams_and_states_its_added_latency() {
+    let socket = UdpSocket::bind("127.0.0.1:0").expect("bind a localhost socket");
+    let addr = socket.local_addr().expect("local address");
+    let out = Command::new(UBK)
+        .args([
+            "stream",
+            "--simulate",
+            "a",
+            "--secs",
+            "1",
+            "--smooth-lag",
+            "4",
+            "--osc",
+        ])
+        .arg(addr.to_string())
+        .output()
+        .expect("run ubk stream");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{stdout}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    // 4 frames at the pipeline's 200 Hz.
+    assert!(
+        stdout.contains("live smoother: fixed lag of 4 frames, adds 20.0 ms"),
+        "{stdout}"
+    );
+    let json: serde_json::Value =
+        serde_json::from_str(stdout.lines().last().expect("a summary")).expect("JSON");
+    assert_eq!(json["smooth_lag_frames"].as_u64(), Some(4));
+    assert_eq!(json["smooth_added_latency_ms"].as_f64(), Some(20.0));
+    assert!(json["datagrams_sent"].as_u64().is_some_and(|n| n > 0));
+}
+
+#[test]
+fn a_smooth_lag_too_long_is_refused_in_one_line() {
+    let out = Command::new(UBK)
+        .args([
+            "stream",
+            "--simulate",
+            "a",
+            "--secs",
+            "1",
+            "--smooth-lag",
+            "99",
+            "--osc",
+        ])
+        .arg("127.0.0.1:9")
+        .output()
+        .expect("run ubk stream");
+    assert!(!out.status.success());
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(stderr.lines().count(), 1, "{stderr}");
+    assert!(
+        stderr.contains("--smooth-lag must be 0–32 frames, got 99"),
+        "{stderr}"
+    );
+}

@@ -24,6 +24,8 @@
 //!
 //! [`FrameSolver`]: crate::pipeline::FrameSolver
 
+pub mod live;
+
 use crate::confidence::{self, SmoothedRatios};
 use crate::pipeline::BodyFrame;
 use nalgebra::{SMatrix, SVector, Vector4};

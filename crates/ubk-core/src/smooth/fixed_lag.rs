@@ -13,8 +13,8 @@
 //! frames into the future. Fixed memory (`MAX_LAG_FRAMES + 1` states), no allocation, never
 //! NaN: a frame it cannot estimate is [`Smoothed::estimated`] false.
 
-use super::{M, SmootherConfig, State, V, backward, usable};
 use super::{ACCEL_PSD_RAD2_S3, INITIAL_SPEED_RAD_S, Sample, Smoothed};
+use super::{M, SmootherConfig, State, V, backward, usable};
 
 /// The longest lag, frames (0.16 s at 200 Hz).
 pub const MAX_LAG_FRAMES: usize = 32;

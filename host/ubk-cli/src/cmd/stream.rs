@@ -45,6 +45,10 @@ pub struct Args {
     /// Baud rate (USB-serial adapters; ignored by Bluetooth SPP and ptys).
     #[arg(long, default_value_t = 115_200)]
     pub baud: u32,
+    /// Smooth the solved joints live with a fixed lag of N frames (0: the causal filter, no
+    /// frame added; at most 32). Off by default. The added latency is printed.
+    #[arg(long, value_name = "N")]
+    pub smooth_lag: Option<usize>,
     /// How long the source may take to deliver its first solved frame, seconds.
     #[arg(long, default_value_t = 10.0, value_name = "SECS")]
     pub connect_timeout: f64,
@@ -80,6 +84,13 @@ fn plan(args: &Args) -> anyhow::Result<Plan> {
         (None, Some(t)) => (StreamFormat::Osc, t.clone()),
         _ => anyhow::bail!("give one of --vmc HOST:PORT or --osc HOST:PORT"),
     };
+    if let Some(lag) = args.smooth_lag {
+        anyhow::ensure!(
+            lag <= ubk_host::smooth::live::MAX_LAG,
+            "--smooth-lag must be 0–{} frames, got {lag}",
+            ubk_host::smooth::live::MAX_LAG
+        );
+    }
     let target = resolve_target(&target_text)?;
     let source = match &args.simulate {
         Some(name) => SourceConfig::Simulator {
@@ -105,6 +116,19 @@ fn plan(args: &Args) -> anyhow::Result<Plan> {
     })
 }
 
+/// What the live smoother adds, for the user.
+fn smooth_lag_text(lag: usize) -> String {
+    let ms = ubk_host::live::smooth_lag_latency_secs(lag) * 1e3;
+    if lag == 0 {
+        format!(
+            "live smoother: causal filter, 0 frames added (no steady lag on a ramp; a step is within 10 % after about 6 frames, {:.0} ms)",
+            6.0 * ubk_host::live::smooth_lag_latency_secs(1) * 1e3
+        )
+    } else {
+        format!("live smoother: fixed lag of {lag} frames, adds {ms:.1} ms")
+    }
+}
+
 /// Streams until `--secs` or Ctrl-C.
 pub fn run(args: Args) -> anyhow::Result<()> {
     let plan = plan(&args)?;
@@ -121,6 +145,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         body_height_m: BodyModel::DEFAULT_HEIGHT_M,
     })?;
     let session = LiveSession::start(plan.source, model)?;
+    if let Some(lag) = args.smooth_lag {
+        session.set_smooth_lag(Some(lag))?;
+        eprintln!("{}", smooth_lag_text(lag));
+    }
     // The session calls this after new frames: the loop below wakes at once instead of
     // polling, so a frame is handed to the sender as soon as it exists.
     let woken = Arc::new((Mutex::new(false), Condvar::new()));
@@ -213,11 +241,21 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         ms(stats.latency_median_secs()),
         ms(stats.latency_p99_secs())
     );
+    if let Some(lag) = args.smooth_lag {
+        println!("{}", smooth_lag_text(lag));
+    }
     if let Some(e) = &stats.last_error {
         eprintln!("last send error: {e}");
     }
+    let smooth_json = match args.smooth_lag {
+        Some(lag) => format!(
+            ",\"smooth_lag_frames\":{lag},\"smooth_added_latency_ms\":{:.3}",
+            ubk_host::live::smooth_lag_latency_secs(lag) * 1e3
+        ),
+        None => String::new(),
+    };
     println!(
-        "{{\"format\":\"{}\",\"target\":\"{}\",\"rate_hz_requested\":{},\"datagrams_sent\":{},\"datagrams_failed\":{},\"frames_solved\":{frames},\"secs\":{streamed_secs:.3},\"rate_hz\":{rate:.3},\"latency_ms_median\":{:.4},\"latency_ms_p99\":{:.4}}}",
+        "{{\"format\":\"{}\",\"target\":\"{}\",\"rate_hz_requested\":{},\"datagrams_sent\":{},\"datagrams_failed\":{},\"frames_solved\":{frames},\"secs\":{streamed_secs:.3},\"rate_hz\":{rate:.3},\"latency_ms_median\":{:.4},\"latency_ms_p99\":{:.4}{smooth_json}}}",
         what.to_ascii_lowercase(),
         plan.target,
         args.rate,

@@ -43,7 +43,10 @@ pub(super) fn header() -> Vec<String> {
     }
     header.push("valid".to_string());
     header.extend(Segment::ALL.iter().map(|s| format!("valid_{}", s.name())));
-    header.extend(["arm_residual_r_rad".to_string(), "arm_residual_l_rad".to_string()]);
+    header.extend([
+        "arm_residual_r_rad".to_string(),
+        "arm_residual_l_rad".to_string(),
+    ]);
     for joint in crate::confidence::JOINT_NAMES {
         header.push(format!("confidence_{joint}"));
         header.push(format!("sigma_{joint}_rad"));

@@ -519,6 +519,13 @@ enum Control {
     Paused(bool),
     Seek(f64),
     Speed(f64),
+    /// The live smoother's lag in frames, or off.
+    SmoothLag(Option<usize>),
+}
+
+/// The latency the live smoother adds with `lag` frames at the session's solve rate, s.
+pub fn smooth_lag_latency_secs(lag: usize) -> f64 {
+    lag.min(crate::smooth::live::MAX_LAG) as f64 / crate::ingest::IngestConfig::default().rate_hz
 }
 
 /// A running session. See the module docs.
@@ -786,6 +793,14 @@ impl LiveSession {
     /// Moves a replay to `position_secs` from its start.
     pub fn seek(&self, position_secs: f64) {
         let _ = self.send(Control::Seek(position_secs));
+    }
+
+    /// Turns the live smoother on with a lag of `lag` frames (at most
+    /// [`crate::smooth::live::MAX_LAG`]; 0 is the causal filter), or off with `None` (the
+    /// default: frames as solved, bit for bit). Its added latency is `lag` frames at the
+    /// solve rate ([`smooth_lag_latency_secs`]).
+    pub fn set_smooth_lag(&self, lag: Option<usize>) -> Result<(), LiveError> {
+        self.send(Control::SmoothLag(lag))
     }
 
     /// Sets a replay's speed (clamped to 0.05–20).

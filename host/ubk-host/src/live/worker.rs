@@ -12,6 +12,7 @@ use crate::ingest::{Ingest, IngestConfig, IngestNotice};
 use crate::pipeline::BodyFrame;
 use crate::port_event::PortEventKind;
 use crate::serial::PortEvent;
+use crate::smooth::live::LiveSmoother;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::{Receiver, RecvTimeoutError};
 use std::sync::{Arc, Mutex};
@@ -54,6 +55,8 @@ pub(super) struct Worker {
     director: Option<ubk_sim::rig::RigDirector>,
     /// The simulated subject's director, followed or not.
     sim_director: Option<ubk_sim::rig::RigDirector>,
+    /// The live smoother, when on (off: frames are published as solved).
+    smoother: Option<LiveSmoother>,
 }
 
 impl Worker {
@@ -69,6 +72,7 @@ impl Worker {
             board_runs: BoardRuns::new(opened.ports.len()),
             director: opened.director.clone(),
             sim_director: opened.director.clone(),
+            smoother: None,
             shared,
         }
     }
@@ -117,6 +121,10 @@ impl Worker {
             self.follow_gyro_bias(now_secs);
             self.follow_board_runs(now_secs);
             self.follow_calibration(now_secs, &frames);
+            if let Some(s) = &mut self.smoother {
+                s.set_model(self.ingest.model());
+                smooth_in_place(s, &mut frames);
+            }
             let new_frames = !frames.is_empty();
             self.publish_frames(&mut frames);
             if (last_status.elapsed() >= STATUS_EVERY || new_frames)
@@ -355,6 +363,15 @@ impl Worker {
                         r.set_paused(paused);
                     }
                 }
+                Control::SmoothLag(lag) => {
+                    self.smoother = lag.map(|lag| {
+                        LiveSmoother::new(
+                            lag,
+                            IngestConfig::default().rate_hz,
+                            *self.ingest.model(),
+                        )
+                    });
+                }
                 Control::Speed(speed) => {
                     if let Feed::Replay(r) = feed {
                         r.set_speed(speed);
@@ -488,4 +505,10 @@ impl Worker {
             p.replay = replay;
         }
     }
+}
+
+/// Replaces `frames` by what the smoother gives out for them (`lag` frames later).
+fn smooth_in_place(smoother: &mut LiveSmoother, frames: &mut Vec<BodyFrame>) {
+    let input = std::mem::take(frames);
+    frames.extend(input.into_iter().filter_map(|f| smoother.push(f)));
 }

@@ -5,9 +5,9 @@ use ubk_core::so3;
 use ubk_core::types::Quat;
 use ubk_sim::rng::SimRng;
 
-const RATE_HZ: f64 = 100.0;
+pub(super) const RATE_HZ: f64 = 100.0;
 
-fn model() -> BodyModel {
+pub(super) fn model() -> BodyModel {
     let mounts = SegmentMap::from_fn(|s| {
         let i = s.index() as f64;
         so3::exp_quat(&Vec3::new(0.3 * i - 0.7, 0.5 - 0.2 * i, 0.9 * (i - 2.5)))
@@ -16,7 +16,7 @@ fn model() -> BodyModel {
 }
 
 /// A smooth motion of every joint; `over_pi` swings the right shoulder through |q_s| = π.
-fn truth(t: f64, over_pi: bool) -> JointVariables {
+pub(super) fn truth(t: f64, over_pi: bool) -> JointVariables {
     let right = if over_pi {
         // About a fixed axis, from 2.6 to 3.6 rad and back: the IK's |q_s| ≤ π coordinates
         // flip to the other side of the ball twice per cycle.
@@ -43,7 +43,12 @@ fn truth(t: f64, over_pi: bool) -> JointVariables {
 
 /// Solves `n` frames of the motion with white orientation noise `sigma` (rad per axis) on
 /// every sensor; the truth alongside.
-fn take(n: usize, sigma: f64, over_pi: bool, seed: u64) -> (Vec<BodyFrame>, Vec<JointVariables>) {
+pub(super) fn take(
+    n: usize,
+    sigma: f64,
+    over_pi: bool,
+    seed: u64,
+) -> (Vec<BodyFrame>, Vec<JointVariables>) {
     let model = model();
     let mut rng = SimRng::new(seed);
     let mut solver = FrameSolver::new(model);

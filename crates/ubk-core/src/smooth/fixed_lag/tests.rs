@@ -79,7 +79,10 @@ fn each_frame_is_the_offline_smoother_s_estimate_with_lag_frames_of_future() {
             } else {
                 // Past a segment's last measurement the live filter extrapolates (within the
                 // gap bound), the offline one gives no estimate.
-                assert!(samples[target].measurement.is_none(), "lag {lag} frame {target}");
+                assert!(
+                    samples[target].measurement.is_none(),
+                    "lag {lag} frame {target}"
+                );
             }
         }
     }
@@ -128,7 +131,12 @@ fn on_a_ramp_the_lag_is_bounded_and_the_noise_is_lower() {
 fn the_causal_filter_settles_after_a_step_within_tens_of_ms() {
     // A 20° step at t = 1 s with 0.5° noise: within 0.05 s the filter is within 10 % of it.
     let step = 20f64.to_radians();
-    let out = run_1d(0, 0.5f64.to_radians(), |t| if t >= 1.0 { step } else { 0.0 }, 400);
+    let out = run_1d(
+        0,
+        0.5f64.to_radians(),
+        |t| if t >= 1.0 { step } else { 0.0 },
+        400,
+    );
     let after = 200 + (0.05 * RATE_HZ) as usize;
     for (e, truth) in &out[after..] {
         assert!((e - truth).abs() < 0.1 * step, "{e} vs {truth}");
@@ -143,7 +151,11 @@ fn never_nan_on_garbage() {
     let mut t = 0.0;
     for _ in 0..5000 {
         let pick = |r: &mut Rng| odd[(r.uniform() * odd.len() as f64) as usize % odd.len()];
-        t += if rng.uniform() < 0.1 { pick(&mut rng) } else { 0.005 };
+        t += if rng.uniform() < 0.1 {
+            pick(&mut rng)
+        } else {
+            0.005
+        };
         let s = Sample {
             t_secs: t,
             measurement: (rng.uniform() < 0.8).then(|| Measurement {
