@@ -18,7 +18,10 @@
 //!    pose by forward kinematics from the measured pelvis.
 //!
 //! Times, gap and magnetic flags and the per-sensor residuals are kept as the per-frame solve
-//! gave them (the residual is what that frame's IK could not explain). Frames the smoother
+//! gave them (the residual is what that frame's IK could not explain). Each smoothed frame's
+//! [`BodyFrame::quality`] is recomputed with the smoother's covariance
+//! ([`crate::confidence`]: its variance over the one-frame variance scales each joint's σ) and
+//! the largest σ the take showed. Frames the smoother
 //! has no estimate for (outside every measured span, e.g. inside a gap longer than
 //! [`SmootherConfig::max_gap_secs`]) keep their per-frame joints.
 //!

@@ -265,6 +265,7 @@ impl TrackerApp {
         let mut polled = self.sessions.poll();
         self.follow_replay_end(&mut polled.frames);
         if polled.started {
+            self.apply_live_smooth();
             self.history.clear();
             self.latest = None;
             self.frames_received = 0;
@@ -348,6 +349,22 @@ impl TrackerApp {
     /// An ended replay: its worker keeps solving past the end (holding the last samples), so
     /// frames after the recording's duration are dropped (the clock, the frame counter and
     /// the plots stop), and its data no longer wakes the window (idle is idle).
+    /// Turns the running session's live smoother on or off as [`Settings::live_smooth`]
+    /// says.
+    ///
+    /// [`Settings::live_smooth`]: crate::settings::Settings::live_smooth
+    pub fn apply_live_smooth(&mut self) {
+        let lag = self
+            .settings
+            .live_smooth
+            .then_some(crate::settings::LIVE_SMOOTH_LAG_FRAMES);
+        if let Some(s) = self.sessions.session()
+            && let Err(e) = s.set_smooth_lag(lag)
+        {
+            self.push_message(Message::error(format!("live smoothing: {e}")));
+        }
+    }
+
     fn follow_replay_end(&mut self, frames: &mut Vec<BodyFrame>) {
         let status = self.sessions.session().and_then(|s| s.replay());
         let ended = status.is_some_and(|r| r.finished);

@@ -75,7 +75,13 @@ pub struct Settings {
     pub tab: Tab,
     /// The first-screen guidance was closed.
     pub guide_dismissed: bool,
+    /// Smooth the live joints with a fixed lag of [`LIVE_SMOOTH_LAG_FRAMES`] frames (off by
+    /// default: the frames as solved).
+    pub live_smooth: bool,
 }
+
+/// The live smoother's lag when [`Settings::live_smooth`] is on, frames (20 ms at 200 Hz).
+pub const LIVE_SMOOTH_LAG_FRAMES: usize = 4;
 
 impl Default for Settings {
     fn default() -> Self {
@@ -100,6 +106,7 @@ impl Default for Settings {
             record_raw: false,
             tab: Tab::default(),
             guide_dismissed: false,
+            live_smooth: false,
         }
     }
 }

@@ -188,3 +188,27 @@ fn record_then_replay_then_export_the_file() {
     assert!(!h.state().messages.has_error(), "{:?}", h.state().messages);
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn each_joint_shows_its_confidence_and_live_smoothing_can_be_ticked() {
+    let mut h = harness(Settings::default());
+    step_until(&mut h, 60.0, "frames", |a| a.history.len() > 50);
+    for name in ["waist", "shoulder R", "elbow R", "shoulder L", "elbow L"] {
+        h.get_by_label(&format!("confidence {name}"));
+    }
+    let q = h.state().latest.unwrap().quality;
+    for j in q.joints() {
+        assert!((0.0..=1.0).contains(&j.confidence) && j.sigma_rad.is_finite());
+    }
+    // The source tab's checkbox turns the live smoother on: frames keep coming.
+    assert!(!h.state().settings.live_smooth);
+    h.get_by_label("Source").click();
+    h.step();
+    h.get_by_label("Smooth live joints (adds 20 ms)").click();
+    h.step();
+    assert!(h.state().settings.live_smooth);
+    let before = h.state().frames_received;
+    step_until(&mut h, 30.0, "smoothed frames", |a| {
+        a.frames_received > before + 100
+    });
+}

@@ -216,7 +216,7 @@ impl LiveSmoother {
             rate,
             |q, r| core_smooth::unwrap_rotvec(&q, &r),
             |mid, d| Some(core_smooth::waist_whitened(mid, d)),
-            |q, s| core_smooth::waist_covariance(q, s),
+            core_smooth::waist_covariance,
         );
         let arms = Sides::from_fn(|side| {
             let axis = self.model.arms[side].elbow_axis_in_upper_arm;

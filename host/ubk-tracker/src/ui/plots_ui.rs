@@ -35,6 +35,50 @@ fn hover_label(pos: &HoverPosition<'_>, unit: &str) -> Option<String> {
     })
 }
 
+/// The joints' names in [`ubk_host::confidence::JOINT_NAMES`] order, as shown.
+pub const CONFIDENCE_LABELS: [&str; 5] =
+    ["waist", "shoulder R", "elbow R", "shoulder L", "elbow L"];
+
+/// Green at confidence 1 through yellow to red at 0.
+pub fn confidence_colour(confidence: f64) -> egui::Color32 {
+    let c = if confidence.is_finite() {
+        confidence.clamp(0.0, 1.0) as f32
+    } else {
+        0.0
+    };
+    let (r, g) = if c >= 0.5 {
+        ((2.0 - 2.0 * c) * 230.0, 200.0)
+    } else {
+        (230.0, 2.0 * c * 200.0)
+    };
+    egui::Color32::from_rgb(r as u8, g as u8, 40)
+}
+
+/// One coloured dot per joint (green → red with the confidence), the σ on hover. The dot is
+/// painted (the default fonts have no filled circle) and named `confidence <joint>` for
+/// screen readers.
+fn confidence_dots(ui: &mut egui::Ui, quality: &ubk_host::confidence::FrameQuality) {
+    for (joint, name) in quality.joints().iter().zip(CONFIDENCE_LABELS) {
+        let hover = format!(
+            "{name}: confidence {:.2}, σ {:.1}° per axis",
+            joint.confidence,
+            joint.sigma_rad.to_degrees()
+        );
+        let size = ui.text_style_height(&TextStyle::Body);
+        let (rect, dot) = ui.allocate_exact_size(egui::vec2(size, size), egui::Sense::hover());
+        ui.painter().circle_filled(
+            rect.center(),
+            size * 0.35,
+            confidence_colour(joint.confidence),
+        );
+        dot.widget_info(|| {
+            egui::WidgetInfo::labeled(egui::Role::Label, true, format!("confidence {name}"))
+        });
+        dot.on_hover_text(&hover);
+        ui.weak(name).on_hover_text(hover);
+    }
+}
+
 pub(super) fn plots_ui(app: &mut TrackerApp, ui: &mut egui::Ui) {
     app.settings
         .plotted_angles
@@ -61,6 +105,9 @@ pub(super) fn plots_ui(app: &mut TrackerApp, ui: &mut egui::Ui) {
                     ui.checkbox(&mut app.settings.plotted_angles[i], *name);
                 }
             });
+        if let Some(f) = &app.latest {
+            confidence_dots(ui, &f.quality);
+        }
         if let Some(s) = app.history.latest() {
             for (side, name) in [(0, "R"), (1, "L")] {
                 let [x, y, z] = s.wrist_cm[side];

@@ -1,7 +1,7 @@
 //! Source panel: simulator (default), serial ports, or a recording with transport controls.
 
 use crate::app::TrackerApp;
-use crate::settings::{PortChoice, SourceKind};
+use crate::settings::{LIVE_SMOOTH_LAG_FRAMES, PortChoice, SourceKind};
 use ubk_core::model::Segment;
 use ubk_sim::motion::MotionScript;
 
@@ -19,6 +19,20 @@ pub(super) fn sources_ui(app: &mut TrackerApp, ui: &mut egui::Ui) {
     }
     if ui.button("Start this source").clicked() {
         app.apply_source();
+    }
+    let ms = ubk_host::live::smooth_lag_latency_secs(LIVE_SMOOTH_LAG_FRAMES) * 1e3;
+    if ui
+        .checkbox(
+            &mut app.settings.live_smooth,
+            format!("Smooth live joints (adds {ms:.0} ms)"),
+        )
+        .on_hover_text(format!(
+            "A fixed-lag smoother of {LIVE_SMOOTH_LAG_FRAMES} frames over the joints: less noise, \
+             {ms:.0} ms later. Off: the frames as solved."
+        ))
+        .changed()
+    {
+        app.apply_live_smooth();
     }
 }
 
