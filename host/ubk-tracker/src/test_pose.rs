@@ -62,6 +62,7 @@ impl TestPose {
             residual_rad: SegmentMap::splat(0.0),
             gaps: SegmentMap::splat(false),
             mag_disturbed: SegmentMap::splat(false),
+            quality: Default::default(),
         }
     }
 

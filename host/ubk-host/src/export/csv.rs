@@ -42,6 +42,14 @@ pub(super) fn header() -> Vec<String> {
     }
     header.push("valid".to_string());
     header.extend(Segment::ALL.iter().map(|s| format!("valid_{}", s.name())));
+    header.extend([
+        "arm_residual_r_rad".to_string(),
+        "arm_residual_l_rad".to_string(),
+    ]);
+    for joint in crate::confidence::JOINT_NAMES {
+        header.push(format!("confidence_{joint}"));
+        header.push(format!("sigma_{joint}_rad"));
+    }
     header
 }
 
@@ -59,6 +67,23 @@ fn point_in_world_m(pose: &BodyPose, point: Point, side: Side) -> Vec3 {
         Point::Shoulder => pose.shoulder_in_world_m[side],
         Point::Elbow => pose.elbow_in_world_m[side],
         Point::Wrist => pose.wrist_in_world_m[side],
+    }
+}
+
+/// Appends the arm residuals and every joint's confidence and σ. A slot filled over a hole
+/// holds a frame that was not measured there: its joints are unknown.
+fn quality_cells(row: &mut Rows<'_>, slot: &super::grid::GridFrame<'_>) {
+    let q = if slot.filled {
+        crate::confidence::FrameQuality::default()
+    } else {
+        slot.frame.quality
+    };
+    for r in [q.arm_residual_rad.right, q.arm_residual_rad.left] {
+        cell(row, r, 6, true);
+    }
+    for j in q.joints() {
+        cell(row, j.confidence, 4, true);
+        cell(row, j.sigma_rad, 6, true);
     }
 }
 
@@ -99,6 +124,7 @@ pub(super) fn write(
             }
         }
         validity_cells(&mut row, slot, b',');
+        quality_cells(&mut row, slot);
         row.end_row()?;
         report(progress, i, n);
     }

@@ -5,9 +5,9 @@ use ubk_core::so3;
 use ubk_core::types::Quat;
 use ubk_sim::rng::SimRng;
 
-const RATE_HZ: f64 = 100.0;
+pub(super) const RATE_HZ: f64 = 100.0;
 
-fn model() -> BodyModel {
+pub(super) fn model() -> BodyModel {
     let mounts = SegmentMap::from_fn(|s| {
         let i = s.index() as f64;
         so3::exp_quat(&Vec3::new(0.3 * i - 0.7, 0.5 - 0.2 * i, 0.9 * (i - 2.5)))
@@ -16,7 +16,7 @@ fn model() -> BodyModel {
 }
 
 /// A smooth motion of every joint; `over_pi` swings the right shoulder through |q_s| = π.
-fn truth(t: f64, over_pi: bool) -> JointVariables {
+pub(super) fn truth(t: f64, over_pi: bool) -> JointVariables {
     let right = if over_pi {
         // About a fixed axis, from 2.6 to 3.6 rad and back: the IK's |q_s| ≤ π coordinates
         // flip to the other side of the ball twice per cycle.
@@ -43,7 +43,12 @@ fn truth(t: f64, over_pi: bool) -> JointVariables {
 
 /// Solves `n` frames of the motion with white orientation noise `sigma` (rad per axis) on
 /// every sensor; the truth alongside.
-fn take(n: usize, sigma: f64, over_pi: bool, seed: u64) -> (Vec<BodyFrame>, Vec<JointVariables>) {
+pub(super) fn take(
+    n: usize,
+    sigma: f64,
+    over_pi: bool,
+    seed: u64,
+) -> (Vec<BodyFrame>, Vec<JointVariables>) {
     let model = model();
     let mut rng = SimRng::new(seed);
     let mut solver = FrameSolver::new(model);
@@ -207,5 +212,45 @@ fn windows_join_without_seams() {
             .zip(y)
             .fold(0.0_f64, |m, (x, y)| m.max((x - y).abs()));
         assert!(d < 1e-9, "t {}: {d}", a.t_secs);
+    }
+}
+
+#[test]
+fn the_smoother_s_covariance_reaches_the_confidence() {
+    let (mut frames, _) = take(1000, 2f64.to_radians(), false, 11);
+    for f in &mut frames[500..510] {
+        f.gaps[Segment::UpperArmL] = true;
+    }
+    let (smoothed, report) = smooth_frames(&frames, &model(), &SmootherConfig::default());
+    let k = 300;
+    // The same frame alone, at the noise the take showed.
+    let noise = report
+        .sigma_rad
+        .iter()
+        .flatten()
+        .copied()
+        .fold(0.0, f64::max);
+    let f = &frames[k];
+    let alone =
+        crate::confidence::frame_quality(&f.residual_rad, &f.gaps, &f.mag_disturbed, noise, None);
+    for (a, b) in [
+        (alone.elbow.right, smoothed[k].quality.elbow.right),
+        (alone.shoulder.left, smoothed[k].quality.shoulder.left),
+        (alone.waist, smoothed[k].quality.waist),
+    ] {
+        // Fused with its neighbours, a frame is known better than alone.
+        assert!(b.sigma_rad < 0.8 * a.sigma_rad, "{a:?} {b:?}");
+        assert!(b.confidence > a.confidence);
+    }
+    // Inside the bridged gap: less sure than around it, but not unknown (alone, it is).
+    let inside = smoothed[505].quality.elbow.left;
+    assert!(
+        inside.confidence > 0.0 && inside.confidence < smoothed[480].quality.elbow.left.confidence
+    );
+    for f in &smoothed {
+        for j in f.quality.joints() {
+            assert!(j.confidence.is_finite() && (0.0..=1.0).contains(&j.confidence));
+            assert!(j.sigma_rad.is_finite());
+        }
     }
 }
