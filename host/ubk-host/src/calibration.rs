@@ -343,10 +343,24 @@ pub fn functional_elbows<'a>(
     model: &BodyModel,
     frames: impl IntoIterator<Item = &'a SegmentMap<Quat>>,
 ) -> (BodyModel, Sides<Result<ElbowReport, HingeError>>) {
+    static NO_GAPS: SegmentMap<bool> = SegmentMap([false; Segment::COUNT]);
+    functional_elbows_with_gaps(model, frames.into_iter().map(|f| (f, &NO_GAPS)))
+}
+
+/// [`functional_elbows`] over frames with gap flags (a recording's, as the pipeline solved
+/// them): an arm skips every frame where either of its two sensors has a gap, since a held
+/// or extrapolated reading against a moving one reads as elbow motion that never happened.
+pub fn functional_elbows_with_gaps<'a>(
+    model: &BodyModel,
+    frames: impl IntoIterator<Item = (&'a SegmentMap<Quat>, &'a SegmentMap<bool>)>,
+) -> (BodyModel, Sides<Result<ElbowReport, HingeError>>) {
     let mut acc = Sides::from_fn(|_| RelativeAxisAccumulator::new());
-    for f in frames {
+    for (f, gaps) in frames {
         for side in Side::ALL {
-            acc[side].push(&f[side.upper_arm()], &f[side.forearm()]);
+            let (ua, fa) = (side.upper_arm(), side.forearm());
+            if !(gaps[ua] || gaps[fa]) {
+                acc[side].push(&f[ua], &f[fa]);
+            }
         }
     }
     let mut out = *model;
@@ -677,6 +691,43 @@ mod tests {
             Err(HingeError::TooLittleMotion { .. })
         ));
         assert_eq!(m.arms.left, host.arms.left);
+    }
+
+    #[test]
+    fn the_functional_step_skips_an_arms_frames_with_gaps() {
+        use ubk_core::kinematics::{JointVariables, forward};
+        let mut truth = BodyModel::from_height(1.7).unwrap();
+        truth.arms.right.elbow_axis_in_upper_arm =
+            so3::exp_quat(&Vec3::new(0.2, 0.0, 0.0)) * -Vec3::y();
+        let mounts =
+            SegmentMap::from_fn(|s| so3::exp_quat(&Vec3::new(-0.3, 0.2 * s.index() as f64, 1.2)));
+        let truth = truth.with_mounts(mounts);
+        let host = BodyModel::from_height(1.7).unwrap().with_mounts(mounts);
+        let mut frames: Vec<SegmentMap<Quat>> = (0..1500)
+            .map(|k| {
+                let t = k as f64 * 0.01;
+                let mut q = JointVariables::ZERO;
+                q.shoulder.right = Vec3::new(-0.4 * (0.7 * t).sin(), -0.5 * (0.3 * t).sin(), 0.3);
+                q.elbow_rad.right = 1.0 - (1.3 * t).cos();
+                forward(&truth, &Quat::identity(), &q).world_from_sensor(&truth)
+            })
+            .collect();
+        // The right upper-arm board drops out for 3 s: the timeline holds its last reading
+        // while the forearm moves on, and flags the gap.
+        let mut gaps = vec![SegmentMap::splat(false); frames.len()];
+        let held = frames[600][Segment::UpperArmR];
+        for k in 600..900 {
+            frames[k][Segment::UpperArmR] = held;
+            gaps[k][Segment::UpperArmR] = true;
+        }
+        let (m, reports) = functional_elbows_with_gaps(&host, frames.iter().zip(gaps.iter()));
+        assert!(reports.right.is_ok());
+        let want = truth.arms.right.elbow_axis_in_upper_arm;
+        assert!((m.arms.right.elbow_axis_in_upper_arm - want).norm() < 1e-9);
+        // Taken as readings, the held ones are elbow motion that never happened.
+        let (blind, _) = functional_elbows(&host, &frames);
+        let err = (blind.arms.right.elbow_axis_in_upper_arm - want).norm();
+        assert!(err > 1e-3, "{err}");
     }
 
     #[test]

@@ -184,6 +184,22 @@ impl PortState {
     }
 }
 
+/// What the IK was given at one solved tick: every sensor's orientation as the timeline
+/// interpolated it (before a two-pose heading alignment, which the solver applies), and
+/// which of them were not genuine interpolations. Kept only when asked
+/// ([`Ingest::keep_sensor_frames`]): a calibration step that needs the readings themselves
+/// (the solved pose has already been bent onto the model's hinges) takes them from here,
+/// so that it sees exactly what the solve saw.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SensorFrame {
+    /// The tick's time, seconds (the [`BodyFrame::t_secs`] of the frame solved from it).
+    pub t_secs: f64,
+    /// Every sensor's `world_from_sensor` at `t_secs`.
+    pub world_from_sensor: SegmentMap<Quat>,
+    /// Per sensor: not a genuine interpolation (as [`BodyFrame::gaps`]).
+    pub gaps: SegmentMap<bool>,
+}
+
 /// The pipeline state. See the module docs.
 #[derive(Debug, Clone)]
 pub struct Ingest {
@@ -200,6 +216,8 @@ pub struct Ingest {
     frames_solved: u64,
     answers: std::collections::VecDeque<CommandAnswer>,
     notices: std::collections::VecDeque<IngestNotice>,
+    /// The IK's inputs per solved tick, while [`Ingest::keep_sensor_frames`] is on.
+    sensor_frames: Option<Vec<SensorFrame>>,
 }
 
 impl Ingest {
@@ -225,8 +243,22 @@ impl Ingest {
             frames_solved: 0,
             answers: std::collections::VecDeque::new(),
             notices: std::collections::VecDeque::new(),
+            sensor_frames: None,
             config,
         }
+    }
+
+    /// Keeps (or stops keeping) every solved tick's input ([`SensorFrame`]) until taken.
+    pub fn keep_sensor_frames(&mut self, keep: bool) {
+        self.sensor_frames = keep.then(|| self.sensor_frames.take().unwrap_or_default());
+    }
+
+    /// The inputs kept since the last call, in tick order (empty unless kept).
+    pub fn take_sensor_frames(&mut self) -> Vec<SensorFrame> {
+        self.sensor_frames
+            .as_mut()
+            .map(std::mem::take)
+            .unwrap_or_default()
     }
 
     /// The ports.
@@ -563,6 +595,13 @@ impl Ingest {
             }
         }
         self.frames_solved += 1;
+        if let Some(kept) = &mut self.sensor_frames {
+            kept.push(SensorFrame {
+                t_secs: t,
+                world_from_sensor,
+                gaps,
+            });
+        }
         self.solver
             .solve(t, &world_from_sensor, gaps, self.mag_disturbed)
     }

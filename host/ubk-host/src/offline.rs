@@ -2,7 +2,7 @@
 
 use crate::calibration::{CalibrationCollector, CalibrationOutcome};
 use crate::capture::Capture;
-use crate::ingest::{Ingest, IngestConfig};
+use crate::ingest::{Ingest, IngestConfig, SensorFrame};
 use crate::pipeline::{BodyFrame, FrameSolver};
 use std::ops::ControlFlow;
 use ubk_core::calib::StaticPose;
@@ -10,6 +10,19 @@ use ubk_core::model::{BodyModel, Segment, SegmentMap};
 use ubk_core::types::Quat;
 
 pub use crate::sto::{StoError, StoRow, UpAxis, default_sto_column, read_sto};
+
+/// A solved capture with, per frame, what the IK was given ([`solve_capture_with_inputs`]).
+#[derive(Debug, Clone, Default)]
+pub struct SolvedWithInputs {
+    /// The solved frames.
+    pub frames: Vec<BodyFrame>,
+    /// The sensors' orientations each frame was solved from: `inputs[i]` belongs to
+    /// `frames[i]` (same time), for a step that needs the readings, not the solved pose
+    /// (the functional elbow axes).
+    pub inputs: Vec<SensorFrame>,
+    /// The calibration's outcome, if a window was given.
+    pub calibration: Option<CalibrationOutcome>,
+}
 
 /// Runs a capture through the live pipeline (same decoder, clock sync, timeline and IK).
 /// With `calibration_window` `(start, end)` seconds, first calibrates the mounts from the
@@ -20,6 +33,28 @@ pub fn solve_capture(
     calibration_window: Option<(f64, f64)>,
     progress: &mut dyn FnMut(f64),
 ) -> (Vec<BodyFrame>, Option<CalibrationOutcome>) {
+    let s = solve_capture_keeping(capture, model, calibration_window, false, progress);
+    (s.frames, s.calibration)
+}
+
+/// [`solve_capture`], keeping every frame's input: the same replay (one ingest, one
+/// timeline, [`Capture::feed`]), with the ingest asked to keep what it gave the IK.
+pub fn solve_capture_with_inputs(
+    capture: &Capture,
+    model: &BodyModel,
+    calibration_window: Option<(f64, f64)>,
+    progress: &mut dyn FnMut(f64),
+) -> SolvedWithInputs {
+    solve_capture_keeping(capture, model, calibration_window, true, progress)
+}
+
+fn solve_capture_keeping(
+    capture: &Capture,
+    model: &BodyModel,
+    calibration_window: Option<(f64, f64)>,
+    keep_inputs: bool,
+    progress: &mut dyn FnMut(f64),
+) -> SolvedWithInputs {
     let mut model = *model;
     let mut outcome = None;
     if let Some(window) = calibration_window {
@@ -28,8 +63,12 @@ pub fn solve_capture(
             model = m;
         }
     }
-    let frames = solve_with(capture, &model, None, progress);
-    (frames, outcome)
+    let (frames, inputs) = solve_with(capture, &model, None, keep_inputs, progress);
+    SolvedWithInputs {
+        frames,
+        inputs,
+        calibration: outcome,
+    }
 }
 
 /// [`solve_capture`] with a two-pose calibration
@@ -55,24 +94,27 @@ pub fn solve_capture_two_pose(
         .as_ref()
         .and_then(|o| o.model.map(|m| (m, o.alignment)));
     let frames = match calibrated {
-        Some((m, alignment)) => solve_with(capture, &m, Some(alignment), progress),
-        None => solve_with(capture, model, None, progress),
+        Some((m, alignment)) => solve_with(capture, &m, Some(alignment), false, progress).0,
+        None => solve_with(capture, model, None, false, progress).0,
     };
     (frames, outcome)
 }
 
-/// Runs the whole capture through one pipeline with `model` (and a heading alignment).
+/// Runs the whole capture through one pipeline with `model` (and a heading alignment);
+/// with `keep_inputs`, also every frame's input (else none).
 fn solve_with(
     capture: &Capture,
     model: &BodyModel,
     alignment: Option<SegmentMap<Quat>>,
+    keep_inputs: bool,
     progress: &mut dyn FnMut(f64),
-) -> Vec<BodyFrame> {
+) -> (Vec<BodyFrame>, Vec<SensorFrame>) {
     let ports = capture.ingest_ports();
     let mut ingest = Ingest::new(ports, *model, IngestConfig::default());
     if let Some(a) = alignment {
         ingest.set_alignment(a);
     }
+    ingest.keep_sensor_frames(keep_inputs);
     // One body frame per six sample frames (six boards), plus slack.
     let mut frames = Vec::with_capacity(capture.chunks.len() / Segment::COUNT + 64);
     let n = capture.chunks.len();
@@ -89,7 +131,7 @@ fn solve_with(
         &mut frames,
     );
     progress(1.0);
-    frames
+    (frames, ingest.take_sensor_frames())
 }
 
 /// History replayed before each piece of a parallel solve, seconds: enough for the clock
@@ -108,9 +150,31 @@ pub fn solve_capture_parallel(
     calibration_window: Option<(f64, f64)>,
     threads: usize,
 ) -> (Vec<BodyFrame>, Option<CalibrationOutcome>) {
+    let s = solve_parallel_keeping(capture, model, calibration_window, threads, false);
+    (s.frames, s.calibration)
+}
+
+/// [`solve_capture_parallel`], keeping every frame's input as
+/// [`solve_capture_with_inputs`] does (each piece keeps those of its own frames).
+pub fn solve_capture_parallel_with_inputs(
+    capture: &Capture,
+    model: &BodyModel,
+    calibration_window: Option<(f64, f64)>,
+    threads: usize,
+) -> SolvedWithInputs {
+    solve_parallel_keeping(capture, model, calibration_window, threads, true)
+}
+
+fn solve_parallel_keeping(
+    capture: &Capture,
+    model: &BodyModel,
+    calibration_window: Option<(f64, f64)>,
+    threads: usize,
+    keep_inputs: bool,
+) -> SolvedWithInputs {
     let duration = capture.duration_secs();
     if threads <= 1 || duration < 4.0 * PARALLEL_WARMUP_SECS * threads as f64 {
-        return solve_capture(capture, model, calibration_window, &mut |_| {});
+        return solve_capture_keeping(capture, model, calibration_window, keep_inputs, &mut |_| {});
     }
     let mut model = *model;
     let mut outcome = None;
@@ -124,7 +188,7 @@ pub fn solve_capture_parallel(
     // Later pieces start after the boards' hellos: fix every port's segment first.
     let ports = resolved_ports(capture, &model);
     let piece = duration / threads as f64;
-    let pieces: Vec<Vec<BodyFrame>> = std::thread::scope(|scope| {
+    let pieces: Vec<(Vec<BodyFrame>, Vec<SensorFrame>)> = std::thread::scope(|scope| {
         let handles: Vec<_> = (0..threads)
             .map(|k| {
                 let start = k as f64 * piece;
@@ -134,7 +198,7 @@ pub fn solve_capture_parallel(
                     start + piece
                 };
                 let ports = ports.clone();
-                scope.spawn(move || solve_piece(capture, ports, &model, start, end))
+                scope.spawn(move || solve_piece(capture, ports, &model, start, end, keep_inputs))
             })
             .collect();
         handles
@@ -142,19 +206,28 @@ pub fn solve_capture_parallel(
             .map(|h| h.join().unwrap_or_default())
             .collect()
     });
-    (pieces.concat(), outcome)
+    let (frames, inputs): (Vec<_>, Vec<_>) = pieces.into_iter().unzip();
+    SolvedWithInputs {
+        frames: frames.concat(),
+        inputs: inputs.concat(),
+        calibration: outcome,
+    }
 }
 
 /// The frames of `capture` with `start <= t < end`, from a pipeline started
-/// [`PARALLEL_WARMUP_SECS`] before `start` (from the beginning for the first piece).
+/// [`PARALLEL_WARMUP_SECS`] before `start` (from the beginning for the first piece); with
+/// `keep_inputs`, also their inputs (else none).
 fn solve_piece(
     capture: &Capture,
     ports: Vec<(String, Option<Segment>)>,
     model: &BodyModel,
     start: f64,
     end: f64,
-) -> Vec<BodyFrame> {
+    keep_inputs: bool,
+) -> (Vec<BodyFrame>, Vec<SensorFrame>) {
     let mut ingest = Ingest::new(ports, *model, IngestConfig::default());
+    ingest.keep_sensor_frames(keep_inputs);
+    let inside = |t: f64| t >= start && t < end;
     let from = if start <= 0.0 {
         0
     } else {
@@ -165,12 +238,15 @@ fn solve_piece(
     capture.apply_assignments_before(from, &mut ingest);
     let mut frames = Vec::new();
     let mut kept = Vec::new();
+    let mut inputs = Vec::new();
     capture.feed(from..capture.chunks.len(), &mut ingest, |ingest, _, t| {
         ingest.poll(t, &mut frames);
-        kept.extend(
-            frames
-                .drain(..)
-                .filter(|f| f.t_secs >= start && f.t_secs < end),
+        kept.extend(frames.drain(..).filter(|f| inside(f.t_secs)));
+        inputs.extend(
+            ingest
+                .take_sensor_frames()
+                .into_iter()
+                .filter(|f| inside(f.t_secs)),
         );
         if t > end + 1.0 {
             ControlFlow::Break(())
@@ -183,12 +259,14 @@ fn solve_piece(
         capture.duration_secs() + IngestConfig::default().max_wait_secs,
         &mut frames,
     );
-    kept.extend(
-        frames
-            .drain(..)
-            .filter(|f| f.t_secs >= start && f.t_secs < end),
+    kept.extend(frames.drain(..).filter(|f| inside(f.t_secs)));
+    inputs.extend(
+        ingest
+            .take_sensor_frames()
+            .into_iter()
+            .filter(|f| inside(f.t_secs)),
     );
-    kept
+    (kept, inputs)
 }
 
 /// The ports with the segment each board ends up on: the header's, else what the boards'
@@ -324,6 +402,75 @@ mod tests {
 
     fn cell(q: &Quat) -> String {
         format!("{:.9},{:.9},{:.9},{:.9}", q.w, q.i, q.j, q.k)
+    }
+
+    /// A simulated take (a Bluetooth-like link, so with some gaps) and a model with the
+    /// simulator's nominal strap orientations.
+    fn simulated(secs: f64) -> (Capture, BodyModel) {
+        let config = ubk_sim::rig::RigConfig::realistic(ubk_sim::motion::MotionScript::ArmStill, 3);
+        let run = ubk_sim::rig::OfflineRun::generate(&config, Some(secs)).unwrap();
+        let model = BodyModel::from_height(1.75).unwrap();
+        let nominal = ubk_sim::subject::nominal_placements(&model);
+        (
+            Capture::from_simulation(&run),
+            model.with_mounts(nominal.map(|_, p| p.segment_from_sensor)),
+        )
+    }
+
+    /// The inputs kept belong one to one to the frames, and are what the IK was given: a
+    /// fresh solver fed them gives the very same joints.
+    fn check_inputs(solved: &SolvedWithInputs, model: &BodyModel) {
+        assert_eq!(solved.inputs.len(), solved.frames.len());
+        let mut solver = FrameSolver::new(*model);
+        for (f, i) in solved.frames.iter().zip(&solved.inputs) {
+            assert_eq!(f.t_secs, i.t_secs);
+            assert_eq!(f.gaps, i.gaps);
+            let again = solver.solve(i.t_secs, &i.world_from_sensor, i.gaps, f.mag_disturbed);
+            assert_eq!(again.joints, f.joints, "at {} s", f.t_secs);
+        }
+    }
+
+    #[test]
+    fn a_capture_solved_with_inputs_keeps_what_the_ik_was_given() {
+        let (capture, model) = simulated(8.0);
+        let window = Some((0.5, 2.5));
+        let (frames, outcome) = solve_capture(&capture, &model, window, &mut |_| {});
+        let solved = solve_capture_with_inputs(&capture, &model, window, &mut |_| {});
+        // Keeping the inputs changes nothing of the solve.
+        assert_eq!(solved.frames, frames);
+        assert_eq!(solved.calibration, outcome);
+        assert!(frames.len() > 1000, "{} frames", frames.len());
+        let calibrated = outcome.and_then(|o| o.model).unwrap();
+        check_inputs(&solved, &calibrated);
+        // The readings, not the solved pose: the forearm sensors' orientations differ from
+        // the solved segments' through the mounts, as sensors do.
+        let f = &solved.frames[500];
+        let i = &solved.inputs[500];
+        let s = Segment::ForearmR;
+        let through_mount = calibrated.world_from_segment(s, &i.world_from_sensor[s]);
+        assert!(through_mount.angle_to(&f.world_from_segment()[s]) < 0.2);
+        assert!(i.world_from_sensor[s].angle_to(&f.world_from_segment()[s]) > 0.3);
+        // Without being asked, nothing is kept.
+        assert!(
+            solve_with(&capture, &model, None, false, &mut |_| {})
+                .1
+                .is_empty()
+        );
+    }
+
+    #[test]
+    fn a_parallel_solve_keeps_the_inputs_of_every_piece() {
+        let (capture, model) = simulated(4.0 * PARALLEL_WARMUP_SECS * 2.0 + 1.0);
+        let (frames, _) = solve_capture_parallel(&capture, &model, None, 2);
+        let solved = solve_capture_parallel_with_inputs(&capture, &model, None, 2);
+        assert_eq!(solved.frames, frames);
+        assert_eq!(solved.inputs.len(), frames.len());
+        assert!(solved.inputs.windows(2).all(|w| w[0].t_secs < w[1].t_secs));
+        // Each piece's inputs are its frames' (a piece's solver starts cold, so the joints
+        // are compared piece by piece in the serial check above, times here).
+        for (f, i) in solved.frames.iter().zip(&solved.inputs) {
+            assert_eq!(f.t_secs, i.t_secs);
+        }
     }
 
     #[test]

@@ -9,11 +9,14 @@ use ubk_core::model::{BodyModel, Segment, SegmentMap, Side, Sides};
 use ubk_core::types::Quat;
 use ubk_host::calibration::{
     CalibrationCollector, CalibrationOutcome, ElbowReport, Facing, MAX_STILL_DRIFT_RAD,
-    functional_elbows,
+    describe_elbow, functional_elbows, functional_elbows_with_gaps,
 };
 use ubk_host::capture::Capture;
 use ubk_host::export::{ExportFormat, export_file};
-use ubk_host::offline::{solve_capture, solve_capture_parallel, solve_rows};
+use ubk_host::offline::{
+    SolvedWithInputs, solve_capture, solve_capture_parallel, solve_capture_parallel_with_inputs,
+    solve_capture_with_inputs, solve_rows,
+};
 use ubk_host::pipeline::BodyFrame;
 use ubk_host::refuse::{ScaleCorrection, refuse_capture};
 use ubk_host::smooth::{BLOCK_NAMES, SmoothReport, SmootherConfig, smooth_frames};
@@ -54,7 +57,8 @@ pub struct Args {
     #[arg(long, requires = "calibrate", value_parser = ["x", "-x", "y", "-y", "z", "-z"])]
     pub facing: Option<String>,
     /// Skip the functional step (each elbow's hinge axis and the arm mounts estimated from
-    /// the take's elbow motion; `.sto` inputs): keep the model's elbow axes.
+    /// the take's elbow motion, once the mounts are calibrated: `--calibrate`, `--model` or
+    /// a recording's own calibration): keep the model's elbow axes.
     #[arg(long)]
     pub no_functional: bool,
     /// Write the model solved with (calibrated mounts, functional elbow axes) to this TOML
@@ -202,36 +206,18 @@ fn functional_step<'a>(
     model: &BodyModel,
     frames: impl IntoIterator<Item = &'a SegmentMap<Quat>>,
 ) -> (BodyModel, Vec<String>) {
-    let (m, reports): (BodyModel, Sides<Result<ElbowReport, HingeError>>) =
-        functional_elbows(model, frames);
+    functional_lines(functional_elbows(model, frames))
+}
+
+/// The functional step's model and its report, one line per arm.
+fn functional_lines(
+    (model, reports): (BodyModel, Sides<Result<ElbowReport, HingeError>>),
+) -> (BodyModel, Vec<String>) {
     let lines = Side::ALL
         .into_iter()
-        .map(|side| {
-            let arm = match side {
-                Side::Right => "right",
-                Side::Left => "left",
-            };
-            match &reports[side] {
-                Ok(r) => {
-                    let a = r.calibration.axis_in_upper_arm;
-                    format!(
-                        "functional: {arm} elbow axis in the upper arm ({:.3}, {:.3}, {:.3}),                          {:.1}° from the model's; the two sensors agree within {:.1}°;                          off-axis ratio {:.2} over {} pairs (0 is an ideal hinge)",
-                        a.x,
-                        a.y,
-                        a.z,
-                        r.calibration.change_rad.to_degrees(),
-                        r.calibration.disagreement_rad.to_degrees(),
-                        r.axes.off_axis_ratio,
-                        r.axes.samples
-                    )
-                }
-                Err(e) => format!(
-                    "functional: {arm} elbow keeps the model's axis and the static mounts: {e}"
-                ),
-            }
-        })
+        .map(|side| format!("functional: {}", describe_elbow(side, &reports[side])))
         .collect();
-    (m, lines)
+    (model, lines)
 }
 
 /// Solves and exports; writes nothing unless every check passes.
@@ -469,14 +455,32 @@ fn solve_recording(
         Some(m) if !given => m,
         _ => model,
     };
-    let solve = |model: &BodyModel, window, progress: &mut dyn FnMut(f64)| {
-        if args.threads > 1 {
-            solve_capture_parallel(&capture, model, window, args.threads)
-        } else {
-            solve_capture(&capture, model, window, progress)
+    // The functional step turns the arm mounts of a static pose: it needs calibrated ones
+    // (a window here, the recording's own calibration, or a model the user gave).
+    let calibrated = args.calibrate.is_some()
+        || args.model.is_some()
+        || (!given && capture.calibrated_model.is_some());
+    let functional_runs = !args.no_functional && calibrated;
+    let solve = |model: &BodyModel, window, keep, progress: &mut dyn FnMut(f64)| {
+        let (frames, calibration) = match (args.threads > 1, keep) {
+            (true, true) => {
+                return solve_capture_parallel_with_inputs(&capture, model, window, args.threads);
+            }
+            (false, true) => return solve_capture_with_inputs(&capture, model, window, progress),
+            (true, false) => solve_capture_parallel(&capture, model, window, args.threads),
+            (false, false) => solve_capture(&capture, model, window, progress),
+        };
+        SolvedWithInputs {
+            frames,
+            inputs: Vec::new(),
+            calibration,
         }
     };
-    let (mut frames, mut calibration) = solve(&model, args.calibrate, progress);
+    let SolvedWithInputs {
+        mut frames,
+        inputs,
+        mut calibration,
+    } = solve(&model, args.calibrate, functional_runs, progress);
     let mut used = model;
     if let Some(window) = args.calibrate {
         let outcome = calibration.as_ref();
@@ -499,8 +503,7 @@ fn solve_recording(
                 o.heading_from_trunk_sensors = false;
             }
             used = mounts_despite_motion(&model, &o)?;
-            let (f, _) = solve(&used, None, progress);
-            frames = f;
+            frames = solve(&used, None, false, progress).frames;
             calibration = Some(o);
         } else {
             used = accepted;
@@ -508,12 +511,23 @@ fn solve_recording(
     }
     let functional = if args.no_functional {
         Vec::new()
-    } else {
+    } else if !functional_runs {
         vec![
-            "functional: not run on recordings yet (the solve keeps no raw sensor \
-             orientations to estimate the elbow axes from); the model's elbow axes are used"
+            "functional: not run: the mounts are not calibrated (no --calibrate, no \
+             calibration in the recording, no --model); the model's elbow axes are used"
                 .to_string(),
         ]
+    } else {
+        // From the very orientations the solve gave the IK, each arm skipping its gaps.
+        let (m, lines) = functional_lines(functional_elbows_with_gaps(
+            &used,
+            inputs.iter().map(|f| (&f.world_from_sensor, &f.gaps)),
+        ));
+        if m != used {
+            used = m;
+            frames = solve(&used, None, false, progress).frames;
+        }
+        lines
     };
     Ok(Solved {
         frames,
