@@ -12,14 +12,25 @@ use ubk_host::live::{
 };
 use ubk_host::serial::DEFAULT_STREAMS;
 use ubk_proto::Streams;
+use ubk_sim::motion::MotionScript;
 
 /// Arguments of `ubk record`.
 #[derive(clap::Args)]
+#[command(group(clap::ArgGroup::new("source").required(true).args(["ports", "simulate"])))]
 pub struct Args {
     /// A port to read, optionally with its segment: `PATH` or `PATH=forearm_r`. Repeat per
     /// board.
-    #[arg(long = "port", required = true)]
+    #[arg(long = "port")]
     pub ports: Vec<String>,
+    /// Six virtual boards playing this motion script instead of ports: a–e (the paper's
+    /// experiments, e.g. `b` or `b-arm-still`) or random-N. Their subject follows the
+    /// calibration (`--calibrate`): it takes each pose asked for and makes the elbow motion.
+    #[arg(long, value_name = "SCRIPT")]
+    pub simulate: Option<String>,
+    /// Seed of the simulator's sensor errors, mounting errors, clocks and link faults
+    /// (default 1).
+    #[arg(long, conflicts_with = "ports")]
+    pub seed: Option<u64>,
     /// Output recording (`.ubkrec`, the format of `ubk-host/RECORDING.md`); must not exist.
     #[arg(long)]
     pub out: PathBuf,
@@ -356,14 +367,21 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     } else {
         DEFAULT_STREAMS
     };
-    let session = LiveSession::start_with_streams(
-        SourceConfig::Serial {
+    let source = match &args.simulate {
+        Some(name) => SourceConfig::Simulator {
+            script: MotionScript::parse(name).ok_or_else(|| {
+                anyhow::anyhow!(
+                    "--simulate {name:?}: unknown script (a–e, e.g. b-arm-still, or random-N)"
+                )
+            })?,
+            seed: args.seed.unwrap_or(1),
+        },
+        None => SourceConfig::Serial {
             ports,
             baud: args.baud,
         },
-        model,
-        streams,
-    )?;
+    };
+    let session = LiveSession::start_with_streams(source, model, streams)?;
     wait_for_samples(&session, args.connect_timeout)?;
     if let Some(hold) = args.calibrate {
         calibrate(&session, args.calibration, hold)?;
