@@ -1103,16 +1103,17 @@ fn stale_bytes_from_before_a_second_record_are_not_solved() {
     match csv.col("valid") {
         None => problems.push("the CSV has no `valid` column".to_string()),
         Some(c) => {
-            // From the first frame with every board in: on a loaded machine the six boards'
-            // first samples can arrive a few hundred ms apart, and the frames before the last
-            // one are gaps by design, not stale bytes.
+            // Between the first and the last frame with every board in: on a loaded machine
+            // the six boards' first (and last read) samples can be a few hundred ms apart, and
+            // the frames outside are gaps by design, not stale bytes.
             let first_full = csv.rows.iter().position(|r| r[c] != 0.0).unwrap_or(0);
-            let rows = &csv.rows[first_full..];
+            let last_full = csv.rows.iter().rposition(|r| r[c] != 0.0).unwrap_or(0);
+            let rows = &csv.rows[first_full..=last_full.max(first_full)];
             let gaps = rows.iter().filter(|r| r[c] == 0.0).count();
             if rows.len() < csv.rows.len() / 2 || gaps as f64 >= 0.05 * rows.len() as f64 {
                 problems.push(format!(
-                    "{gaps} of {} frames after the first complete one (frame {first_full} of {}) \
-                     have a gap (limit 5 %)",
+                    "{gaps} of the {} frames between the first and the last complete one \
+                     (frames {first_full}–{last_full} of {}) have a gap (limit 5 %)",
                     rows.len(),
                     csv.rows.len()
                 ));
