@@ -190,14 +190,20 @@ export CLIPPY_ARGS="-D__CLIPPY_HACKERY__warnings__CLIPPY_HACKERY__"
 step "clippy and the test build (host workspace, warnings are errors)"
 cargo test --workspace --all-targets --locked --no-run
 
-bg_start "firmware: both boards (format, clippy, release build with sizes); no_std gate" \
+# The no_std gate checks (cargo check) the shared crates alone for the Cortex-M3, with
+# ubk-core's default features off; the boards' release builds compile and link them too.
+# `ubk bench firmware` runs QEMU under an instruction-counting plugin: its figures are
+# instruction counts, which the job's low priority does not change.
+bg_start "firmware: boards (format, clippy, release builds, sizes), no_std gate, M3 cost" \
   bash -c '
     set -euo pipefail
     bash firmware/scripts/ci.sh boards
     echo "==> no_std gate: the shared crates for the Cortex-M3"
-    export CARGO_TARGET_DIR="$1/no-std-gate"
-    cargo build --locked -p ubk-core --no-default-features --features libm --target thumbv7m-none-eabi
-    cargo build --locked -p ubk-proto -p ubk-drivers --target thumbv7m-none-eabi
+    CARGO_TARGET_DIR="$1/no-std-gate" cargo check --locked -p ubk-core \
+      --no-default-features --features libm --target thumbv7m-none-eabi
+    CARGO_TARGET_DIR="$1/no-std-gate" cargo check --locked -p ubk-proto -p ubk-drivers \
+      --target thumbv7m-none-eabi
+    UBK_BIN="$1/debug/ubk" bash firmware/scripts/ci.sh bench
   ' _ "$target_dir"
 bg_start "fuzz (the ubk-proto decoder for 60 s, cargo-fuzz on nightly); docs" \
   bash -c '
@@ -224,8 +230,8 @@ UBK_TRACKER_BIN=$tracker_bin bash host/ubk-tracker/scripts/screenshot.sh
 end_step
 bg_wait 0
 
-step "firmware: QEMU vs host fusion, M3 cost and the size budget"
-with_substeps bash firmware/scripts/ci.sh host
+step "firmware: the QEMU board against the host's fusion"
+with_substeps bash firmware/scripts/ci.sh qemu
 
 end_step
 bg_wait 1

@@ -3,15 +3,17 @@
 # check against the STM32F103C8 budget, the QEMU board checked bit for bit against the host's
 # fusion with a command round trip, and the Cortex-M3 cost figures.
 #
-# Usage: ci.sh [all|boards|host]   (default: all)
+# Usage: ci.sh [all|boards|qemu|bench|host]   (default: all)
 #   boards  needs only the firmware's own workspace: format, clippy, both boards built in
-#           release with their sizes. scripts/test-all.sh runs it in the background while
-#           the host's tests run.
-#   host    needs the boards and the host workspace: the QEMU board against the host's fusion,
-#           and `ubk bench firmware` with the budget check.
+#           release with their sizes.
+#   qemu    needs the boards and the host workspace: the QEMU board against the host's fusion.
+#   bench   needs the boards and the `ubk` binary: `ubk bench firmware` with the budget check
+#           (UBK_BIN names a built binary; otherwise cargo builds it).
+#   host    qemu, then bench.
 #   all     boards, the node's tests and clippy on the host, then host. (The node is a
 #           host-workspace member: scripts/test-all.sh has tested and linted it with the
-#           workspace already, so it asks for the two other parts alone.)
+#           workspace already, so it asks for the other parts alone: boards and bench in the
+#           background while the host's tests run, qemu after them.)
 #
 # Host-side builds select the whole workspace (`--workspace`), so that cargo unifies the
 # dependencies' features as `cargo test --workspace` does and reuses what that built,
@@ -25,9 +27,9 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 part=${1:-all}
 case $part in
-  all | boards | host) ;;
+  all | boards | qemu | bench | host) ;;
   *)
-    echo "ci.sh: unknown part '$part' (all, boards or host)" >&2
+    echo "ci.sh: unknown part '$part' (all, boards, qemu, bench or host)" >&2
     exit 2
     ;;
 esac
@@ -69,20 +71,35 @@ node_on_host() {
     cargo clippy --locked -p ubk-node --all-targets -- -D warnings)
 }
 
-with_host() {
+need_boards() {
   for elf in ubk-qemu ubk-qemu-bench ubk-bluepill; do
     [ -f "$elf_dir/$elf" ] || {
       echo "ci.sh: no $elf_dir/$elf: build the boards first (bash firmware/scripts/ci.sh boards)" >&2
       exit 1
     }
   done
+}
+
+qemu() {
+  need_boards
   step "QEMU board against the host's fusion, and a command round trip"
   (cd "$repo" && CARGO_TARGET_DIR=$host_target UBK_FIRMWARE_QEMU_ELF=$elf_dir/ubk-qemu \
     cargo test --locked --workspace --test firmware_qemu -- --ignored --nocapture)
+}
 
+bench() {
+  need_boards
   step "cost on the Cortex-M3 and the STM32F103C8 budget (ubk bench firmware)"
-  (cd "$repo" && CARGO_TARGET_DIR=$host_target cargo build --locked -q --workspace --bin ubk)
-  out=$(cd "$repo" && "$host_target/debug/ubk" bench firmware --no-build)
+  local ubk=${UBK_BIN:-}
+  if [ -z "$ubk" ]; then
+    (cd "$repo" && CARGO_TARGET_DIR=$host_target cargo build --locked -q --workspace --bin ubk)
+    ubk=$host_target/debug/ubk
+  fi
+  [ -x "$ubk" ] || {
+    echo "ci.sh: no ubk binary at $ubk" >&2
+    exit 1
+  }
+  out=$(cd "$repo" && "$ubk" bench firmware --no-build)
   printf '%s\n' "$out"
   json=$(printf '%s\n' "$out" | tail -n 1)
   field() { printf '%s' "$json" | sed -n "s/.*\"$1\":\([0-9.]*\).*/\1/p" | cut -d. -f1; }
@@ -105,10 +122,16 @@ with_host() {
 
 case $part in
   boards) boards ;;
-  host) with_host ;;
+  qemu) qemu ;;
+  bench) bench ;;
+  host)
+    qemu
+    bench
+    ;;
   all)
     boards
     node_on_host
-    with_host
+    qemu
+    bench
     ;;
 esac
