@@ -28,6 +28,11 @@ pub(crate) struct HeadingParams {
     pub new_field_secs: f32,
     /// ...and only if the sensor turned at least this much meanwhile (rad).
     pub new_field_min_turn_rad: f32,
+    /// Time constant of the heading correction when the heading has just been set (s).
+    pub start_tau_secs: f32,
+    /// Seconds the start-up time constant grows per second since then, until it reaches
+    /// the steady `1 / inv_tau`.
+    pub start_tau_growth: f32,
 }
 
 /// A field summary: norm and the unit (horizontal, vertical) direction in the 6D frame.
@@ -71,8 +76,8 @@ pub(crate) struct Heading {
     pub initialized: bool,
     /// True while the current field is rejected.
     pub disturbed: bool,
-    /// Accepted corrections so far (for the 1/n start).
-    updates: u32,
+    /// Seconds since the first field set the heading (for the start-up gain).
+    since_init_secs: f32,
     current: Field,
     reference: Field,
     candidate: Field,
@@ -88,7 +93,7 @@ impl Heading {
             q: [1.0, 0.0],
             initialized: false,
             disturbed: false,
-            updates: 0,
+            since_init_secs: 0.0,
             current: Field::ZERO,
             reference: Field::ZERO,
             candidate: Field::ZERO,
@@ -101,7 +106,20 @@ impl Heading {
 
     /// One magnetometer sample `mag_in_6d` (any unit; already rotated into the 6D frame),
     /// `dt_secs` after the previous one, the sensor having turned `turn_rad` meanwhile.
-    pub fn update(&mut self, mag_in_6d: &V3, dt_secs: f32, turn_rad: f32, p: &HeadingParams) {
+    ///
+    /// Until `inclination_settled`, the 6D frame's inclination is still converging (a cold
+    /// start, possibly in motion): the field's dip in that frame is wrong by up to the
+    /// inclination error, so it can be judged against no reference. Every field is then
+    /// accepted and the reference follows the current field; it is learned for good (and
+    /// rejection starts) only from the first sample with a settled inclination.
+    pub fn update(
+        &mut self,
+        mag_in_6d: &V3,
+        dt_secs: f32,
+        turn_rad: f32,
+        inclination_settled: bool,
+        p: &HeadingParams,
+    ) {
         let hx = mag_in_6d[0];
         let hy = mag_in_6d[1];
         let h_sq = hx * hx + hy * hy;
@@ -120,14 +138,21 @@ impl Heading {
 
         if !self.have_reference {
             self.current = measured;
-            self.reference = measured;
             self.have_reference = true;
         } else {
             self.current
                 .approach(&measured, gain(dt_secs, p.inv_current_tau));
         }
 
-        if self.reference.agrees(&self.current, p) {
+        if !inclination_settled {
+            // Measured on BROAD trials cut to start in motion: a reference learned here (dip
+            // off by the inclination error, up to tens of degrees) rejected the true field
+            // for seconds to minutes after the inclination had converged.
+            self.reference = self.current;
+            self.disturbed = false;
+            self.undisturbed_secs = p.min_undisturbed_secs;
+            self.candidate_secs = 0.0;
+        } else if self.reference.agrees(&self.current, p) {
             self.undisturbed_secs += dt_secs;
             self.candidate_secs = 0.0;
             if self.undisturbed_secs >= p.min_undisturbed_secs || !self.initialized {
@@ -194,17 +219,20 @@ impl Heading {
                 self.q = [(w * qw - z * qz) * k, (w * qz + z * qw) * k];
             }
             self.initialized = true;
-            self.updates = 1;
+            self.since_init_secs = 0.0;
             return;
         }
-        self.updates = self.updates.saturating_add(1);
-        let k_steady = gain(dt_secs, p.inv_tau);
-        // Running mean (gain 1/n) at first, while 1/n is above the steady gain.
-        let n = self.updates as f32;
-        let k = if n * k_steady < 1.0 {
-            1.0 / n
+        // Start-up: a time constant that starts short and grows with the time since the
+        // heading was set, until it reaches the steady one. The first fields were measured
+        // while the inclination (and with it the field's horizontal direction) was still
+        // wrong; a short, growing time constant forgets them (their weight falls as
+        // `t^(−1/growth)`), where a running mean (gain 1/n, growth 1) keeps each at 1/n.
+        let tau_start = p.start_tau_secs + p.start_tau_growth * self.since_init_secs;
+        let k = if tau_start * p.inv_tau < 1.0 {
+            self.since_init_secs += dt_secs;
+            gain(dt_secs, 1.0 / tau_start)
         } else {
-            k_steady
+            gain(dt_secs, p.inv_tau)
         };
         // Heading error δ = atan2(v_x, v_y); near zero (the steady case) sin δ = v_x / h is
         // the error to within δ³/6, which only changes the gain slightly.

@@ -263,6 +263,14 @@ const MOTION_BIAS_WINDOWS: u8 = 5;
 /// loses on BROAD's hand-held motion, 3 the reverse.
 const MOTION_BIAS_START_TAUS: f32 = 2.0;
 
+/// Time constant of the heading correction just after the first magnetometer sample has set
+/// the heading (s); it grows by [`HEADING_START_TAU_GROWTH`] seconds per second until it
+/// reaches [`FusionConfig::tau_heading_secs`].
+const HEADING_START_TAU_SECS: f32 = 0.0;
+
+/// Growth of the start-up heading time constant (seconds per second).
+const HEADING_START_TAU_GROWTH: f32 = 0.5;
+
 impl FusionConfig {
     /// The documented defaults (see each field).
     pub const DEFAULT: Self = Self {
@@ -461,6 +469,8 @@ impl Fusion {
                 min_undisturbed_secs: config.mag_min_undisturbed_secs,
                 new_field_secs: config.mag_new_field_secs,
                 new_field_min_turn_rad: config.mag_new_field_min_turn_rad,
+                start_tau_secs: HEADING_START_TAU_SECS,
+                start_tau_growth: HEADING_START_TAU_GROWTH,
             },
         };
         Ok(Self {
@@ -587,7 +597,9 @@ impl Fusion {
             n => &self.q6_history[usize::from(n - 1)],
         };
         let mag_in_6d = quat::rotate(q_then, &mag);
-        self.heading.update(&mag_in_6d, dt, turn, &self.c.heading);
+        let inclination_settled = self.windows >= self.c.warmup_windows;
+        self.heading
+            .update(&mag_in_6d, dt, turn, inclination_settled, &self.c.heading);
         self.flags.mag_disturbed = self.heading.disturbed;
         self.flags.heading_initialized = self.heading.initialized;
         Ok(())
@@ -793,8 +805,19 @@ impl Fusion {
         // it over.
         if let Some(corr) = quat::align_to_z(&self.accel_mean) {
             self.q6 = quat::renormalize(&quat::mul(&corr, &self.q6));
-            self.q6_history = [self.q6; 4];
+            self.turn_history(&corr);
             self.accel_mean = quat::rotate(&corr, &self.accel_mean);
+        }
+    }
+
+    /// Turns the stored past orientations by the tilt correction `corr` that turned `q6`:
+    /// the magnetometer, read with one of them, then sees the corrected inclination at the
+    /// instant its reading describes. (Restarting them from the new `q6` instead drops the
+    /// lag compensation, which during the start-up's per-sample corrections meant several
+    /// degrees of heading error per magnetometer sample at BROAD's fastest rotations.)
+    fn turn_history(&mut self, corr: &Q) {
+        for q in &mut self.q6_history {
+            *q = quat::mul(corr, q);
         }
     }
 

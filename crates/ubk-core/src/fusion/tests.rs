@@ -418,3 +418,70 @@ fn bias_is_learned_in_motion_without_rest() {
         );
     }
 }
+
+/// Heading error (deg) of `est` against `truth`: the angle about world z of
+/// `est ⊗ truth⁻¹`, signed, in (−180°, 180°].
+fn heading_deg(est: &FusionQuat, truth: &Q) -> f32 {
+    let e = quat::mul(&[est.w, est.x, est.y, est.z], &quat::conj(truth));
+    let (w, z) = if e[0] < 0.0 { (-e[0], -e[3]) } else { (e[0], e[3]) };
+    2.0 * libm::atan2f(z, w) * 180.0 / core::f32::consts::PI
+}
+
+/// A board that starts cold while it turns and accelerates: 30° tilted, it turns about
+/// world up at `yaw_rate_rad_s` from `yaw0_rad` while a horizontal, zero-mean linear
+/// acceleration of `accel_m_s2` at 0.8 Hz (hand-held motion) moves it, so that the first
+/// accelerometer window misreads the inclination by up to about 30°. Returns the filter's
+/// 9D heading error (deg) after each sample, and its flags.
+fn cold_start_turning(
+    yaw0_rad: f32,
+    yaw_rate_rad_s: f32,
+    accel_m_s2: f32,
+    secs: f32,
+    mut mag_of: impl FnMut(u32, [f32; 3]) -> [f32; 3],
+) -> (Vec<f32>, Vec<FusionFlags>) {
+    let tilt = axis_angle([1.0, 0.4, 0.0], 30.0 * DEG);
+    let omega = 2.0 * core::f32::consts::PI * 0.8;
+    let mut f = new_filter();
+    let mut errors = Vec::new();
+    let mut flags = Vec::new();
+    for k in 0..(secs / DT) as u32 {
+        let t = k as f32 * DT;
+        let truth = quat::mul(
+            &axis_angle([0.0, 0.0, 1.0], yaw0_rad + yaw_rate_rad_s * t),
+            &tilt,
+        );
+        let lin = [
+            accel_m_s2 * libm::cosf(omega * t),
+            0.5 * accel_m_s2 * libm::sinf(omega * t),
+            0.0,
+        ];
+        let accel = quat::rotate_inv(&truth, &[lin[0], lin[1], lin[2] + G]);
+        let gyro = quat::rotate_inv(&truth, &[0.0, 0.0, yaw_rate_rad_s]);
+        let mag = mag_of(k, quat::rotate_inv(&truth, &FIELD_IN_WORLD));
+        assert_eq!(f.update_imu(gyro, accel), Ok(()));
+        // A rejected magnetometer sample (zero, NaN) must leave the filter as it was.
+        let _ = f.update_mag(mag);
+        let q = f.world_from_sensor();
+        assert!(
+            q.w.is_finite() && q.x.is_finite() && q.y.is_finite() && q.z.is_finite(),
+            "non-finite output at t = {t} s"
+        );
+        errors.push(heading_deg(&q, &truth));
+        flags.push(f.flags());
+    }
+    (errors, flags)
+}
+
+#[test]
+fn debug_cold_start_turning() {
+    for yaw0 in [0.0f32, 2.0, 4.0, 6.0, 8.0, 10.0] {
+        let (e, fl) = cold_start_turning(0.0, 45.0 * DEG, yaw0, 30.0, |_, m| m);
+        let at = |s: f32| e[(s / DT) as usize - 1];
+        let worst_after = |s: f32| e[(s / DT) as usize..].iter().fold(0.0f32, |m, v| m.max(v.abs()));
+        let dist = fl.iter().filter(|f| f.mag_disturbed).count() as f32 * DT;
+        println!(
+            "yaw0 {yaw0}: at 0.03 {:.1} 0.5 {:.1} 1 {:.1} 2 {:.1} 5 {:.1} 10 {:.1}; worst after 3 s {:.1}, 10 s {:.1}; disturbed {dist:.1} s",
+            at(0.03), at(0.5), at(1.0), at(2.0), at(5.0), at(10.0), worst_after(3.0), worst_after(10.0)
+        );
+    }
+}
