@@ -28,11 +28,9 @@ pub(crate) struct HeadingParams {
     pub new_field_secs: f32,
     /// ...and only if the sensor turned at least this much meanwhile (rad).
     pub new_field_min_turn_rad: f32,
-    /// Time constant of the heading correction when the heading has just been set (s).
-    pub start_tau_secs: f32,
-    /// Seconds the start-up time constant grows per second since then, until it reaches
-    /// the steady `1 / inv_tau`.
-    pub start_tau_growth: f32,
+    /// Start-up: the heading time constant is this many times the seconds since the heading
+    /// was set, until that reaches the steady `1 / inv_tau`.
+    pub start_tau_per_sec: f32,
 }
 
 /// A field summary: norm and the unit (horizontal, vertical) direction in the 6D frame.
@@ -109,9 +107,9 @@ impl Heading {
     ///
     /// Until `inclination_settled`, the 6D frame's inclination is still converging (a cold
     /// start, possibly in motion): the field's dip in that frame is wrong by up to the
-    /// inclination error, so it can be judged against no reference. Every field is then
-    /// accepted and the reference follows the current field; it is learned for good (and
-    /// rejection starts) only from the first sample with a settled inclination.
+    /// inclination error, so no field is rejected, and a field that disagrees with the
+    /// reference replaces it instead. Rejection starts with the first sample of a settled
+    /// inclination.
     pub fn update(
         &mut self,
         mag_in_6d: &V3,
@@ -138,6 +136,7 @@ impl Heading {
 
         if !self.have_reference {
             self.current = measured;
+            self.reference = measured;
             self.have_reference = true;
         } else {
             self.current
@@ -145,10 +144,18 @@ impl Heading {
         }
 
         if !inclination_settled {
-            // Measured on BROAD trials cut to start in motion: a reference learned here (dip
-            // off by the inclination error, up to tens of degrees) rejected the true field
-            // for seconds to minutes after the inclination had converged.
-            self.reference = self.current;
+            // Measured on BROAD trials cut to start in motion: a reference kept from here
+            // (its dip off by the inclination error, up to tens of degrees) rejected the
+            // true field for seconds to minutes after the inclination had converged, and the
+            // heading stayed where the first, misread fields had put it (up to 150° off).
+            // A reference that agrees is kept and refined as in the steady state: at rest
+            // (the inclination right from the first window) this is the steady behaviour.
+            if self.reference.agrees(&self.current, p) {
+                self.reference
+                    .approach(&self.current, gain(dt_secs, p.inv_reference_tau));
+            } else {
+                self.reference = self.current;
+            }
             self.disturbed = false;
             self.undisturbed_secs = p.min_undisturbed_secs;
             self.candidate_secs = 0.0;
@@ -222,15 +229,18 @@ impl Heading {
             self.since_init_secs = 0.0;
             return;
         }
-        // Start-up: a time constant that starts short and grows with the time since the
-        // heading was set, until it reaches the steady one. The first fields were measured
-        // while the inclination (and with it the field's horizontal direction) was still
-        // wrong; a short, growing time constant forgets them (their weight falls as
-        // `t^(−1/growth)`), where a running mean (gain 1/n, growth 1) keeps each at 1/n.
-        let tau_start = p.start_tau_secs + p.start_tau_growth * self.since_init_secs;
+        // Start-up: a time constant proportional to the time t since the heading was set
+        // (`start_tau_per_sec · t`), until it reaches the steady one. With factor 1 this is
+        // the running mean of the heading errors (gain 1/n), which keeps the first ones at
+        // weight 1/n; but those were measured while the inclination, and with it the
+        // field's horizontal direction, was still wrong (at a cold start in motion, by up
+        // to 150° of heading). Factor 0.5 weights each error by its time since the start
+        // (a mean with linearly growing weights), so the first ones fade as 1/t².
+        self.since_init_secs += dt_secs;
+        let tau_start = p.start_tau_per_sec * self.since_init_secs;
         let k = if tau_start * p.inv_tau < 1.0 {
-            self.since_init_secs += dt_secs;
-            gain(dt_secs, 1.0 / tau_start)
+            let k = dt_secs / tau_start;
+            if k > 1.0 { 1.0 } else { k }
         } else {
             gain(dt_secs, p.inv_tau)
         };

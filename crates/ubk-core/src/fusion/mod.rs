@@ -46,8 +46,12 @@
 //! is the identity start, which after a reboot in any other pose is off by up to 180°), and
 //! for the low-pass's first `tau_accel` seconds every sample turns the estimate to the
 //! running mean of the accelerometer so far (gain `1/n`), which then starts the low-pass;
-//! the first magnetometer sample after the first window sets the heading, whose gain also
-//! starts as a running mean.
+//! the first magnetometer sample after the first window sets the heading. Its time constant
+//! then starts at zero and grows with the time since (half of it, up to
+//! [`FusionConfig::tau_heading_secs`]), so that the first fields, measured while the
+//! inclination may still be wrong, are soon forgotten; for as long as the low-pass starts up
+//! no field is rejected as disturbed (its dip in a not yet settled frame proves nothing), and
+//! a field that disagrees with the reference replaces it.
 //!
 //! Bad samples (NaN, infinity, zero norm, saturation) are rejected: the state is left as it
 //! was, an error is returned and [`FusionFlags::last_sample_rejected`] is raised.
@@ -263,13 +267,14 @@ const MOTION_BIAS_WINDOWS: u8 = 5;
 /// loses on BROAD's hand-held motion, 3 the reverse.
 const MOTION_BIAS_START_TAUS: f32 = 2.0;
 
-/// Time constant of the heading correction just after the first magnetometer sample has set
-/// the heading (s); it grows by [`HEADING_START_TAU_GROWTH`] seconds per second until it
-/// reaches [`FusionConfig::tau_heading_secs`].
-const HEADING_START_TAU_SECS: f32 = 0.0;
-
-/// Growth of the start-up heading time constant (seconds per second).
-const HEADING_START_TAU_GROWTH: f32 = 0.5;
+/// Start-up of the heading correction: its time constant is this many times the seconds
+/// since the first magnetometer sample set the heading, until that reaches
+/// [`FusionConfig::tau_heading_secs`] (at 18 s with the defaults). Measured
+/// (research/fusion-coldstart, BROAD cold starts in motion, first 5 s, 9D total): 1 (the
+/// running mean) 14.88°, 0.8 14.74°, 0.65 14.71°, 0.5 14.78°, 0.33 15.07°, 0.25 15.32°; on the
+/// trials cut to start in motion (whole takes) 0.5 is best of these (4.95° against 5.43° for
+/// the running mean).
+const HEADING_START_TAU_PER_SEC: f32 = 0.5;
 
 impl FusionConfig {
     /// The documented defaults (see each field).
@@ -469,8 +474,7 @@ impl Fusion {
                 min_undisturbed_secs: config.mag_min_undisturbed_secs,
                 new_field_secs: config.mag_new_field_secs,
                 new_field_min_turn_rad: config.mag_new_field_min_turn_rad,
-                start_tau_secs: HEADING_START_TAU_SECS,
-                start_tau_growth: HEADING_START_TAU_GROWTH,
+                start_tau_per_sec: HEADING_START_TAU_PER_SEC,
             },
         };
         Ok(Self {

@@ -207,7 +207,10 @@ fn gyro_bias_is_estimated_at_rest() {
 }
 
 /// A strong magnetic disturbance (a 30 µT field added along east for 20 s) moves the heading
-/// by less than 0.5°; without rejection it would turn it by about 56°.
+/// by less than 1°; without rejection it would turn it by about 56°. It starts 5 s after
+/// power-up, inside the heading's start-up (time constant 2.5 s there, against 5 s for the
+/// running mean before issue 19): the samples until the 50 ms low-pass of the current field
+/// flags it move the heading by about 0.8° (0.45° before).
 #[test]
 fn magnetic_disturbance_is_rejected() {
     let truth = axis_angle([0.0, 0.0, 1.0], 0.5);
@@ -231,7 +234,7 @@ fn magnetic_disturbance_is_rejected() {
         &f.world_from_sensor(),
         &[before.w, before.x, before.y, before.z],
     );
-    assert!(moved < 0.5, "heading moved {moved}°");
+    assert!(moved < 1.0, "heading moved {moved}°");
 }
 
 /// A tilted field (e.g. soft iron) can never tilt the estimate: heading only.
@@ -423,7 +426,11 @@ fn bias_is_learned_in_motion_without_rest() {
 /// `est ⊗ truth⁻¹`, signed, in (−180°, 180°].
 fn heading_deg(est: &FusionQuat, truth: &Q) -> f32 {
     let e = quat::mul(&[est.w, est.x, est.y, est.z], &quat::conj(truth));
-    let (w, z) = if e[0] < 0.0 { (-e[0], -e[3]) } else { (e[0], e[3]) };
+    let (w, z) = if e[0] < 0.0 {
+        (-e[0], -e[3])
+    } else {
+        (e[0], e[3])
+    };
     2.0 * libm::atan2f(z, w) * 180.0 / core::f32::consts::PI
 }
 
@@ -472,16 +479,58 @@ fn cold_start_turning(
     (errors, flags)
 }
 
+/// Issue 19, heading: a cold start while turning at 45°/s and accelerating (8 m/s²): the
+/// first fields are read in a frame whose inclination is still tens of degrees off, so the
+/// first heading is far off too; it must converge within 3 s and stay within 2° (before the
+/// start-up rules, the reference field learned from those first fields rejected the true one
+/// for the whole 30 s, and the heading stayed about 11° off).
 #[test]
-fn debug_cold_start_turning() {
-    for yaw0 in [0.0f32, 2.0, 4.0, 6.0, 8.0, 10.0] {
-        let (e, fl) = cold_start_turning(0.0, 45.0 * DEG, yaw0, 30.0, |_, m| m);
-        let at = |s: f32| e[(s / DT) as usize - 1];
-        let worst_after = |s: f32| e[(s / DT) as usize..].iter().fold(0.0f32, |m, v| m.max(v.abs()));
-        let dist = fl.iter().filter(|f| f.mag_disturbed).count() as f32 * DT;
-        println!(
-            "yaw0 {yaw0}: at 0.03 {:.1} 0.5 {:.1} 1 {:.1} 2 {:.1} 5 {:.1} 10 {:.1}; worst after 3 s {:.1}, 10 s {:.1}; disturbed {dist:.1} s",
-            at(0.03), at(0.5), at(1.0), at(2.0), at(5.0), at(10.0), worst_after(3.0), worst_after(10.0)
-        );
+fn heading_converges_after_a_cold_start_in_motion() {
+    let (errors, flags) = cold_start_turning(0.0, 45.0 * DEG, 8.0, 30.0, |_, m| m);
+    let first = errors[(0.03 / DT) as usize];
+    assert!(first.abs() > 40.0, "the scenario starts {first}° off only");
+    let worst = errors[(3.0 / DT) as usize..]
+        .iter()
+        .fold(0.0f32, |m, e| m.max(e.abs()));
+    assert!(worst < 2.0, "heading error {worst}° after 3 s");
+    let disturbed = flags.iter().filter(|f| f.mag_disturbed).count();
+    assert_eq!(disturbed, 0, "the earth's field was rejected as disturbed");
+}
+
+/// The same start with the first 0.5 s of magnetometer samples zero, then NaN, then
+/// infinite: each is rejected with an error, no output is NaN, the heading is set by the
+/// first valid field and converges as without them.
+#[test]
+fn heading_start_survives_zero_and_nan_fields() {
+    let bad = (0.5 / DT) as u32;
+    let (errors, flags) = cold_start_turning(0.0, 45.0 * DEG, 8.0, 30.0, |k, m| match k {
+        k if k < bad / 3 => [0.0; 3],
+        k if k < 2 * bad / 3 => [f32::NAN, m[1], m[2]],
+        k if k < bad => [m[0], f32::INFINITY, m[2]],
+        _ => m,
+    });
+    assert!(flags[..bad as usize].iter().all(|f| !f.heading_initialized));
+    assert!(flags[bad as usize].heading_initialized);
+    let worst = errors[(3.5 / DT) as usize..]
+        .iter()
+        .fold(0.0f32, |m, e| m.max(e.abs()));
+    assert!(worst < 2.0, "heading error {worst}° after 3.5 s");
+}
+
+/// Rejected magnetometer samples return their error and change nothing.
+#[test]
+fn bad_fields_are_rejected_with_an_error() {
+    let mut f = new_filter();
+    let (accel, mag) = readings(&Q_IDENTITY, &FIELD_IN_WORLD);
+    for _ in 0..20 {
+        feed(&mut f, [0.0; 3], accel, mag);
     }
+    let before = f;
+    assert_eq!(f.update_mag([0.0; 3]), Err(FusionError::ZeroNorm));
+    assert_eq!(
+        f.update_mag([f32::NAN, 1.0, 1.0]),
+        Err(FusionError::NonFinite)
+    );
+    assert!(f.flags().last_sample_rejected);
+    assert_eq!(f.world_from_sensor(), before.world_from_sensor());
 }
