@@ -70,7 +70,7 @@
 //! window about 225 and one division (steady state; start-up corrections add two square
 //! roots); per magnetometer sample about 105, two square roots and two divisions. On
 //! average about 130 operations, 0.4 square roots and 0.7 divisions per sample, no
-//! trigonometric call: 7,133 Cortex-M3 instructions per update as `ubk bench firmware`
+//! trigonometric call: 7,149 Cortex-M3 instructions per update as `ubk bench firmware`
 //! counts them under QEMU.
 
 mod heading;
