@@ -46,8 +46,12 @@
 //! is the identity start, which after a reboot in any other pose is off by up to 180°), and
 //! for the low-pass's first `tau_accel` seconds every sample turns the estimate to the
 //! running mean of the accelerometer so far (gain `1/n`), which then starts the low-pass;
-//! the first magnetometer sample after the first window sets the heading, whose gain also
-//! starts as a running mean.
+//! the first magnetometer sample after the first window sets the heading. Its time constant
+//! then starts at zero and grows with the time since (half of it, up to
+//! [`FusionConfig::tau_heading_secs`]), so that the first fields, measured while the
+//! inclination may still be wrong, are soon forgotten; for as long as the low-pass starts up
+//! no field is rejected as disturbed (its dip in a not yet settled frame proves nothing), and
+//! a field that disagrees with the reference replaces it.
 //!
 //! Bad samples (NaN, infinity, zero norm, saturation) are rejected: the state is left as it
 //! was, an error is returned and [`FusionFlags::last_sample_rejected`] is raised.
@@ -66,7 +70,7 @@
 //! window about 225 and one division (steady state; start-up corrections add two square
 //! roots); per magnetometer sample about 105, two square roots and two divisions. On
 //! average about 130 operations, 0.4 square roots and 0.7 divisions per sample, no
-//! trigonometric call: 7,133 Cortex-M3 instructions per update as `ubk bench firmware`
+//! trigonometric call: 7,149 Cortex-M3 instructions per update as `ubk bench firmware`
 //! counts them under QEMU.
 
 mod heading;
@@ -262,6 +266,15 @@ const MOTION_BIAS_WINDOWS: u8 = 5;
 /// cut to start in motion and on simulated slow swings together; 0.5 gains on the swings but
 /// loses on BROAD's hand-held motion, 3 the reverse.
 const MOTION_BIAS_START_TAUS: f32 = 2.0;
+
+/// Start-up of the heading correction: its time constant is this many times the seconds
+/// since the first magnetometer sample set the heading, until that reaches
+/// [`FusionConfig::tau_heading_secs`] (at 18 s with the defaults). Measured
+/// (research/fusion-coldstart, BROAD cold starts in motion, first 5 s, 9D total): 1 (the
+/// running mean) 14.88°, 0.8 14.74°, 0.65 14.71°, 0.5 14.78°, 0.33 15.07°, 0.25 15.32°; on the
+/// trials cut to start in motion (whole takes) 0.5 is best of these (4.95° against 5.43° for
+/// the running mean).
+const HEADING_START_TAU_PER_SEC: f32 = 0.5;
 
 impl FusionConfig {
     /// The documented defaults (see each field).
@@ -461,6 +474,7 @@ impl Fusion {
                 min_undisturbed_secs: config.mag_min_undisturbed_secs,
                 new_field_secs: config.mag_new_field_secs,
                 new_field_min_turn_rad: config.mag_new_field_min_turn_rad,
+                start_tau_per_sec: HEADING_START_TAU_PER_SEC,
             },
         };
         Ok(Self {
@@ -587,7 +601,9 @@ impl Fusion {
             n => &self.q6_history[usize::from(n - 1)],
         };
         let mag_in_6d = quat::rotate(q_then, &mag);
-        self.heading.update(&mag_in_6d, dt, turn, &self.c.heading);
+        let inclination_settled = self.windows >= self.c.warmup_windows;
+        self.heading
+            .update(&mag_in_6d, dt, turn, inclination_settled, &self.c.heading);
         self.flags.mag_disturbed = self.heading.disturbed;
         self.flags.heading_initialized = self.heading.initialized;
         Ok(())
@@ -793,8 +809,19 @@ impl Fusion {
         // it over.
         if let Some(corr) = quat::align_to_z(&self.accel_mean) {
             self.q6 = quat::renormalize(&quat::mul(&corr, &self.q6));
-            self.q6_history = [self.q6; 4];
+            self.turn_history(&corr);
             self.accel_mean = quat::rotate(&corr, &self.accel_mean);
+        }
+    }
+
+    /// Turns the stored past orientations by the tilt correction `corr` that turned `q6`:
+    /// the magnetometer, read with one of them, then sees the corrected inclination at the
+    /// instant its reading describes. (Restarting them from the new `q6` instead drops the
+    /// lag compensation, which during the start-up's per-sample corrections meant several
+    /// degrees of heading error per magnetometer sample at BROAD's fastest rotations.)
+    fn turn_history(&mut self, corr: &Q) {
+        for q in &mut self.q6_history {
+            *q = quat::mul(corr, q);
         }
     }
 
