@@ -11,6 +11,12 @@ const SPEED_RANGE: std::ops::RangeInclusive<f64> = 0.05..=20.0;
 /// timeline have history, seconds.
 const PREROLL_SECS: f64 = 2.0;
 
+/// The replay clock stops this long after the recording's end, seconds: long enough for
+/// the pipeline to solve and flag every frame the last records reach, after which an ended
+/// replay produces nothing more (an idle tracker stays idle; before this the pipeline went
+/// on solving held frames at the full rate for as long as the window stayed open).
+pub(super) const END_HOLD_SECS: f64 = 1.0;
+
 /// A recording being replayed.
 pub(super) struct ReplayState {
     capture: Capture,
@@ -42,7 +48,8 @@ impl ReplayState {
         mut tap: impl FnMut(&Ingest, usize, f64, &[u8]),
     ) -> f64 {
         if !self.paused {
-            self.position_secs += wall_secs * self.speed;
+            self.position_secs = (self.position_secs + wall_secs * self.speed)
+                .min(self.capture.duration_secs() + END_HOLD_SECS);
         }
         let position = self.position_secs;
         let from = self.index.min(self.capture.chunks.len());
@@ -83,6 +90,11 @@ impl ReplayState {
             .apply_assignments_before(self.index, &mut fresh);
         self.position_secs = pos;
         fresh
+    }
+
+    /// True once the clock has stopped at [`END_HOLD_SECS`] past the end.
+    pub(super) fn clock_stopped(&self) -> bool {
+        self.position_secs >= self.capture.duration_secs() + END_HOLD_SECS
     }
 
     pub(super) fn status(&self) -> ReplayStatus {

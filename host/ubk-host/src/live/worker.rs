@@ -22,8 +22,11 @@ use ubk_proto::Streams;
 
 /// How long the worker waits for the next port event before it polls anyway.
 const EVENT_WAIT: Duration = Duration::from_millis(5);
-/// A replay's clock ticks this often.
+/// A replay's clock ticks this often…
 const REPLAY_TICK: Duration = Duration::from_millis(5);
+/// …and once it has stopped past the end, only this often (to take controls: a seek or
+/// a new speed).
+const STOPPED_REPLAY_TICK: Duration = Duration::from_millis(50);
 /// Status is published at least this often…
 const STATUS_EVERY: Duration = Duration::from_millis(100);
 /// …and, with new frames, at most this often.
@@ -111,7 +114,11 @@ impl Worker {
                         },
                     );
                     last_wall = wall;
-                    std::thread::sleep(REPLAY_TICK);
+                    std::thread::sleep(if r.clock_stopped() {
+                        STOPPED_REPLAY_TICK
+                    } else {
+                        REPLAY_TICK
+                    });
                     position
                 }
             };
