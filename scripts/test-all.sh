@@ -96,6 +96,7 @@ report() {
 # bg_wait prints the log and books the job and its "==> " sub-steps in the table. A job runs
 # without the clippy wrapper set below: the firmware, the fuzzer and the docs have their own
 # target directories, and the wrapper would only lint (or rebuild) them a second time.
+bg_end_marker="==| end of job"
 bg_names=()
 bg_pids=()
 bg_logs=()
@@ -115,6 +116,7 @@ bg_start() {
   (
     rc=0
     nice -n 19 env -u RUSTC_WORKSPACE_WRAPPER -u CLIPPY_ARGS "$@" 2>&1 | stamp_lines || rc=$?
+    printf '%s\t%s\n' "$(now_ms)" "$bg_end_marker"
     exit "$rc"
   ) >"$log" &
   bg_pids+=($!)
@@ -129,9 +131,12 @@ kill_tree() {
 bg_wait() {
   local i=$1 rc=0 end prev_ms="" prev_name="" ms line
   wait "${bg_pids[$i]}" || rc=$?
-  end=$(now_ms)
+  # The job ended with its last line (its end marker), not when it was waited for.
+  end=$(tail -n 1 "${bg_logs[$i]}" | cut -f 1)
+  case $end in '' | *[!0-9]*) end=$(now_ms) ;; esac
   printf '\n==> %s (ran in the background), its output:\n' "${bg_names[$i]}"
   while IFS=$'\t' read -r ms line; do
+    [ "$line" = "$bg_end_marker" ] && continue
     printf '%s\n' "$line"
     case $line in
       "==> "*)
