@@ -580,11 +580,18 @@ fn check_reboot(tag: &str, take: &RebootTake, rebooted: &[usize]) {
     // A rebooted board's filter starts cold with its first sample after the reconnection,
     // which can come well after the `connected` event on a loaded machine (the host sends
     // StartStreaming first): the restart is that first sample's arrival.
+    // The reference below keeps each rebooted board's records from its reconnection on
+    // (its hello included), the comparison starts after the last first sample.
     let samples = sample_arrivals(&take_path);
+    let reconnections: Vec<Option<f64>> = rebooted
+        .iter()
+        .map(|&p| last_event(p, "connected", f64::INFINITY))
+        .collect();
     let restarts: Vec<Option<f64>> = rebooted
         .iter()
-        .map(|&p| {
-            let connected = last_event(p, "connected", f64::INFINITY)?;
+        .zip(&reconnections)
+        .map(|(&p, connected)| {
+            let connected = (*connected)?;
             samples
                 .iter()
                 .find(|(port, t)| *port == p && *t >= connected)
@@ -612,7 +619,7 @@ fn check_reboot(tag: &str, take: &RebootTake, rebooted: &[usize]) {
     let back_of = |port: usize| {
         rebooted
             .iter()
-            .zip(&restarts)
+            .zip(&reconnections)
             .find(|(p, _)| **p == port)
             .map(|(_, back)| back.unwrap_or(restart_secs))
     };
