@@ -89,10 +89,9 @@ report() {
   printf '  %-72s %8s\n' "total" "$(secs "$total")"
 }
 
-# Jobs that need little of the host's tests (the boards' release builds, the no_std gate, the
-# docs, the fuzzer) run in the background at the lowest CPU priority while the host's tests
-# run: those tests wait on ptys and timers much of the time, and the niced jobs take only the
-# idle CPU, so the tests keep their pace. Each job writes its lines, stamped, to its own log;
+# Jobs that need none of the host's tests (the boards' release builds, the no_std gate, the
+# docs, the fuzzer) run as two background jobs at low CPU priority, beside each other and the
+# QEMU test, after the host's real-time tests are done. Each job writes its lines, stamped, to its own log;
 # bg_wait prints the log and books the job and its "==> " sub-steps in the table. A job runs
 # without the clippy wrapper set below: the firmware, the fuzzer and the docs have their own
 # target directories, and the wrapper would only lint (or rebuild) them a second time.
@@ -195,6 +194,24 @@ export CLIPPY_ARGS="-D__CLIPPY_HACKERY__warnings__CLIPPY_HACKERY__"
 step "clippy and the test build (host workspace, warnings are errors)"
 cargo test --workspace --all-targets --locked --no-run
 
+step "tests (host workspace): run"
+cargo test --workspace --locked
+
+# The test build above also built the tracker's binary (its integration tests need it):
+# the screenshot uses that one. `cargo build -p ubk-tracker` would resolve the dependencies'
+# features for the tracker alone and compile 83 units again (egui, eframe, winit, …).
+step "tracker: screenshot under Xvfb, checked to show the body"
+tracker_bin=$target_dir/debug/ubk-tracker
+[ -x "$tracker_bin" ] || {
+  echo "test-all.sh: no tracker binary at $tracker_bin after the test build" >&2
+  exit 1
+}
+UBK_TRACKER_BIN=$tracker_bin bash host/ubk-tracker/scripts/screenshot.sh
+
+# The jobs below start only now: run beside the host's tests, even at the lowest priority,
+# they made the real-time tests on ptys (tests/faults.rs) lose frames and fail. Beside each
+# other and the QEMU test (bit-exact, deterministic) they are harmless.
+end_step
 # The no_std gate checks (cargo check) the shared crates alone for the Cortex-M3, with
 # ubk-core's default features off; the boards' release builds compile and link them too.
 # `ubk bench firmware` runs QEMU under an instruction-counting plugin: its figures are
@@ -218,21 +235,6 @@ bg_start "fuzz (the ubk-proto decoder for 60 s, cargo-fuzz on nightly); docs" \
     RUSTDOCFLAGS="-D warnings" CARGO_TARGET_DIR="$1/ci-doc" cargo doc --workspace --no-deps --locked
   ' _ "$target_dir"
 
-step "tests (host workspace): run"
-cargo test --workspace --locked
-
-# The test build above also built the tracker's binary (its integration tests need it):
-# the screenshot uses that one. `cargo build -p ubk-tracker` would resolve the dependencies'
-# features for the tracker alone and compile 83 units again (egui, eframe, winit, …).
-step "tracker: screenshot under Xvfb, checked to show the body"
-tracker_bin=$target_dir/debug/ubk-tracker
-[ -x "$tracker_bin" ] || {
-  echo "test-all.sh: no tracker binary at $tracker_bin after the test build" >&2
-  exit 1
-}
-UBK_TRACKER_BIN=$tracker_bin bash host/ubk-tracker/scripts/screenshot.sh
-
-end_step
 bg_wait 0
 
 step "firmware: the QEMU board against the host's fusion"
