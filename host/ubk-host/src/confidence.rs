@@ -7,7 +7,9 @@
 //! 1. **The sensors' noise.** σ per axis of each sensor's orientation: the fusion's known
 //!    accuracy [`FUSION_SIGMA_RAD`] (or a larger σ measured from the take / the recent
 //!    stream), times [`MAG_DISTURBED_FACTOR`] for a board that reports a disturbed magnetic
-//!    field (its heading is then held on the gyro and drifts).
+//!    field (its heading is then held on the gyro and drifts), times [`REST_FACTOR`] for a
+//!    board whose fusion reports it at rest (no linear acceleration corrupts its tilt, and
+//!    the rest refines its gyro bias).
 //! 2. **The IK residual.** For one arm, `r_arm = √((r_u² + r_f²)/2)` of the upper-arm and
 //!    forearm residual angles. Under white sensor noise of σ per axis its expectation is
 //!    σ (ubk-core `smooth` docs: `E|r|² = tr((I − P) Σ_r) = 12σ² − 10σ² = 2σ²`), so it is a
@@ -42,6 +44,13 @@ pub const FUSION_SIGMA_RAD: f64 = 1.97 / 1.732_050_807_568_877_2 * (core::f64::c
 /// this many times the undisturbed one (an assumption, documented as such: the heading's
 /// drift depends on the gyro bias and on how long the disturbance lasts).
 pub const MAG_DISTURBED_FACTOR: f64 = 3.0;
+
+/// A board at rest: its σ is this many times the one in motion. Measured, not tuned: over
+/// the 24 BROAD trials (after each trial's first 10 s), ubk's 9D filter reads 1.49° RMS
+/// total error on the samples it flags at rest and 2.65° on the others, a ratio of 0.56
+/// (`cargo run --release -p ubk-host --example rest_accuracy`). Rest and a disturbed
+/// field combine (both factors apply).
+pub const REST_FACTOR: f64 = 0.56;
 
 /// The σ at which the confidence is ½, rad (5°).
 pub const REFERENCE_SIGMA_RAD: f64 = 5.0 * (core::f64::consts::PI / 180.0);
@@ -179,13 +188,14 @@ pub fn arm_residual_rad(residual_rad: &SegmentMap<f64>, side: Side) -> f64 {
     if r.is_finite() { r } else { 0.0 }
 }
 
-/// A frame's quality (module docs) from its per-sensor residuals, gap and magnetic flags,
-/// the sensors' noise σ per axis (`noise_rad`: [`FUSION_SIGMA_RAD`] or a measured one; the
+/// A frame's quality (module docs) from its per-sensor residuals, gap, magnetic and rest
+/// flags, the sensors' noise σ per axis (`noise_rad`: [`FUSION_SIGMA_RAD`] or a measured one; the
 /// larger is used) and, if a smoother ran, its variance ratios.
 pub fn frame_quality(
     residual_rad: &SegmentMap<f64>,
     gaps: &SegmentMap<bool>,
     mag_disturbed: &SegmentMap<bool>,
+    rest: &SegmentMap<bool>,
     noise_rad: f64,
     smoothed: Option<&SmoothedRatios>,
 ) -> FrameQuality {
@@ -195,11 +205,13 @@ pub fn frame_quality(
         FUSION_SIGMA_RAD
     };
     let sensor = |s: Segment| {
-        if mag_disturbed[s] {
-            base * MAG_DISTURBED_FACTOR
+        let mag = if mag_disturbed[s] {
+            MAG_DISTURBED_FACTOR
         } else {
-            base
-        }
+            1.0
+        };
+        let still = if rest[s] { REST_FACTOR } else { 1.0 };
+        base * mag * still
     };
     // A joint's σ: measured (no gap) or bridged by a smoother, scaled by its ratio.
     let joint = |one_frame_sigma: f64, gap: bool, r: Option<f64>| match (gap, r.and_then(ratio)) {

@@ -12,7 +12,7 @@
 
 use crate::calibration::{CalibrationCollector, CalibrationOutcome};
 use crate::clock_sync::{ClockSync, ClockSyncConfig, MicrosUnwrapper};
-use crate::pipeline::{BodyFrame, FrameSolver};
+use crate::pipeline::{BodyFrame, FrameSolver, SensorStates};
 use crate::port_event::PortEventKind;
 use crate::sample_loss::SampleLoss;
 use crate::timeline::{TimedOrientation, Timeline, TimelineConfig};
@@ -211,6 +211,8 @@ pub struct Ingest {
     first_data_secs: Option<f64>,
     last_arrival: SegmentMap<Option<f64>>,
     mag_disturbed: SegmentMap<bool>,
+    /// Per segment: the last sample's rest flag.
+    rest: SegmentMap<bool>,
     calibration: Option<CalibrationCollector>,
     calibration_outcome: Option<CalibrationOutcome>,
     frames_solved: u64,
@@ -238,6 +240,7 @@ impl Ingest {
             first_data_secs: None,
             last_arrival: SegmentMap::splat(None),
             mag_disturbed: SegmentMap::splat(false),
+            rest: SegmentMap::splat(false),
             calibration: None,
             calibration_outcome: None,
             frames_solved: 0,
@@ -475,6 +478,7 @@ impl Ingest {
         let world_from_sensor = Quat::new_unchecked(q / norm);
         let Some(segment) = p.segment else { return };
         self.mag_disturbed[segment] = s.flags.contains(SampleFlags::MAG_DISTURBED);
+        self.rest[segment] = s.flags.contains(SampleFlags::REST);
         self.last_arrival[segment] = Some(arrival_secs);
         self.first_data_secs.get_or_insert(arrival_secs);
         self.timeline.push(
@@ -602,8 +606,15 @@ impl Ingest {
                 gaps,
             });
         }
-        self.solver
-            .solve(t, &world_from_sensor, gaps, self.mag_disturbed)
+        self.solver.solve(
+            t,
+            &world_from_sensor,
+            SensorStates {
+                gaps,
+                mag_disturbed: self.mag_disturbed,
+                rest: self.rest,
+            },
+        )
     }
 }
 

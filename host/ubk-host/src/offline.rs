@@ -3,7 +3,7 @@
 use crate::calibration::{CalibrationCollector, CalibrationOutcome};
 use crate::capture::Capture;
 use crate::ingest::{Ingest, IngestConfig, SensorFrame};
-use crate::pipeline::{BodyFrame, FrameSolver};
+use crate::pipeline::{BodyFrame, FrameSolver, SensorStates};
 use std::ops::ControlFlow;
 use ubk_core::calib::StaticPose;
 use ubk_core::model::{BodyModel, Segment, SegmentMap};
@@ -359,12 +359,7 @@ pub fn solve_rows(
             if i % 4096 == 0 {
                 progress(i as f64 / n.max(1) as f64);
             }
-            solver.solve(
-                r.t_secs,
-                &r.world_from_sensor,
-                SegmentMap::splat(false),
-                SegmentMap::splat(false),
-            )
+            solver.solve(r.t_secs, &r.world_from_sensor, SensorStates::default())
         })
         .collect();
     progress(1.0);
@@ -425,7 +420,12 @@ mod tests {
         for (f, i) in solved.frames.iter().zip(&solved.inputs) {
             assert_eq!(f.t_secs, i.t_secs);
             assert_eq!(f.gaps, i.gaps);
-            let again = solver.solve(i.t_secs, &i.world_from_sensor, i.gaps, f.mag_disturbed);
+            let states = SensorStates {
+                gaps: i.gaps,
+                mag_disturbed: f.mag_disturbed,
+                rest: f.rest,
+            };
+            let again = solver.solve(i.t_secs, &i.world_from_sensor, states);
             assert_eq!(again.joints, f.joints, "at {} s", f.t_secs);
         }
     }

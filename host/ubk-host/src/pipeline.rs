@@ -30,6 +30,13 @@ pub struct BodyFrame {
     pub gaps: SegmentMap<bool>,
     /// Per sensor: the board reported a disturbed magnetic field.
     pub mag_disturbed: SegmentMap<bool>,
+    /// Per sensor: the board's fusion reported it at rest (its orientation is then more
+    /// accurate: [`crate::confidence::REST_FACTOR`]).
+    pub rest: SegmentMap<bool>,
+    /// The IK refused this frame's orientations (not finite, not rotations, or a model it
+    /// cannot use): the joints and pose are the previous frame's, held, and nothing here was
+    /// measured.
+    pub refused: bool,
     /// Each arm's IK residual and every joint's confidence ([`crate::confidence`]); every
     /// joint unknown (confidence 0) for a refused solve.
     pub quality: FrameQuality,
@@ -44,6 +51,29 @@ impl BodyFrame {
     /// True if any sensor had a gap.
     pub fn any_gap(&self) -> bool {
         self.gaps.0.iter().any(|g| *g)
+    }
+}
+
+/// What is known of each sensor at a frame's instant besides its orientation: the flags a
+/// [`BodyFrame`] carries. All clear by default.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SensorStates {
+    /// The orientation was not a genuine interpolation (samples missing around it, or the
+    /// board is silent).
+    pub gaps: SegmentMap<bool>,
+    /// The board reported a disturbed magnetic field.
+    pub mag_disturbed: SegmentMap<bool>,
+    /// The board's fusion reported it at rest.
+    pub rest: SegmentMap<bool>,
+}
+
+impl Default for SensorStates {
+    fn default() -> Self {
+        Self {
+            gaps: SegmentMap::splat(false),
+            mag_disturbed: SegmentMap::splat(false),
+            rest: SegmentMap::splat(false),
+        }
     }
 }
 
@@ -95,14 +125,19 @@ impl FrameSolver {
         self.joints = JointVariables::ZERO;
     }
 
-    /// Solves one instant from every sensor's `world_from_sensor`.
+    /// Solves one instant from every sensor's `world_from_sensor` and what is known of
+    /// each sensor then (`states`, carried into the frame).
     pub fn solve(
         &mut self,
         t_secs: f64,
         world_from_sensor: &SegmentMap<Quat>,
-        gaps: SegmentMap<bool>,
-        mag_disturbed: SegmentMap<bool>,
+        states: SensorStates,
     ) -> BodyFrame {
+        let SensorStates {
+            gaps,
+            mag_disturbed,
+            rest,
+        } = states;
         let aligned;
         let world_from_sensor = match &self.alignment {
             Some(a) => {
@@ -116,6 +151,7 @@ impl FrameSolver {
             .world_from_segment(Segment::Pelvis, &world_from_sensor[Segment::Pelvis]);
         let mut residual_rad = SegmentMap::splat(0.0);
         let mut quality = FrameQuality::default();
+        let mut refused = true;
         match self.ik.solve(&self.model, world_from_sensor) {
             Ok(solution) if solution.joints.is_finite() => {
                 self.joints = solution.joints;
@@ -124,15 +160,17 @@ impl FrameSolver {
                     &residual_rad,
                     &gaps,
                     &mag_disturbed,
+                    &rest,
                     confidence::FUSION_SIGMA_RAD,
                     None,
                 );
+                refused = false;
             }
             // The IK never returns non-finite joints for valid input; should it, the next
             // solve must not start from them.
             Ok(_) => self.ik.set_warm_start(self.joints),
-            // A refused frame keeps the previous pose (flagged as a gap by the caller's data);
-            // the IK's warm start is untouched by it.
+            // A refused frame keeps the previous pose (flagged `refused`); the IK's warm
+            // start is untouched by it.
             Err(_) => {}
         }
         let pose = kinematics::forward(&self.model, &world_from_pelvis, &self.joints);
@@ -143,6 +181,8 @@ impl FrameSolver {
             residual_rad,
             gaps,
             mag_disturbed,
+            rest,
+            refused,
             quality,
         }
     }
@@ -193,12 +233,7 @@ mod tests {
         let mut frames = FrameSolver::new(model);
         let mut ik = IkSolver::default();
         for sensors in trajectory(&model, 50) {
-            let frame = frames.solve(
-                0.0,
-                &sensors,
-                SegmentMap::splat(false),
-                SegmentMap::splat(false),
-            );
+            let frame = frames.solve(0.0, &sensors, SensorStates::default());
             let expected = ik.solve(&model, &sensors).unwrap();
             assert_eq!(frame.joints, expected.joints);
             for side in Side::ALL {
@@ -217,15 +252,16 @@ mod tests {
         let readings = trajectory(&model, 20);
         let mut frames = FrameSolver::new(model);
         let mut ik = IkSolver::default();
-        let no = SegmentMap::splat(false);
+        let no = SensorStates::default();
         for (k, sensors) in readings.iter().enumerate() {
             if k == 10 {
                 let mut bad = *sensors;
                 bad[Segment::ForearmL] =
                     Quat::new_unchecked(nalgebra::Quaternion::new(f64::NAN, 0.0, 0.0, 0.0));
-                let before = frames.solve(0.0, &readings[k - 1], no, no).joints;
-                let frame = frames.solve(0.0, &bad, no, no);
+                let before = frames.solve(0.0, &readings[k - 1], no).joints;
+                let frame = frames.solve(0.0, &bad, no);
                 assert_eq!(frame.joints, before);
+                assert!(frame.refused);
                 assert!(
                     frame
                         .pose
@@ -237,7 +273,8 @@ mod tests {
                 // Re-solving frame k − 1 above moved both solvers the same way.
                 ik.solve(&model, &readings[k - 1]).unwrap();
             }
-            let frame = frames.solve(0.0, sensors, no, no);
+            let frame = frames.solve(0.0, sensors, no);
+            assert!(!frame.refused);
             assert_eq!(frame.joints, ik.solve(&model, sensors).unwrap().joints);
         }
     }

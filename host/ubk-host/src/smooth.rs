@@ -5,9 +5,8 @@
 //! a take's [`BodyFrame`]s: per block (the waist, each arm) it
 //!
 //! 1. marks the frames that measure the block: the block's sensors have no gap, the joints
-//!    are finite, and the solve was not refused (a refused frame repeats the previous frame's
-//!    joints bit for bit with every residual exactly zero, which is how [`FrameSolver`]
-//!    reports it);
+//!    are finite, and the solve was not refused ([`BodyFrame::refused`]: [`FrameSolver`]
+//!    held the previous frame's joints);
 //! 2. unwraps the exponential coordinates onto one continuous branch (a shoulder near
 //!    `|q_s| = π` may jump to the equivalent vector between frames);
 //! 3. measures σ, the orientation noise per sensor axis, from the take's own second
@@ -87,7 +86,7 @@ fn smooth_windowed(
     let mut changed = vec![false; n];
     // Per frame, the smoother's variance ratios (crate::confidence) per block.
     let mut ratios = vec![SmoothedRatios::default(); n];
-    let refused = refused_frames(frames);
+    let refused: Vec<bool> = frames.iter().map(|f| f.refused).collect();
     let mut sigma_rad = [None; 4];
 
     // The waist: pelvis and torso sensors.
@@ -192,6 +191,7 @@ fn smooth_windowed(
                     &f.residual_rad,
                     &f.gaps,
                     &f.mag_disturbed,
+                    &f.rest,
                     noise_rad,
                     Some(ratios),
                 ),
@@ -293,18 +293,6 @@ fn smooth_pelvis(
         start = end;
     }
     (out, Some(sigma))
-}
-
-/// The frames whose solve [`crate::pipeline::FrameSolver`] refused: the previous frame's
-/// joints repeated bit for bit, every residual exactly zero.
-fn refused_frames(frames: &[BodyFrame]) -> Vec<bool> {
-    let mut out = vec![false; frames.len()];
-    for k in 1..frames.len() {
-        let (a, b) = (&frames[k - 1], &frames[k]);
-        out[k] = b.joints.to_array().map(f64::to_bits) == a.joints.to_array().map(f64::to_bits)
-            && b.residual_rad.iter().all(|(_, r)| *r == 0.0);
-    }
-    out
 }
 
 /// How one block's variables are unwrapped, whitened and weighted.

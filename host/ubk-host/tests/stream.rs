@@ -215,6 +215,8 @@ fn plain_osc_carries_every_joint_by_name() {
         gaps: SegmentMap::splat(false),
         mag_disturbed: SegmentMap::splat(false),
         quality: Default::default(),
+        rest: SegmentMap::splat(false),
+        refused: false,
     };
     sender.publish(frame);
     let start = Instant::now();

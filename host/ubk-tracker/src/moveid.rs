@@ -94,6 +94,8 @@ mod tests {
             gaps: SegmentMap::splat(false),
             mag_disturbed: SegmentMap::splat(false),
             quality: Default::default(),
+            rest: SegmentMap::splat(false),
+            refused: false,
         }
     }
 

@@ -133,6 +133,8 @@ mod tests {
             gaps: SegmentMap::splat(false),
             mag_disturbed: SegmentMap::splat(false),
             quality: Default::default(),
+            rest: SegmentMap::splat(false),
+            refused: false,
         };
         s.publish(&frame, true);
         let mut buf = [0u8; 2048];

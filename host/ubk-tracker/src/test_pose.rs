@@ -63,6 +63,8 @@ impl TestPose {
             gaps: SegmentMap::splat(false),
             mag_disturbed: SegmentMap::splat(false),
             quality: Default::default(),
+            rest: SegmentMap::splat(false),
+            refused: false,
         }
     }
 

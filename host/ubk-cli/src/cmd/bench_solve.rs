@@ -29,7 +29,7 @@ use ubk_core::types::{Quat, Vec3};
 use ubk_host::capture::Capture;
 use ubk_host::export::export_file;
 use ubk_host::offline::{solve_capture, solve_rows};
-use ubk_host::pipeline::{BodyFrame, FrameSolver};
+use ubk_host::pipeline::{BodyFrame, FrameSolver, SensorStates};
 use ubk_host::smooth::{SmootherConfig, smooth_frames};
 use ubk_host::sto::{UpAxis, default_sto_column, read_sto};
 use ubk_sim::motion::{Motion, MotionScript};
@@ -252,7 +252,7 @@ fn accuracy(truth: &Truth, noise: Noise, model: &BodyModel, seed: u64) -> Row {
     let mut rng = SimRng::new(seed);
     let drifts: Vec<Drift> = Segment::ALL.iter().map(|_| Drift::new(&mut rng)).collect();
     let mut solver = FrameSolver::new(*model);
-    let no = SegmentMap::splat(false);
+    let no = SensorStates::default();
     let frames: Vec<BodyFrame> = (0..truth.t_secs.len())
         .map(|k| {
             let t = truth.t_secs[k];
@@ -264,7 +264,7 @@ fn accuracy(truth: &Truth, noise: Noise, model: &BodyModel, seed: u64) -> Row {
                 };
                 clean[s] * so3::exp_quat(&e)
             });
-            solver.solve(t, &sensors, no, no)
+            solver.solve(t, &sensors, no)
         })
         .collect();
     let (smoothed, _) = smooth_frames(&frames, model, &SmootherConfig::default());

@@ -1,5 +1,5 @@
 use super::*;
-use crate::pipeline::FrameSolver;
+use crate::pipeline::{FrameSolver, SensorStates};
 use ubk_core::kinematics::{JointVariables, forward};
 use ubk_core::model::BodyModel;
 use ubk_core::types::Quat;
@@ -8,7 +8,14 @@ use ubk_sim::rng::SimRng;
 const NO: SegmentMap<bool> = SegmentMap([false; Segment::COUNT]);
 
 fn clean() -> FrameQuality {
-    frame_quality(&SegmentMap::splat(0.0), &NO, &NO, FUSION_SIGMA_RAD, None)
+    frame_quality(
+        &SegmentMap::splat(0.0),
+        &NO,
+        &NO,
+        &NO,
+        FUSION_SIGMA_RAD,
+        None,
+    )
 }
 
 fn all_in_range(q: &FrameQuality) -> bool {
@@ -39,7 +46,14 @@ fn the_mapping_is_the_documented_one() {
 fn a_disturbed_sensor_lowers_only_the_joints_it_measures() {
     let mut mag = NO;
     mag[Segment::ForearmL] = true;
-    let q = frame_quality(&SegmentMap::splat(0.0), &NO, &mag, FUSION_SIGMA_RAD, None);
+    let q = frame_quality(
+        &SegmentMap::splat(0.0),
+        &NO,
+        &mag,
+        &NO,
+        FUSION_SIGMA_RAD,
+        None,
+    );
     let c = clean();
     assert!(q.elbow.left.confidence < c.elbow.left.confidence);
     assert!(q.shoulder.left.confidence < c.shoulder.left.confidence);
@@ -48,10 +62,59 @@ fn a_disturbed_sensor_lowers_only_the_joints_it_measures() {
 }
 
 #[test]
+fn a_sensor_at_rest_raises_only_the_joints_it_measures_by_the_measured_factor() {
+    let mut rest = NO;
+    rest[Segment::UpperArmR] = true;
+    let q = frame_quality(
+        &SegmentMap::splat(0.0),
+        &NO,
+        &NO,
+        &rest,
+        FUSION_SIGMA_RAD,
+        None,
+    );
+    let c = clean();
+    assert!(q.shoulder.right.confidence > c.shoulder.right.confidence);
+    assert!(q.elbow.right.confidence > c.elbow.right.confidence);
+    assert_eq!(q.elbow.left, c.elbow.left);
+    assert_eq!(q.waist, c.waist);
+    // The arm's sensors σ is the RMS over torso, upper arm and forearm.
+    let s = FUSION_SIGMA_RAD;
+    let arm = ((2.0 * s * s + (REST_FACTOR * s).powi(2)) / 3.0).sqrt();
+    assert!((q.elbow.right.sigma_rad - 2f64.sqrt() * arm).abs() < 1e-15);
+    // Every board at rest: every σ scaled by the factor.
+    let all = frame_quality(
+        &SegmentMap::splat(0.0),
+        &NO,
+        &NO,
+        &SegmentMap::splat(true),
+        FUSION_SIGMA_RAD,
+        None,
+    );
+    for (a, b) in all.joints().iter().zip(c.joints()) {
+        assert!((a.sigma_rad - REST_FACTOR * b.sigma_rad).abs() < 1e-15);
+    }
+    // A residual larger than the sensors' σ still rules.
+    let mut r = SegmentMap::splat(0.0);
+    r[Segment::UpperArmR] = 0.2;
+    r[Segment::ForearmR] = 0.2;
+    let moving = frame_quality(&r, &NO, &NO, &NO, FUSION_SIGMA_RAD, None);
+    let still = frame_quality(&r, &NO, &NO, &rest, FUSION_SIGMA_RAD, None);
+    assert_eq!(moving.elbow.right, still.elbow.right);
+}
+
+#[test]
 fn a_gap_makes_the_joint_unknown_unless_a_smoother_bridged_it() {
     let mut gaps = NO;
     gaps[Segment::Pelvis] = true;
-    let q = frame_quality(&SegmentMap::splat(0.0), &gaps, &NO, FUSION_SIGMA_RAD, None);
+    let q = frame_quality(
+        &SegmentMap::splat(0.0),
+        &gaps,
+        &NO,
+        &NO,
+        FUSION_SIGMA_RAD,
+        None,
+    );
     assert_eq!(q.waist, JointConfidence::UNKNOWN);
     assert_eq!(q.elbow.right, clean().elbow.right);
     let bridged = SmoothedRatios {
@@ -61,6 +124,7 @@ fn a_gap_makes_the_joint_unknown_unless_a_smoother_bridged_it() {
     let q = frame_quality(
         &SegmentMap::splat(0.0),
         &gaps,
+        &NO,
         &NO,
         FUSION_SIGMA_RAD,
         Some(&bridged),
@@ -76,7 +140,7 @@ fn a_growing_residual_lowers_the_arm_s_confidence() {
         let mut r = SegmentMap::splat(0.0);
         r[Segment::UpperArmR] = f64::to_radians(deg);
         r[Segment::ForearmR] = f64::to_radians(deg);
-        let q = frame_quality(&r, &NO, &NO, FUSION_SIGMA_RAD, None);
+        let q = frame_quality(&r, &NO, &NO, &NO, FUSION_SIGMA_RAD, None);
         assert!((q.arm_residual_rad.right - f64::to_radians(deg)).abs() < 1e-12);
         assert!(q.elbow.right.confidence < last, "{deg}°: {q:?}");
         last = q.elbow.right.confidence;
@@ -98,6 +162,7 @@ fn always_finite_and_in_range() {
         });
         let gaps = SegmentMap::from_fn(|_| rng.uniform() < 0.2);
         let mag = SegmentMap::from_fn(|_| rng.uniform() < 0.2);
+        let rest = SegmentMap::from_fn(|_| rng.uniform() < 0.3);
         let noise = odd[i % odd.len()];
         let mut r =
             || Some(odd[(rng.next_u64() % odd.len() as u64) as usize]).filter(|_| i % 2 == 0);
@@ -112,7 +177,7 @@ fn always_finite_and_in_range() {
                 left: r(),
             },
         };
-        let q = frame_quality(&residual, &gaps, &mag, noise, Some(&ratios));
+        let q = frame_quality(&residual, &gaps, &mag, &rest, noise, Some(&ratios));
         assert!(all_in_range(&q), "{q:?}");
     }
     assert!(all_in_range(&FrameQuality::default()));
@@ -134,7 +199,7 @@ fn solved(sigma: f64, n: usize) -> Vec<crate::pipeline::BodyFrame> {
             let sensors = forward(&model, &Quat::identity(), &q)
                 .world_from_sensor(&model)
                 .map(|_, w| w * so3::exp_quat(&rng.normal3(sigma)));
-            solver.solve(t, &sensors, NO, NO)
+            solver.solve(t, &sensors, SensorStates::default())
         })
         .collect()
 }
@@ -185,7 +250,7 @@ fn a_refused_solve_is_unknown() {
     let mut sensors = SegmentMap::splat(Quat::identity());
     sensors[Segment::ForearmL] =
         Quat::new_unchecked(nalgebra::Quaternion::new(f64::NAN, 0.0, 0.0, 0.0));
-    let f = solver.solve(0.0, &sensors, NO, NO);
+    let f = solver.solve(0.0, &sensors, SensorStates::default());
     assert_eq!(f.quality, FrameQuality::default());
     assert!(all_in_range(&f.quality));
 }

@@ -157,7 +157,8 @@ pub fn on_grid(frames: &[BodyFrame]) -> Result<Grid<'_>, ExportError> {
                 None => (held, true),
             };
             held = frame;
-            let valid = frame.gaps.map(|_, gap| !filled && !gap);
+            // A refused solve holds the previous pose: nothing in it was measured.
+            let valid = frame.gaps.map(|_, gap| !filled && !gap && !frame.refused);
             let held_secs = SegmentMap::from_fn(|s| {
                 if valid[s] {
                     last_valid[s] = Some(k);

@@ -27,6 +27,8 @@ fn frame_of(t_secs: f64, world_from_pelvis: &Quat, joints: &JointVariables) -> B
         gaps: SegmentMap::splat(false),
         mag_disturbed: SegmentMap::splat(false),
         quality: Default::default(),
+        rest: SegmentMap::splat(false),
+        refused: false,
     }
 }
 

@@ -25,6 +25,8 @@ fn frame(t_secs: f64, elbow_rad: f64) -> BodyFrame {
         gaps: SegmentMap::splat(false),
         mag_disturbed: SegmentMap::splat(false),
         quality: Default::default(),
+        rest: SegmentMap::splat(false),
+        refused: false,
     }
 }
 
@@ -389,6 +391,7 @@ fn csv_ends_with_the_arm_residuals_and_every_joint_s_confidence() {
         &SegmentMap::splat(0.01),
         &SegmentMap::splat(false),
         &mag,
+        &SegmentMap::splat(false),
         crate::confidence::FUSION_SIGMA_RAD,
         None,
     );
@@ -428,5 +431,19 @@ fn csv_ends_with_the_arm_residuals_and_every_joint_s_confidence() {
         for name in &names[names.len() - 12..] {
             assert!(value(row, name).is_finite(), "{name}: {row:?}");
         }
+    }
+}
+
+#[test]
+fn a_refused_solve_is_exported_as_invalid_for_every_segment() {
+    let mut frames = run(0.0, 50);
+    frames[20].refused = true;
+    let (header, rows) = table(&csv_text(&frames), ',');
+    let valid = column(&header, "valid");
+    let pelvis = column(&header, "valid_pelvis");
+    for (k, row) in rows.iter().enumerate() {
+        let expected = if k == 20 { "0" } else { "1" };
+        assert_eq!(row[valid], expected, "row {k}");
+        assert_eq!(row[pelvis], expected, "row {k}");
     }
 }

@@ -301,6 +301,7 @@ impl LiveSmoother {
                 &frame.residual_rad,
                 &frame.gaps,
                 &frame.mag_disturbed,
+                &frame.rest,
                 noise,
                 Some(&ratios),
             ),

@@ -52,7 +52,7 @@ pub(super) fn take(
     let model = model();
     let mut rng = SimRng::new(seed);
     let mut solver = FrameSolver::new(model);
-    let no = SegmentMap::splat(false);
+    let no = crate::pipeline::SensorStates::default();
     let mut frames = Vec::with_capacity(n);
     let mut truths = Vec::with_capacity(n);
     for k in 0..n {
@@ -67,7 +67,7 @@ pub(super) fn take(
                 w
             }
         });
-        frames.push(solver.solve(t, &sensors, no, no));
+        frames.push(solver.solve(t, &sensors, no));
         truths.push(q);
     }
     (frames, truths)
@@ -172,6 +172,7 @@ fn gaps_and_refused_frames_are_bridged_and_keep_their_flags() {
     frames[300] = BodyFrame {
         t_secs: frames[300].t_secs,
         residual_rad: SegmentMap::splat(0.0),
+        refused: true,
         ..held
     };
     let (smoothed, _) = smooth_frames(&frames, &model(), &SmootherConfig::default());
@@ -184,6 +185,30 @@ fn gaps_and_refused_frames_are_bridged_and_keep_their_flags() {
     }
     let e = (smoothed[300].joints.elbow_rad.right - truths[300].elbow_rad.right).abs();
     assert!(e < 2f64.to_radians(), "{}°", e.to_degrees());
+    assert!(smoothed[300].refused);
+}
+
+#[test]
+fn a_perfectly_still_take_is_measured_not_taken_for_refused_solves() {
+    // Identical joints frame after frame with zero residuals: a still subject measured
+    // without noise. Only the solver's own flag says a solve was refused, so every frame
+    // here measures the body (the smoother measures σ from them) and nothing moves.
+    let (frames, _) = take(1, 0.0, false, 9);
+    let still: Vec<BodyFrame> = (0..400)
+        .map(|k| BodyFrame {
+            t_secs: k as f64 / 100.0,
+            residual_rad: SegmentMap::splat(0.0),
+            ..frames[0]
+        })
+        .collect();
+    let (smoothed, report) = smooth_frames(&still, &model(), &SmootherConfig::default());
+    assert!(report.sigma_rad.iter().all(Option::is_some), "{report:?}");
+    for (a, b) in smoothed.iter().zip(&still) {
+        for (x, y) in a.joints.to_array().iter().zip(b.joints.to_array()) {
+            assert!((x - y).abs() < 1e-9);
+        }
+        assert!(!a.refused);
+    }
 }
 
 #[test]
@@ -231,8 +256,14 @@ fn the_smoother_s_covariance_reaches_the_confidence() {
         .copied()
         .fold(0.0, f64::max);
     let f = &frames[k];
-    let alone =
-        crate::confidence::frame_quality(&f.residual_rad, &f.gaps, &f.mag_disturbed, noise, None);
+    let alone = crate::confidence::frame_quality(
+        &f.residual_rad,
+        &f.gaps,
+        &f.mag_disturbed,
+        &f.rest,
+        noise,
+        None,
+    );
     for (a, b) in [
         (alone.elbow.right, smoothed[k].quality.elbow.right),
         (alone.shoulder.left, smoothed[k].quality.shoulder.left),

@@ -24,7 +24,7 @@ use ubk_core::model::{BodyModel, Segment, SegmentMap, Side};
 use ubk_core::so3;
 use ubk_core::types::{Quat, Vec3};
 use ubk_host::calibration::CalibrationCollector;
-use ubk_host::pipeline::FrameSolver;
+use ubk_host::pipeline::{FrameSolver, SensorStates};
 use ubk_sim::motion::{MotionScript, STATIC_SECS, T_POSE_PREFIX_SECS, T_POSE_WINDOW_SECS};
 use ubk_sim::rig::{Rig, RigConfig};
 use ubk_sim::sensors::ErrorLevel;
@@ -168,12 +168,7 @@ fn solve_case(
     let mut elbow_sum = [0.0; 2];
     let mut seconds: Vec<JointErrors> = Vec::new();
     for (i, t) in ticks.iter().enumerate() {
-        let frame = solver.solve(
-            t.truth.t_secs,
-            &orientations(t),
-            SegmentMap::splat(false),
-            SegmentMap::splat(false),
-        );
+        let frame = solver.solve(t.truth.t_secs, &orientations(t), SensorStates::default());
         if t.truth.t_secs < from_secs {
             continue;
         }
