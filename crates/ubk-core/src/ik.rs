@@ -193,9 +193,9 @@ pub struct ArmSolution {
 pub struct IkSolution {
     /// The eleven joint variables.
     pub joints: JointVariables,
-    /// Per sensor, the angle between the model's and the measured segment orientation
-    /// (degrees). Pelvis and torso are exact by construction (0).
-    pub residual_deg: SegmentMap<f64>,
+    /// Per sensor, the angle between the model's and the measured segment orientation,
+    /// rad. Pelvis and torso are exact by construction (0).
+    pub residual_rad: SegmentMap<f64>,
     /// Per arm: iterations and flags.
     pub arms: Sides<ArmStatus>,
     /// Iterations of both arms together.
@@ -340,7 +340,7 @@ pub fn solve_from(
         waist,
         ..JointVariables::ZERO
     };
-    let mut residual_deg = SegmentMap::splat(0.0);
+    let mut residual_rad = SegmentMap::splat(0.0);
     let mut arms = Sides::<ArmStatus>::default();
     let mut wrists = Sides::<Vec3>::default();
     let torso_from_world = world_from_torso.transpose();
@@ -358,8 +358,8 @@ pub fn solve_from(
         );
         joints.shoulder[side] = sol.shoulder;
         joints.elbow_rad[side] = sol.elbow_rad;
-        residual_deg[side.upper_arm()] = sol.residual_rad[0].to_degrees();
-        residual_deg[side.forearm()] = sol.residual_rad[1].to_degrees();
+        residual_rad[side.upper_arm()] = sol.residual_rad[0];
+        residual_rad[side.forearm()] = sol.residual_rad[1];
         arms[side] = sol.status;
         // §III.B: the wrist by forward kinematics from the measured torso and the solution.
         wrists[side] = kinematics::arm_pose(
@@ -374,7 +374,7 @@ pub fn solve_from(
     }
     Ok(IkSolution {
         joints,
-        residual_deg,
+        residual_rad,
         arms,
         iterations: arms.right.iterations + arms.left.iterations,
         wrist_in_world_m: wrists,

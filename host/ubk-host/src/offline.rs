@@ -412,6 +412,35 @@ mod tests {
         )
     }
 
+    #[test]
+    fn the_boards_rest_flags_reach_the_frames_and_their_confidence() {
+        // Experiment (b): the right arm is raised and held there for 12 s, so the boards
+        // report rest for long stretches.
+        let (capture, model) = simulated(8.0);
+        let (frames, _) = solve_capture(&capture, &model, None, &mut |_| {});
+        let resting = |s: Segment| frames.iter().filter(|f| f.rest[s]).count();
+        let most = Segment::ALL.iter().map(|s| resting(*s)).max().unwrap_or(0);
+        assert!(
+            most > frames.len() / 4,
+            "{most} of {} frames at rest",
+            frames.len()
+        );
+        // The same frames without the flags: no joint is more confident than with them.
+        for f in &frames {
+            let without = crate::confidence::frame_quality(
+                &f.residual_rad,
+                &f.gaps,
+                &f.mag_disturbed,
+                &SegmentMap::splat(false),
+                crate::confidence::FUSION_SIGMA_RAD,
+                None,
+            );
+            for (a, b) in f.quality.joints().iter().zip(without.joints()) {
+                assert!(a.sigma_rad <= b.sigma_rad, "{a:?} {b:?}");
+            }
+        }
+    }
+
     /// The inputs kept belong one to one to the frames, and are what the IK was given: a
     /// fresh solver fed them gives the very same joints.
     fn check_inputs(solved: &SolvedWithInputs, model: &BodyModel) {

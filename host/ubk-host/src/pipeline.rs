@@ -155,7 +155,7 @@ impl FrameSolver {
         match self.ik.solve(&self.model, world_from_sensor) {
             Ok(solution) if solution.joints.is_finite() => {
                 self.joints = solution.joints;
-                residual_rad = solution.residual_deg.map(|_, d| d.to_radians());
+                residual_rad = solution.residual_rad;
                 quality = confidence::frame_quality(
                     &residual_rad,
                     &gaps,
@@ -238,10 +238,7 @@ mod tests {
             assert_eq!(frame.joints, expected.joints);
             for side in Side::ALL {
                 let seg = side.forearm();
-                assert_eq!(
-                    frame.residual_rad[seg],
-                    expected.residual_deg[seg].to_radians()
-                );
+                assert_eq!(frame.residual_rad[seg], expected.residual_rad[seg]);
             }
         }
     }

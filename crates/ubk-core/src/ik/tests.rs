@@ -212,7 +212,7 @@ fn iteration_cap_returns_the_best_iterate_flagged() {
     let sol = solve_from(&m, &s, &JointVariables::ZERO, &config).unwrap();
     assert!(!sol.converged() && sol.flagged());
     assert!(sol.joints.is_finite());
-    assert!(sol.residual_deg[Segment::UpperArmR] > 0.0);
+    assert!(sol.residual_rad[Segment::UpperArmR] > 0.0);
 }
 
 proptest! {
@@ -226,8 +226,8 @@ proptest! {
         let sol = solve_from(&m, &s, &JointVariables::ZERO, &IkConfig::default()).unwrap();
         prop_assert!(sol.converged(), "{:?}", sol.arms);
         prop_assert!(variable_error(&sol.joints, &q) < 1e-6, "{:?} vs {:?}", sol.joints, q);
-        for (_, r) in sol.residual_deg.iter() {
-            prop_assert!(*r < 1e-6);
+        for (_, r) in sol.residual_rad.iter() {
+            prop_assert!(*r < 1e-6f64.to_radians());
         }
     }
 
@@ -278,9 +278,9 @@ proptest! {
         for side in Side::ALL {
             for seg in [side.upper_arm(), side.forearm()] {
                 let measured = m.world_from_segment(seg, &noisy[seg]);
-                let actual = pose.world_from_segment[seg].angle_to(&measured).to_degrees();
-                prop_assert!((actual - sol.residual_deg[seg]).abs() < 1e-6,
-                    "{seg}: reported {} actual {actual}", sol.residual_deg[seg]);
+                let actual = pose.world_from_segment[seg].angle_to(&measured);
+                prop_assert!((actual - sol.residual_rad[seg]).abs() < 1e-6f64.to_radians(),
+                    "{seg}: reported {} actual {actual}", sol.residual_rad[seg]);
             }
         }
         let err_w = so3::exp_quat(&sol.joints.waist).angle_to(&so3::exp_quat(&q.waist));

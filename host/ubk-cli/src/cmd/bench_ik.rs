@@ -135,8 +135,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             arm_solves += 2;
             not_converged += u64::from(!sol.converged());
             max_err = max_err.max(max_error(&sol.joints, q_true));
-            for (_, r) in sol.residual_deg.iter() {
-                max_residual_deg = max_residual_deg.max(*r);
+            for (_, r) in sol.residual_rad.iter() {
+                max_residual_deg = max_residual_deg.max(r.to_degrees());
             }
         }
     }
