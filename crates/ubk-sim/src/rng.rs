@@ -75,6 +75,60 @@ impl SimRng {
     }
 }
 
+/// A 64-bit linear congruential generator (Knuth's MMIX constants) whose normals take two
+/// uniforms each (Box–Muller, the second value discarded): the stream the host's and the
+/// command line's tests draw their synthetic data from. Their bounds were set on its
+/// numbers, so it stays apart from [`SimRng`] rather than being replaced by it.
+#[derive(Debug, Clone)]
+pub struct Lcg(pub u64);
+
+impl Lcg {
+    /// Uniform in `[0, 1)`.
+    pub fn uniform(&mut self) -> f64 {
+        self.0 = self
+            .0
+            .wrapping_mul(6_364_136_223_846_793_005)
+            .wrapping_add(1_442_695_040_888_963_407);
+        ((self.0 >> 11) as f64) / ((1u64 << 53) as f64)
+    }
+
+    /// A standard normal deviate.
+    pub fn normal(&mut self) -> f64 {
+        let (u1, u2) = (self.uniform().max(1e-12), self.uniform());
+        (-2.0 * u1.ln()).sqrt() * (core::f64::consts::TAU * u2).cos()
+    }
+
+    /// A 3-vector of independent normals with standard deviation `sigma`.
+    pub fn normal3(&mut self, sigma: f64) -> nalgebra::Vector3<f64> {
+        nalgebra::Vector3::new(self.normal(), self.normal(), self.normal()) * sigma
+    }
+
+    /// A random unit vector (rejection from the cube: neither too short nor outside the
+    /// ball, so the directions are uniform).
+    pub fn unit(&mut self) -> nalgebra::Vector3<f64> {
+        loop {
+            let v = nalgebra::Vector3::new(
+                2.0 * self.uniform() - 1.0,
+                2.0 * self.uniform() - 1.0,
+                2.0 * self.uniform() - 1.0,
+            );
+            if v.norm() > 0.2 && v.norm() < 1.0 {
+                return v.normalize();
+            }
+        }
+    }
+
+    /// A rotation of `rms_rad` rms angle about a random axis (σ = rms/√3 per axis).
+    pub fn rotation(&mut self, rms_rad: f64) -> ubk_core::types::Quat {
+        let s = rms_rad / 3f64.sqrt();
+        ubk_core::so3::exp_quat(&nalgebra::Vector3::new(
+            self.normal() * s,
+            self.normal() * s,
+            self.normal() * s,
+        ))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -4,49 +4,19 @@
 //! mounts, the default elbow axis) must come within 10 % (plus 0.2° / 0.2 cm for the
 //! noise-free case) of the solve given the true mounts and axis.
 
-use std::path::{Path, PathBuf};
+mod support;
+use std::path::Path;
 use std::process::Command;
+use support::{solve_stderr as solve, workdir};
 use ubk_core::kinematics::{JointVariables, forward};
 use ubk_core::model::{BodyModel, Segment, SegmentMap, Side, Sides};
 use ubk_core::so3;
 use ubk_core::types::{Quat, Vec3};
+use ubk_sim::rng::Lcg;
 
 const RATE_HZ: f64 = 100.0;
 const TAKE_SECS: f64 = 14.0;
 const STILL_SECS: f64 = 2.0;
-
-fn workdir(name: &str) -> PathBuf {
-    let dir = Path::new(env!("CARGO_TARGET_TMPDIR"))
-        .join("calibration_sto")
-        .join(name);
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).expect("test directory");
-    dir
-}
-
-/// A deterministic pseudo-random stream.
-struct Lcg(u64);
-impl Lcg {
-    fn uniform(&mut self) -> f64 {
-        self.0 = self
-            .0
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        ((self.0 >> 11) as f64) / ((1u64 << 53) as f64)
-    }
-    fn normal(&mut self) -> f64 {
-        let (u1, u2) = (self.uniform().max(1e-12), self.uniform());
-        (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
-    }
-    fn rotation(&mut self, rms_rad: f64) -> Quat {
-        let s = rms_rad / 3f64.sqrt();
-        so3::exp_quat(&Vec3::new(
-            self.normal() * s,
-            self.normal() * s,
-            self.normal() * s,
-        ))
-    }
-}
 
 /// The true subject: default lengths, a carrying angle, arbitrary mounts.
 fn truth_model() -> BodyModel {
@@ -113,20 +83,6 @@ fn write_sto(path: &Path, model: &BodyModel, noise_deg: f64) {
         text.push('\n');
     }
     std::fs::write(path, text).expect("write sto");
-}
-
-fn solve(input: &Path, out: &Path, extra: &[&str]) -> String {
-    let result = Command::new(env!("CARGO_BIN_EXE_ubk"))
-        .arg("solve")
-        .arg(input)
-        .arg("--out")
-        .arg(out)
-        .args(extra)
-        .output()
-        .expect("run ubk");
-    let stderr = String::from_utf8_lossy(&result.stderr).into_owned();
-    assert!(result.status.success(), "{stderr}");
-    stderr
 }
 
 /// RMS elbow-angle error (deg) and wrist error (cm) of a solved CSV against the truth, from

@@ -5,8 +5,9 @@
 //! without, and `--save-model` must write them; a take without elbow motion falls back and
 //! says so; an uncalibrated recording says why the step did not run.
 
-use std::path::{Path, PathBuf};
-use std::process::Command;
+mod support;
+use std::path::Path;
+use support::{solve_stderr as solve, workdir};
 use ubk_core::model::{BodyModel, Side};
 use ubk_core::so3;
 use ubk_core::types::Vec3;
@@ -20,15 +21,6 @@ const CARRYING_DEG: f64 = 12.0;
 const MOTION_SECS: f64 = 10.0;
 /// The calibration window, inside the still start.
 const WINDOW: &str = "0.5,2.5";
-
-fn workdir(name: &str) -> PathBuf {
-    let dir = Path::new(env!("CARGO_TARGET_TMPDIR"))
-        .join("functional_recording")
-        .join(name);
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).expect("test directory");
-    dir
-}
 
 /// The true elbow axis of `side` in the upper-arm frame: the default axis tilted by the
 /// carrying angle.
@@ -84,21 +76,6 @@ fn simulate(path: &Path, secs: f64, elbow_motion: bool) -> ElbowTruth {
     capture.body_model = Some(defaults.with_mounts(nominal.map(|_, p| p.segment_from_sensor)));
     capture.write(path).expect("write the recording");
     truth
-}
-
-/// `ubk solve INPUT --out OUT EXTRA…`; its stderr, after checking it succeeded.
-fn solve(input: &Path, out: &Path, extra: &[&str]) -> String {
-    let result = Command::new(env!("CARGO_BIN_EXE_ubk"))
-        .arg("solve")
-        .arg(input)
-        .arg("--out")
-        .arg(out)
-        .args(extra)
-        .output()
-        .expect("run ubk");
-    let stderr = String::from_utf8_lossy(&result.stderr).into_owned();
-    assert!(result.status.success(), "{stderr}");
-    stderr
 }
 
 /// RMS elbow-angle error (deg) of a solved CSV over the functional motion.

@@ -2,8 +2,11 @@
 //! axes, their gyro, accelerometer and magnetometer signals computed exactly from the known
 //! orientation trajectory, plus white noise.
 
-use std::path::{Path, PathBuf};
+mod support;
+use std::path::Path;
 use std::process::{Command, Output};
+use support::workdir;
+use ubk_sim::rng::Lcg;
 
 use ubk_core::fusion::FusionQuat;
 use ubk_core::so3;
@@ -15,37 +18,6 @@ const UP_M_S2: [f64; 3] = [0.0, 0.0, 9.81];
 const FIELD_UT: [f64; 3] = [0.0, 20.0, -40.0];
 /// Seconds still at the start (the angle's zero).
 const STILL_SECS: f64 = 3.0;
-
-/// A deterministic pseudo-random stream.
-struct Lcg(u64);
-impl Lcg {
-    fn uniform(&mut self) -> f64 {
-        self.0 = self
-            .0
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        ((self.0 >> 11) as f64) / ((1u64 << 53) as f64)
-    }
-    fn normal(&mut self) -> f64 {
-        let (u1, u2) = (self.uniform().max(1e-12), self.uniform());
-        (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
-    }
-    fn normal3(&mut self, sigma: f64) -> Vec3 {
-        Vec3::new(self.normal(), self.normal(), self.normal()) * sigma
-    }
-    fn unit(&mut self) -> Vec3 {
-        loop {
-            let v = Vec3::new(
-                2.0 * self.uniform() - 1.0,
-                2.0 * self.uniform() - 1.0,
-                2.0 * self.uniform() - 1.0,
-            );
-            if v.norm() > 0.2 && v.norm() < 1.0 {
-                return v.normalize();
-            }
-        }
-    }
-}
 
 /// A hinge: A's mount, the axis in A, B's mount relative to A, and the motion's phases.
 struct Hinge {
@@ -132,16 +104,6 @@ fn write_log(path: &Path, q: &dyn Fn(f64) -> Quat, t0: f64, dt: f64, n: usize, s
         ));
     }
     std::fs::write(path, text).expect("write log");
-}
-
-/// A fresh, empty directory for one test.
-fn workdir(name: &str) -> PathBuf {
-    let dir = Path::new(env!("CARGO_TARGET_TMPDIR"))
-        .join("hinge")
-        .join(name);
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).expect("test directory");
-    dir
 }
 
 /// Both logs of `hinge`, A at `dt_a`, B at `dt_b` (B starting `offset_b` s later).

@@ -3,8 +3,9 @@
 //! makes the elbow motion). The take records the calibrated model; the report names both
 //! poses and each elbow's functional result.
 
-use std::path::{Path, PathBuf};
+mod support;
 use std::process::Command;
+use support::workdir;
 use ubk_core::model::{BodyModel, Segment, Side};
 use ubk_core::types::Vec3;
 use ubk_host::capture::Capture;
@@ -13,15 +14,6 @@ use ubk_sim::rig::{Rig, RigConfig};
 
 const UBK: &str = env!("CARGO_BIN_EXE_ubk");
 const SEED: u64 = 7;
-
-fn workdir(name: &str) -> PathBuf {
-    let dir = Path::new(env!("CARGO_TARGET_TMPDIR"))
-        .join("record_calibration")
-        .join(name);
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).expect("test directory");
-    dir
-}
 
 #[test]
 fn record_on_the_simulator_with_n_t_and_the_functional_step() {

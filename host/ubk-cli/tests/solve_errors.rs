@@ -1,9 +1,11 @@
 //! `ubk solve` on bad input: it exits 1, prints one line `ubk: ...` naming the file at
 //! fault, and writes no output file. Recordings come from the simulator (no hardware).
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+mod support;
+use std::path::Path;
+use std::process::Output;
 use std::sync::OnceLock;
+use support::{solve_output as solve, workdir};
 use ubk_core::model::Segment;
 use ubk_host::capture::Capture;
 use ubk_sim::motion::MotionScript;
@@ -22,29 +24,8 @@ fn simulated() -> &'static Capture {
     })
 }
 
-/// A fresh, empty directory for one test.
-fn workdir(name: &str) -> PathBuf {
-    let dir = Path::new(env!("CARGO_TARGET_TMPDIR"))
-        .join("solve_errors")
-        .join(name);
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).expect("test directory");
-    dir
-}
-
 fn write_capture(capture: &Capture, path: &Path) {
     capture.write(path).expect("write recording");
-}
-
-fn solve(input: &Path, out: &Path, extra: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_ubk"))
-        .arg("solve")
-        .arg(input)
-        .arg("--out")
-        .arg(out)
-        .args(extra)
-        .output()
-        .expect("run ubk")
 }
 
 fn text(bytes: &[u8]) -> String {

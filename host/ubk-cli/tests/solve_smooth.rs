@@ -1,8 +1,8 @@
 //! `ubk solve` smooths offline input by default; `--per-frame` gives exactly what the live
 //! pipeline (the library's per-frame solve, exported) gives, for `.sto` files and recordings.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+mod support;
+use support::{solve_ok as solve, workdir};
 use ubk_core::kinematics::{JointVariables, forward};
 use ubk_core::model::{BodyModel, Segment, SegmentMap, Sides};
 use ubk_core::so3;
@@ -14,32 +14,6 @@ use ubk_host::sto::{UpAxis, default_sto_column, read_sto};
 use ubk_sim::motion::MotionScript;
 use ubk_sim::rig::{OfflineRun, RigConfig};
 use ubk_sim::rng::SimRng;
-
-fn workdir(name: &str) -> PathBuf {
-    let dir = Path::new(env!("CARGO_TARGET_TMPDIR"))
-        .join("solve_smooth")
-        .join(name);
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).expect("test directory");
-    dir
-}
-
-fn solve(input: &Path, out: &Path, extra: &[&str]) -> Output {
-    let result = Command::new(env!("CARGO_BIN_EXE_ubk"))
-        .arg("solve")
-        .arg(input)
-        .arg("--out")
-        .arg(out)
-        .args(extra)
-        .output()
-        .expect("run ubk");
-    assert!(
-        result.status.success(),
-        "{}",
-        String::from_utf8_lossy(&result.stderr)
-    );
-    result
-}
 
 /// A 100 Hz OpenSense `.sto` (y up) of a smooth motion with 2° of white orientation noise.
 fn noisy_sto(model: &BodyModel) -> String {

@@ -439,6 +439,7 @@ pub fn subject_heading(model: &BodyModel, world_from_sensor: &SegmentMap<Quat>) 
 mod tests {
     use super::*;
     use ubk_core::so3;
+    use ubk_sim::rng::Lcg;
 
     #[test]
     fn recovers_mounts_from_a_still_neutral_pose() {
@@ -553,31 +554,6 @@ mod tests {
         assert!(one.alignment.0.iter().all(|q| q.angle() < 1e-12));
     }
 
-    /// A small deterministic pseudo-random stream for the noise.
-    struct Lcg(u64);
-    impl Lcg {
-        fn uniform(&mut self) -> f64 {
-            self.0 = self
-                .0
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            ((self.0 >> 11) as f64) / ((1u64 << 53) as f64)
-        }
-        fn normal(&mut self) -> f64 {
-            let (u1, u2) = (self.uniform().max(1e-12), self.uniform());
-            (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
-        }
-        /// A rotation of `rms_rad` rms angle about a random axis (per-axis σ = rms/√3).
-        fn noise(&mut self, rms_rad: f64) -> Quat {
-            let s = rms_rad / 3f64.sqrt();
-            so3::exp_quat(&Vec3::new(
-                self.normal() * s,
-                self.normal() * s,
-                self.normal() * s,
-            ))
-        }
-    }
-
     /// A 2 s window at 100 Hz of six sensors with `noise_deg` rms per sample, the torso
     /// turning at `rate_deg_s` for `move_secs` from 0.8 s.
     fn window(seed: u64, noise_deg: f64, rate_deg_s: f64, move_secs: f64) -> CalibrationOutcome {
@@ -595,7 +571,7 @@ mod tests {
                 } else {
                     Quat::identity()
                 };
-                motion * base[s] * rng.noise(noise_deg.to_radians())
+                motion * base[s] * rng.rotation(noise_deg.to_radians())
             });
             c.push(t, &r);
         }
