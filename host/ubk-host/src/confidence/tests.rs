@@ -7,15 +7,24 @@ use ubk_sim::rng::SimRng;
 
 const NO: SegmentMap<bool> = SegmentMap([false; Segment::COUNT]);
 
-fn clean() -> FrameQuality {
+/// A frame without residuals at the fusion's σ, with these flags.
+fn flagged(
+    gaps: &SegmentMap<bool>,
+    mag: &SegmentMap<bool>,
+    rest: &SegmentMap<bool>,
+) -> FrameQuality {
     frame_quality(
         &SegmentMap::splat(0.0),
-        &NO,
-        &NO,
-        &NO,
+        gaps,
+        mag,
+        rest,
         FUSION_SIGMA_RAD,
         None,
     )
+}
+
+fn clean() -> FrameQuality {
+    flagged(&NO, &NO, &NO)
 }
 
 fn all_in_range(q: &FrameQuality) -> bool {
@@ -46,14 +55,7 @@ fn the_mapping_is_the_documented_one() {
 fn a_disturbed_sensor_lowers_only_the_joints_it_measures() {
     let mut mag = NO;
     mag[Segment::ForearmL] = true;
-    let q = frame_quality(
-        &SegmentMap::splat(0.0),
-        &NO,
-        &mag,
-        &NO,
-        FUSION_SIGMA_RAD,
-        None,
-    );
+    let q = flagged(&NO, &mag, &NO);
     let c = clean();
     assert!(q.elbow.left.confidence < c.elbow.left.confidence);
     assert!(q.shoulder.left.confidence < c.shoulder.left.confidence);
@@ -65,14 +67,7 @@ fn a_disturbed_sensor_lowers_only_the_joints_it_measures() {
 fn a_sensor_at_rest_raises_only_the_joints_it_measures_by_the_measured_factor() {
     let mut rest = NO;
     rest[Segment::UpperArmR] = true;
-    let q = frame_quality(
-        &SegmentMap::splat(0.0),
-        &NO,
-        &NO,
-        &rest,
-        FUSION_SIGMA_RAD,
-        None,
-    );
+    let q = flagged(&NO, &NO, &rest);
     let c = clean();
     assert!(q.shoulder.right.confidence > c.shoulder.right.confidence);
     assert!(q.elbow.right.confidence > c.elbow.right.confidence);
@@ -83,14 +78,7 @@ fn a_sensor_at_rest_raises_only_the_joints_it_measures_by_the_measured_factor() 
     let arm = ((2.0 * s * s + (REST_FACTOR * s).powi(2)) / 3.0).sqrt();
     assert!((q.elbow.right.sigma_rad - 2f64.sqrt() * arm).abs() < 1e-15);
     // Every board at rest: every σ scaled by the factor.
-    let all = frame_quality(
-        &SegmentMap::splat(0.0),
-        &NO,
-        &NO,
-        &SegmentMap::splat(true),
-        FUSION_SIGMA_RAD,
-        None,
-    );
+    let all = flagged(&NO, &NO, &SegmentMap::splat(true));
     for (a, b) in all.joints().iter().zip(c.joints()) {
         assert!((a.sigma_rad - REST_FACTOR * b.sigma_rad).abs() < 1e-15);
     }
@@ -107,14 +95,7 @@ fn a_sensor_at_rest_raises_only_the_joints_it_measures_by_the_measured_factor() 
 fn a_gap_makes_the_joint_unknown_unless_a_smoother_bridged_it() {
     let mut gaps = NO;
     gaps[Segment::Pelvis] = true;
-    let q = frame_quality(
-        &SegmentMap::splat(0.0),
-        &gaps,
-        &NO,
-        &NO,
-        FUSION_SIGMA_RAD,
-        None,
-    );
+    let q = flagged(&gaps, &NO, &NO);
     assert_eq!(q.waist, JointConfidence::UNKNOWN);
     assert_eq!(q.elbow.right, clean().elbow.right);
     let bridged = SmoothedRatios {
