@@ -66,9 +66,13 @@ enum EvalCommand {
     Paper(cmd::eval_paper::Args),
 }
 
-/// Runs the command; any error is printed as one line, `ubk: <message>`, with exit code 1.
+/// Runs the command; any error is printed as one line, `ubk: <message>`, with exit code 1
+/// (a usage error: exit code 2, clap's).
 fn main() -> std::process::ExitCode {
-    let cli = Cli::parse();
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) => return usage_error(e),
+    };
     match run(cli) {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
@@ -76,6 +80,50 @@ fn main() -> std::process::ExitCode {
             std::process::ExitCode::FAILURE
         }
     }
+}
+
+/// What clap says about the command line. Help and the version are printed as clap prints
+/// them; a usage error becomes one line: what is wrong, the usage line, and where to read
+/// more (clap's own text spans five to eight lines with blank ones between).
+fn usage_error(e: clap::Error) -> std::process::ExitCode {
+    use clap::error::ErrorKind;
+    if matches!(
+        e.kind(),
+        ErrorKind::DisplayHelp
+            | ErrorKind::DisplayVersion
+            | ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand
+    ) {
+        // Prints to stdout (help, version) or stderr and exits with clap's code.
+        e.exit();
+    }
+    eprintln!("ubk: {}", usage_line(&e.render().to_string()));
+    std::process::ExitCode::from(2)
+}
+
+/// clap's rendered error as one line: its first paragraph (the error, with any list of
+/// arguments it names) without the `error: ` prefix, then `usage: …` and the help hint.
+fn usage_line(rendered: &str) -> String {
+    let mut what = Vec::new();
+    let mut usage = None;
+    let mut in_first_paragraph = true;
+    for line in rendered.lines().map(str::trim) {
+        if let Some(u) = line.strip_prefix("Usage: ") {
+            usage = Some(u.to_string());
+        } else if line.is_empty() {
+            in_first_paragraph = false;
+        } else if in_first_paragraph {
+            what.push(line.strip_prefix("error: ").unwrap_or(line));
+        }
+    }
+    let mut text = what.join(" ");
+    if let Some(u) = usage {
+        let command: Vec<&str> = u
+            .split_whitespace()
+            .take_while(|w| !w.starts_with(['-', '<', '[']))
+            .collect();
+        text.push_str(&format!("; usage: {u}; see `{} --help`", command.join(" ")));
+    }
+    text
 }
 
 /// An error and its causes as one line joined with ": ". A cause whose text is already in
@@ -130,7 +178,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
 
 #[cfg(test)]
 mod tests {
-    use super::one_line;
+    use super::{one_line, usage_line};
     use anyhow::Context;
 
     /// What thiserror's `#[error("recording: {0}")]` with `#[from]` makes: its text shows
@@ -148,6 +196,22 @@ mod tests {
         fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
             Some(&self.0)
         }
+    }
+
+    #[test]
+    fn a_usage_error_is_one_line_with_the_usage_and_where_to_read_more() {
+        let rendered = "error: the following required arguments were not provided:\n  --out <OUT>\n  <INPUT>\n\nUsage: ubk solve --out <OUT> <INPUT>\n\nFor more information, try '--help'.\n";
+        assert_eq!(
+            usage_line(rendered),
+            "the following required arguments were not provided: --out <OUT> <INPUT>; \
+             usage: ubk solve --out <OUT> <INPUT>; see `ubk solve --help`"
+        );
+        let tip = "error: unexpected argument '--bogus' found\n\n  tip: to pass '--bogus' as a value, use '-- --bogus'\n\nUsage: ubk solve --out <OUT> <INPUT>\n\nFor more information, try '--help'.\n";
+        assert_eq!(
+            usage_line(tip),
+            "unexpected argument '--bogus' found; usage: ubk solve --out <OUT> <INPUT>; \
+             see `ubk solve --help`"
+        );
     }
 
     #[test]

@@ -311,3 +311,22 @@ fn an_output_of_unknown_format_is_refused_before_solving() {
         "use .csv, .mot, _joints.mot, .sto or .bvh",
     );
 }
+
+#[test]
+fn a_usage_error_is_one_line_and_exit_code_2() {
+    for args in [&["solve"][..], &["solve", "x.sto", "--bogus"], &["bogus"]] {
+        let result = support::ubk().args(args).output().expect("run ubk");
+        let stderr = text(&result.stderr);
+        assert_eq!(result.status.code(), Some(2), "{args:?}: {stderr}");
+        assert_eq!(stderr.lines().count(), 1, "{args:?}: {stderr}");
+        assert!(stderr.starts_with("ubk: "), "{args:?}: {stderr}");
+        assert!(stderr.contains("--help"), "{args:?}: {stderr}");
+    }
+    // Help is still help: on stdout, whole, exit code 0.
+    let help = support::ubk()
+        .args(["solve", "--help"])
+        .output()
+        .expect("run ubk");
+    assert!(help.status.success());
+    assert!(text(&help.stdout).lines().count() > 10);
+}
