@@ -8,6 +8,8 @@ need_apt=()
 command -v qemu-system-arm >/dev/null || need_apt+=(qemu-system-arm)
 command -v xvfb-run >/dev/null || need_apt+=(xvfb xauth)
 command -v gcc >/dev/null || need_apt+=(gcc)
+# The protocol's second implementation (crates/ubk-proto/tools/second_impl.py).
+command -v python3 >/dev/null || need_apt+=(python3)
 # The tracker's screenshot check uses ImageMagick's `import` and the real /usr/bin/convert.
 { [ -x /usr/bin/convert ] && command -v import >/dev/null; } || need_apt+=(imagemagick)
 if [ ${#need_apt[@]} -gt 0 ]; then

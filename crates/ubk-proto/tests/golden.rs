@@ -260,7 +260,9 @@ fn golden_vectors() {
 }
 
 /// The independent Python encoder (written from PROTOCOL.md alone) must produce the same
-/// bytes. Skipped, with a note, where `python3` is not installed.
+/// bytes. Skipped, with a note, where `python3` is not installed, unless
+/// `UBK_REQUIRE_SHARED=1` (the test command sets it: there the second implementation must
+/// run).
 #[test]
 fn second_implementation_agrees() {
     let script = concat!(env!("CARGO_MANIFEST_DIR"), "/tools/second_impl.py");
@@ -271,7 +273,12 @@ fn second_implementation_agrees() {
             String::from_utf8_lossy(&output.stderr)
         ),
         Err(e) => {
-            eprintln!("skipping: python3 not available ({e})");
+            let line = format!("second_impl.py: python3 not available ({e})");
+            assert!(
+                std::env::var_os("UBK_REQUIRE_SHARED").is_none_or(|v| v != "1"),
+                "{line}; UBK_REQUIRE_SHARED=1 asks for every test to run (install python3)"
+            );
+            eprintln!("skipped: {line}");
             return;
         }
     };
