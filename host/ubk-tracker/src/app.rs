@@ -126,6 +126,8 @@ pub struct TrackerApp {
     pub gl_view: crate::render3d::GlView,
     /// The 3D view's zoom animation.
     pub zoom: crate::zoom::SmoothZoom,
+    /// The "Browse…" buttons' file dialogs (tests replace the backend).
+    pub dialogs: crate::file_dialog::FileDialogs,
     /// The view rectangle (pixels: x, y, width, height) whose expected pixels were last
     /// written (`--view-reference`).
     pub view_reference_rect: Option<[i64; 4]>,
@@ -191,6 +193,7 @@ impl TrackerApp {
             scene_cache: crate::scene::SceneCache::default(),
             gl_view: crate::render3d::GlView::default(),
             zoom: crate::zoom::SmoothZoom::default(),
+            dialogs: crate::file_dialog::FileDialogs::default(),
             view_reference_rect: None,
             pending_replay: None,
             replay_grace_until_secs: 0.0,
@@ -279,6 +282,54 @@ impl TrackerApp {
         }
     }
 
+    /// Writes the body-model TOML to the file in the Body panel, on a background thread.
+    /// Saving over an existing file is what Save means (and what a save dialog asked
+    /// about): the message says the file was replaced.
+    pub fn save_body(&mut self) {
+        let path = PathBuf::from(self.settings.body_file.trim());
+        match self.settings.body.to_toml() {
+            Ok(text) => {
+                let result = self.io_result_slot();
+                std::thread::spawn(move || {
+                    let replaced = path.exists();
+                    let r = match std::fs::write(&path, text) {
+                        Ok(()) if replaced => Message::info(format!(
+                            "Saved the body model to {} (replaced the file there)",
+                            path.display()
+                        )),
+                        Ok(()) => {
+                            Message::info(format!("Saved the body model to {}", path.display()))
+                        }
+                        Err(e) => Message::error(format!("Saving {}: {e}", path.display())),
+                    };
+                    result(r, None);
+                });
+            }
+            Err(e) => self.push_message(Message::error(e.to_string())),
+        }
+    }
+
+    /// Reads the body-model TOML named in the Body panel, on a background thread.
+    pub fn load_body(&mut self) {
+        let path = PathBuf::from(self.settings.body_file.trim());
+        let result = self.io_result_slot();
+        std::thread::spawn(move || {
+            match std::fs::read_to_string(&path)
+                .map_err(|e| e.to_string())
+                .and_then(|t| crate::body::BodyDims::from_toml(&t).map_err(|e| e.to_string()))
+            {
+                Ok(dims) => result(
+                    Message::info(format!("Loaded the body model from {}", path.display())),
+                    Some(dims),
+                ),
+                Err(e) => result(
+                    Message::error(format!("Loading {}: {e}", path.display())),
+                    None,
+                ),
+            }
+        });
+    }
+
     /// Polls the session and advances everything that depends on new data. Called once per
     /// frame before drawing.
     pub fn tick(&mut self, now_secs: f64) {
@@ -296,6 +347,7 @@ impl TrackerApp {
         for m in polled.messages {
             self.push_message(m);
         }
+        self.poll_dialogs();
         let io: Vec<IoResult> =
             std::mem::take(&mut *self.io_results.lock().unwrap_or_else(|p| p.into_inner()));
         for (m, dims) in io {

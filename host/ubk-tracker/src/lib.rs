@@ -8,8 +8,10 @@
 pub mod app;
 pub mod bench;
 pub mod body;
+pub mod browse;
 pub mod camera;
 pub mod export;
+pub mod file_dialog;
 pub mod files;
 pub mod history;
 pub mod messages;

@@ -2,7 +2,7 @@
 
 use crate::app::TrackerApp;
 use crate::body::BodyDims;
-use crate::session::Message;
+use crate::file_dialog::DialogPurpose;
 
 pub(super) fn body_ui(app: &mut TrackerApp, ui: &mut egui::Ui) {
     let dims = &mut app.settings.body;
@@ -57,20 +57,21 @@ pub(super) fn body_ui(app: &mut TrackerApp, ui: &mut egui::Ui) {
     });
     ui.horizontal(|ui| {
         let label = ui.label("File");
-        ui.text_edit_singleline(&mut app.settings.body_file)
-            .labelled_by(label.id);
+        super::path_edit(ui, &mut app.settings.body_file, 0.0).labelled_by(label.id);
     });
     ui.horizontal(|ui| {
         if ui.button("Save").clicked() {
-            save_body(app);
+            app.save_body();
         }
+        super::browse_button(app, ui, DialogPurpose::SaveBody, "Save as…");
         if ui.button("Load").clicked() {
-            load_body(app);
+            app.load_body();
         }
-        if ui.button("Apply (restarts the source)").clicked() {
-            app.apply_source();
-        }
+        super::browse_button(app, ui, DialogPurpose::LoadBody, "Open…");
     });
+    if ui.button("Apply (restarts the source)").clicked() {
+        app.apply_source();
+    }
     match app.settings.body.to_model() {
         Err(e) if changed || commit => {
             ui.colored_label(egui::Color32::LIGHT_RED, e.to_string());
@@ -85,42 +86,4 @@ pub(super) fn body_ui(app: &mut TrackerApp, ui: &mut egui::Ui) {
 /// click changed it (not on every step of a drag, which would restart the source each time).
 fn committed(r: &egui::Response) -> bool {
     r.drag_stopped() || (r.changed() && !r.dragged())
-}
-
-/// Writes the body-model TOML on a background thread.
-fn save_body(app: &mut TrackerApp) {
-    let path = std::path::PathBuf::from(app.settings.body_file.trim());
-    match app.settings.body.to_toml() {
-        Ok(text) => {
-            let result = app.io_result_slot();
-            std::thread::spawn(move || {
-                let r = std::fs::write(&path, text)
-                    .map(|()| Message::info(format!("Saved the body model to {}", path.display())))
-                    .unwrap_or_else(|e| Message::error(format!("Saving {}: {e}", path.display())));
-                result(r, None);
-            });
-        }
-        Err(e) => app.push_message(Message::error(e.to_string())),
-    }
-}
-
-/// Reads the body-model TOML on a background thread.
-fn load_body(app: &mut TrackerApp) {
-    let path = std::path::PathBuf::from(app.settings.body_file.trim());
-    let result = app.io_result_slot();
-    std::thread::spawn(move || {
-        match std::fs::read_to_string(&path)
-            .map_err(|e| e.to_string())
-            .and_then(|t| BodyDims::from_toml(&t).map_err(|e| e.to_string()))
-        {
-            Ok(dims) => result(
-                Message::info(format!("Loaded the body model from {}", path.display())),
-                Some(dims),
-            ),
-            Err(e) => result(
-                Message::error(format!("Loading {}: {e}", path.display())),
-                None,
-            ),
-        }
-    });
 }

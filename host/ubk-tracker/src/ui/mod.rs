@@ -12,7 +12,42 @@ mod view_ui;
 pub use view_ui::VIEW_BACKGROUND;
 
 use crate::app::{Tab, TrackerApp};
+use crate::file_dialog::DialogPurpose;
 use egui::{Color32, RichText};
+
+/// The label of the buttons that open a file dialog for a path field.
+pub const BROWSE: &str = "Browse…";
+
+/// Room kept beside a path field for its button, points.
+const BROWSE_WIDTH: f32 = 72.0;
+
+/// A one-line path field as wide as the row allows, less `reserve` points (for the buttons
+/// after it).
+fn path_edit(ui: &mut egui::Ui, text: &mut String, reserve: f32) -> egui::Response {
+    let width = (ui.available_width() - reserve).max(80.0);
+    ui.add(egui::TextEdit::singleline(text).desired_width(width))
+}
+
+/// A button that opens the file dialog for `purpose` (the typed field beside it stays the
+/// other way to give the path). While any dialog is open every such button is disabled, and
+/// the one whose dialog it is says it waits (a spinner would repaint the window all along).
+fn browse_button(app: &mut TrackerApp, ui: &mut egui::Ui, purpose: DialogPurpose, label: &str) {
+    match app.dialogs.waiting_for() {
+        Some(open) if open == purpose => {
+            ui.add_enabled(false, egui::Button::new("waiting…"))
+                .on_disabled_hover_text("The file dialog is open (it may be behind this window)");
+        }
+        open => {
+            if ui
+                .add_enabled(open.is_none(), egui::Button::new(label))
+                .on_hover_text("Choose the file in a dialog (or type its path)")
+                .clicked()
+            {
+                app.browse(purpose);
+            }
+        }
+    }
+}
 
 /// The panels' background, painted by clearing the frame (see [`install_style`]).
 pub fn panel_background(visuals: &egui::Visuals) -> Color32 {

@@ -1,6 +1,7 @@
 //! Record and export panel.
 
 use crate::app::TrackerApp;
+use crate::file_dialog::DialogPurpose;
 use crate::session::human_bytes;
 use egui::{Color32, RichText};
 use std::path::PathBuf;
@@ -13,8 +14,9 @@ pub(super) fn record_ui(app: &mut TrackerApp, ui: &mut egui::Ui) {
     });
     ui.horizontal(|ui| {
         let label = ui.label("File");
-        ui.text_edit_singleline(&mut app.settings.record_name)
+        super::path_edit(ui, &mut app.settings.record_name, super::BROWSE_WIDTH)
             .labelled_by(label.id);
+        super::browse_button(app, ui, DialogPurpose::Recording, super::BROWSE);
     });
     let recording = app.sessions.session().and_then(|s| s.recording());
     if recording.is_none() {
@@ -78,8 +80,9 @@ pub(super) fn record_ui(app: &mut TrackerApp, ui: &mut egui::Ui) {
     ui.separator();
     ui.horizontal(|ui| {
         let label = ui.label("Export to");
-        ui.text_edit_singleline(&mut app.settings.export_path)
+        super::path_edit(ui, &mut app.settings.export_path, super::BROWSE_WIDTH)
             .labelled_by(label.id);
+        super::browse_button(app, ui, DialogPurpose::Export, super::BROWSE);
     });
     ui.weak(".csv, .mot or .sto (OpenSim) or .bvh, by the extension");
     if app.export.is_none()

@@ -1,6 +1,7 @@
 //! Source panel: simulator (default), serial ports, or a recording with transport controls.
 
 use crate::app::TrackerApp;
+use crate::file_dialog::DialogPurpose;
 use crate::settings::{LIVE_SMOOTH_LAG_FRAMES, PortChoice, SourceKind};
 use ubk_core::model::Segment;
 use ubk_sim::motion::MotionScript;
@@ -139,8 +140,9 @@ pub(super) fn segment_combo(
 fn replay_ui(app: &mut TrackerApp, ui: &mut egui::Ui) {
     ui.horizontal(|ui| {
         let label = ui.label("File");
-        ui.text_edit_singleline(&mut app.settings.replay_path)
+        super::path_edit(ui, &mut app.settings.replay_path, super::BROWSE_WIDTH)
             .labelled_by(label.id);
+        super::browse_button(app, ui, DialogPurpose::Replay, super::BROWSE);
     });
     if let Some(last) = app.last_recording.clone()
         && ui
