@@ -66,11 +66,6 @@ impl Tab {
     }
 }
 
-/// The longest a frame waits after new data arrived (about one 60 Hz refresh). Without
-/// vsync (Xvfb, some drivers) repainting at every arrival would spin as fast as the
-/// rasteriser allows; with it, this changes nothing.
-const DATA_REPAINT_AFTER: std::time::Duration = std::time::Duration::from_millis(16);
-
 /// Frames up to this long after a replay's duration still belong to it, seconds.
 const REPLAY_END_SLACK_SECS: f64 = 0.05;
 
@@ -144,6 +139,7 @@ pub struct TrackerApp {
     recorded_segments: Vec<Option<Segment>>,
     io_results: Arc<Mutex<Vec<IoResult>>>,
     waker: UiWaker,
+    pacer: Arc<crate::repaint::RepaintPacer>,
 }
 
 /// The outcome of a small file operation done off the UI thread: a message, and body
@@ -159,10 +155,16 @@ impl TrackerApp {
     ) -> Result<Self, ubk_core::model::ModelError> {
         crate::ui::install_style(ctx);
         let repaint_ctx = ctx.clone();
-        // New data asks for a frame within `DATA_REPAINT_AFTER`: the 200 Hz of solved frames
-        // (and the threads' other news) coalesce into at most one frame per display refresh.
-        let waker: UiWaker =
-            Arc::new(move || repaint_ctx.request_repaint_after(DATA_REPAINT_AFTER));
+        // New data (and the threads' other news) asks for a frame through the pacer: the
+        // 200 Hz of solved frames make at most `LIVE_REPAINT_HZ` frames a second, paced
+        // from the frames themselves (`crate::repaint`).
+        let pacer = Arc::new(crate::repaint::RepaintPacer::default());
+        let data_pacer = Arc::clone(&pacer);
+        let waker: UiWaker = Arc::new(move || {
+            if let Some(delay) = data_pacer.on_data(std::time::Instant::now()) {
+                repaint_ctx.request_repaint_after(delay);
+            }
+        });
         let bench = options.bench_frames.map(Bench::new);
         // A source that never ends (a data wake is muted only when a replay has ended).
         let data_wakes_muted = Arc::new(AtomicBool::new(false));
@@ -202,6 +204,7 @@ impl TrackerApp {
             recorded_segments: Vec::new(),
             io_results: Arc::new(Mutex::new(Vec::new())),
             waker,
+            pacer,
         };
         app.refresh_ports();
         if let Some(pose) = app.options.test_pose {
@@ -333,6 +336,8 @@ impl TrackerApp {
     /// Polls the session and advances everything that depends on new data. Called once per
     /// frame before drawing.
     pub fn tick(&mut self, now_secs: f64) {
+        // Before the data is taken: what arrives from now on asks for the next frame.
+        self.pacer.frame_started(std::time::Instant::now());
         self.now_secs = now_secs;
         let mut polled = self.sessions.poll();
         self.follow_replay_end(&mut polled.frames);

@@ -19,6 +19,7 @@ pub mod moveid;
 pub mod plot_style;
 pub mod raster;
 pub mod render3d;
+pub mod repaint;
 pub mod scene;
 pub mod session;
 pub mod settings;
