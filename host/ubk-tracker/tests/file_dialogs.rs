@@ -135,6 +135,12 @@ fn browse_fills_the_fields_through_rfd_and_a_cancel_or_no_dialog_changes_nothing
     app_mut(&mut h).messages.clear();
     app_mut(&mut h).tab = Tab::Record;
     h.step();
+    // The buttons fit beside their fields in the control panel (360 points wide at first):
+    // a row wider than the panel widens it, moving everything under the pointer.
+    for b in h.query_all_by_label(BROWSE) {
+        let right = b.accesskit_node().bounding_box().unwrap().x1;
+        assert!(right <= 360.0, "a Browse… button ends at x = {right}");
+    }
 
     // Export: a save dialog offering the field's format first, proposing its name. The
     // stub answers a name without an extension: it gets the field's (`.csv`).

@@ -18,14 +18,30 @@ use egui::{Color32, RichText};
 /// The label of the buttons that open a file dialog for a path field.
 pub const BROWSE: &str = "Browse…";
 
-/// Room kept beside a path field for its button, points.
-const BROWSE_WIDTH: f32 = 72.0;
+/// The width of a "Browse…" button, points (its text is narrower: the row's layout is
+/// known before the button is drawn, so the field beside it never pushes it out of the
+/// panel, which would widen the panel and move everything under the pointer).
+const BROWSE_WIDTH: f32 = 80.0;
 
 /// A one-line path field as wide as the row allows, less `reserve` points (for the buttons
-/// after it).
+/// after it, and the spacing before each).
 fn path_edit(ui: &mut egui::Ui, text: &mut String, reserve: f32) -> egui::Response {
-    let width = (ui.available_width() - reserve).max(80.0);
+    let spacing = if reserve > 0.0 {
+        ui.spacing().item_spacing.x
+    } else {
+        0.0
+    };
+    let width = (ui.available_width() - reserve - spacing).max(80.0);
     ui.add(egui::TextEdit::singleline(text).desired_width(width))
+}
+
+/// `button` at [`BROWSE_WIDTH`] when it is the "Browse…" one beside a path field.
+fn browse_sized<'a>(button: egui::Button<'a>, label: &str) -> egui::Button<'a> {
+    if label == BROWSE {
+        button.min_size(egui::vec2(BROWSE_WIDTH, 0.0))
+    } else {
+        button
+    }
 }
 
 /// A button that opens the file dialog for `purpose` (the typed field beside it stays the
@@ -34,12 +50,15 @@ fn path_edit(ui: &mut egui::Ui, text: &mut String, reserve: f32) -> egui::Respon
 fn browse_button(app: &mut TrackerApp, ui: &mut egui::Ui, purpose: DialogPurpose, label: &str) {
     match app.dialogs.waiting_for() {
         Some(open) if open == purpose => {
-            ui.add_enabled(false, egui::Button::new("waiting…"))
+            ui.add_enabled(false, browse_sized(egui::Button::new("waiting…"), label))
                 .on_disabled_hover_text("The file dialog is open (it may be behind this window)");
         }
         open => {
             if ui
-                .add_enabled(open.is_none(), egui::Button::new(label))
+                .add_enabled(
+                    open.is_none(),
+                    browse_sized(egui::Button::new(label), label),
+                )
                 .on_hover_text("Choose the file in a dialog (or type its path)")
                 .clicked()
             {
