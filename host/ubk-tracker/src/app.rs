@@ -66,11 +66,6 @@ impl Tab {
     }
 }
 
-/// The longest a frame waits after new data arrived (about one 60 Hz refresh). Without
-/// vsync (Xvfb, some drivers) repainting at every arrival would spin as fast as the
-/// rasteriser allows; with it, this changes nothing.
-const DATA_REPAINT_AFTER: std::time::Duration = std::time::Duration::from_millis(16);
-
 /// Frames up to this long after a replay's duration still belong to it, seconds.
 const REPLAY_END_SLACK_SECS: f64 = 0.05;
 
@@ -126,6 +121,8 @@ pub struct TrackerApp {
     pub gl_view: crate::render3d::GlView,
     /// The 3D view's zoom animation.
     pub zoom: crate::zoom::SmoothZoom,
+    /// The "Browse…" buttons' file dialogs (tests replace the backend).
+    pub dialogs: crate::file_dialog::FileDialogs,
     /// The view rectangle (pixels: x, y, width, height) whose expected pixels were last
     /// written (`--view-reference`).
     pub view_reference_rect: Option<[i64; 4]>,
@@ -142,6 +139,7 @@ pub struct TrackerApp {
     recorded_segments: Vec<Option<Segment>>,
     io_results: Arc<Mutex<Vec<IoResult>>>,
     waker: UiWaker,
+    pacer: Arc<crate::repaint::RepaintPacer>,
 }
 
 /// The outcome of a small file operation done off the UI thread: a message, and body
@@ -157,10 +155,16 @@ impl TrackerApp {
     ) -> Result<Self, ubk_core::model::ModelError> {
         crate::ui::install_style(ctx);
         let repaint_ctx = ctx.clone();
-        // New data asks for a frame within `DATA_REPAINT_AFTER`: the 200 Hz of solved frames
-        // (and the threads' other news) coalesce into at most one frame per display refresh.
-        let waker: UiWaker =
-            Arc::new(move || repaint_ctx.request_repaint_after(DATA_REPAINT_AFTER));
+        // New data (and the threads' other news) asks for a frame through the pacer: the
+        // 200 Hz of solved frames make at most `LIVE_REPAINT_HZ` frames a second, paced
+        // from the frames themselves (`crate::repaint`).
+        let pacer = Arc::new(crate::repaint::RepaintPacer::default());
+        let data_pacer = Arc::clone(&pacer);
+        let waker: UiWaker = Arc::new(move || {
+            if let Some(delay) = data_pacer.on_data(std::time::Instant::now()) {
+                repaint_ctx.request_repaint_after(delay);
+            }
+        });
         let bench = options.bench_frames.map(Bench::new);
         // A source that never ends (a data wake is muted only when a replay has ended).
         let data_wakes_muted = Arc::new(AtomicBool::new(false));
@@ -191,6 +195,7 @@ impl TrackerApp {
             scene_cache: crate::scene::SceneCache::default(),
             gl_view: crate::render3d::GlView::default(),
             zoom: crate::zoom::SmoothZoom::default(),
+            dialogs: crate::file_dialog::FileDialogs::default(),
             view_reference_rect: None,
             pending_replay: None,
             replay_grace_until_secs: 0.0,
@@ -199,6 +204,7 @@ impl TrackerApp {
             recorded_segments: Vec::new(),
             io_results: Arc::new(Mutex::new(Vec::new())),
             waker,
+            pacer,
         };
         app.refresh_ports();
         if let Some(pose) = app.options.test_pose {
@@ -279,9 +285,59 @@ impl TrackerApp {
         }
     }
 
+    /// Writes the body-model TOML to the file in the Body panel, on a background thread.
+    /// Saving over an existing file is what Save means (and what a save dialog asked
+    /// about): the message says the file was replaced.
+    pub fn save_body(&mut self) {
+        let path = PathBuf::from(self.settings.body_file.trim());
+        match self.settings.body.to_toml() {
+            Ok(text) => {
+                let result = self.io_result_slot();
+                std::thread::spawn(move || {
+                    let replaced = path.exists();
+                    let r = match std::fs::write(&path, text) {
+                        Ok(()) if replaced => Message::info(format!(
+                            "Saved the body model to {} (replaced the file there)",
+                            path.display()
+                        )),
+                        Ok(()) => {
+                            Message::info(format!("Saved the body model to {}", path.display()))
+                        }
+                        Err(e) => Message::error(format!("Saving {}: {e}", path.display())),
+                    };
+                    result(r, None);
+                });
+            }
+            Err(e) => self.push_message(Message::error(e.to_string())),
+        }
+    }
+
+    /// Reads the body-model TOML named in the Body panel, on a background thread.
+    pub fn load_body(&mut self) {
+        let path = PathBuf::from(self.settings.body_file.trim());
+        let result = self.io_result_slot();
+        std::thread::spawn(move || {
+            match std::fs::read_to_string(&path)
+                .map_err(|e| e.to_string())
+                .and_then(|t| crate::body::BodyDims::from_toml(&t).map_err(|e| e.to_string()))
+            {
+                Ok(dims) => result(
+                    Message::info(format!("Loaded the body model from {}", path.display())),
+                    Some(dims),
+                ),
+                Err(e) => result(
+                    Message::error(format!("Loading {}: {e}", path.display())),
+                    None,
+                ),
+            }
+        });
+    }
+
     /// Polls the session and advances everything that depends on new data. Called once per
     /// frame before drawing.
     pub fn tick(&mut self, now_secs: f64) {
+        // Before the data is taken: what arrives from now on asks for the next frame.
+        self.pacer.frame_started(std::time::Instant::now());
         self.now_secs = now_secs;
         let mut polled = self.sessions.poll();
         self.follow_replay_end(&mut polled.frames);
@@ -296,6 +352,7 @@ impl TrackerApp {
         for m in polled.messages {
             self.push_message(m);
         }
+        self.poll_dialogs();
         let io: Vec<IoResult> =
             std::mem::take(&mut *self.io_results.lock().unwrap_or_else(|p| p.into_inner()));
         for (m, dims) in io {

@@ -8,8 +8,10 @@
 pub mod app;
 pub mod bench;
 pub mod body;
+pub mod browse;
 pub mod camera;
 pub mod export;
+pub mod file_dialog;
 pub mod files;
 pub mod history;
 pub mod messages;
@@ -17,6 +19,7 @@ pub mod moveid;
 pub mod plot_style;
 pub mod raster;
 pub mod render3d;
+pub mod repaint;
 pub mod scene;
 pub mod session;
 pub mod settings;
