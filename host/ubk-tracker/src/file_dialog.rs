@@ -3,8 +3,10 @@
 //! A dialog is modal for the user but must not be for the window: the frame loop keeps
 //! drawing the live body while it is open. [`FileDialogs::open`] runs a [`DialogBackend`]
 //! on its own thread and [`FileDialogs::poll`] picks its answer up in a later frame. The
-//! backend is the seam: [`NativeDialog`] asks the desktop (rfd: the XDG desktop portal over
-//! D-Bus, else the `zenity` program, on Linux), tests pass their own.
+//! backend is the seam: [`NativeDialog`] asks the desktop, tests pass their own. On Linux
+//! and the BSDs the desktop's dialog is a program: `zenity` (GNOME's, on most desktops), else
+//! `kdialog` (KDE's); no crate is built for it. On Windows and macOS it is the system's own
+//! dialog through the `rfd` crate.
 
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -12,7 +14,7 @@ use std::sync::mpsc::{Receiver, TryRecvError, channel};
 
 /// What the user is told when the desktop has no file dialog at all.
 pub const UNAVAILABLE_MESSAGE: &str = "No file dialog available on this desktop (install \
-     xdg-desktop-portal or zenity); type the path instead";
+     zenity or kdialog); type the path instead";
 
 /// Open an existing file, or choose where to save one.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -183,9 +185,154 @@ impl FileDialogs {
     }
 }
 
-/// The desktop's file dialog (rfd). On Linux: the XDG desktop portal, else `zenity`.
+/// The desktop's file dialog: `zenity`, else `kdialog` ([`dialog_program`]).
+#[cfg(not(any(windows, target_os = "macos")))]
 pub struct NativeDialog;
 
+#[cfg(not(any(windows, target_os = "macos")))]
+impl DialogBackend for NativeDialog {
+    fn run(&self, request: &DialogRequest) -> DialogOutcome {
+        for program in [DialogProgram::Zenity, DialogProgram::Kdialog] {
+            let output = std::process::Command::new(program.name())
+                .args(program.args(request))
+                .stdin(std::process::Stdio::null())
+                .output();
+            match output {
+                // Not installed: the next one.
+                Err(e) if e.kind() == std::io::ErrorKind::NotFound => continue,
+                Err(e) => {
+                    return DialogOutcome::Unavailable(format!(
+                        "{}: {e}; type the path instead",
+                        program.name()
+                    ));
+                }
+                Ok(out) => return dialog_program::outcome(program, &out),
+            }
+        }
+        DialogOutcome::Unavailable(UNAVAILABLE_MESSAGE.to_owned())
+    }
+}
+
+#[cfg(not(any(windows, target_os = "macos")))]
+pub use dialog_program::DialogProgram;
+
+/// The dialog programs of the Linux desktops: their command lines and how they answer.
+#[cfg(not(any(windows, target_os = "macos")))]
+pub mod dialog_program {
+    use super::{DialogKind, DialogOutcome, DialogRequest};
+    use std::path::PathBuf;
+
+    /// A program that shows a file dialog and prints the chosen path.
+    #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+    pub enum DialogProgram {
+        /// GNOME's `zenity --file-selection`.
+        Zenity,
+        /// KDE's `kdialog --getopenfilename` / `--getsavefilename`.
+        Kdialog,
+    }
+
+    impl DialogProgram {
+        /// The program's name (looked up on `PATH`).
+        pub fn name(self) -> &'static str {
+            match self {
+                Self::Zenity => "zenity",
+                Self::Kdialog => "kdialog",
+            }
+        }
+
+        /// Its arguments for `request`.
+        pub fn args(self, request: &DialogRequest) -> Vec<String> {
+            let start = start_path(request);
+            match self {
+                Self::Zenity => {
+                    let mut args = vec!["--file-selection".to_owned()];
+                    if request.kind == DialogKind::Save {
+                        // Asks before the user picks a file that exists.
+                        args.extend(["--save".to_owned(), "--confirm-overwrite".to_owned()]);
+                    }
+                    for f in &request.filters {
+                        let patterns: Vec<String> =
+                            f.extensions.iter().map(|e| format!("*.{e}")).collect();
+                        args.push("--file-filter".to_owned());
+                        args.push(format!("{} | {}", f.name, patterns.join(" ")));
+                    }
+                    if let Some(start) = start {
+                        args.push("--filename".to_owned());
+                        args.push(start);
+                    }
+                    args.push("--title".to_owned());
+                    args.push(request.title.clone());
+                    args
+                }
+                Self::Kdialog => {
+                    let verb = match request.kind {
+                        DialogKind::Open => "--getopenfilename",
+                        DialogKind::Save => "--getsavefilename",
+                    };
+                    let filters: Vec<String> = request
+                        .filters
+                        .iter()
+                        .map(|f| {
+                            let patterns: Vec<String> =
+                                f.extensions.iter().map(|e| format!("*.{e}")).collect();
+                            format!("{} ({})", f.name, patterns.join(" "))
+                        })
+                        .collect();
+                    vec![
+                        verb.to_owned(),
+                        start.unwrap_or_else(|| ".".to_owned()),
+                        filters.join("|"),
+                        "--title".to_owned(),
+                        request.title.clone(),
+                    ]
+                }
+            }
+        }
+    }
+
+    /// Where the dialog starts: the proposed file in the folder, the folder (with a
+    /// trailing `/`, so that it is opened, not proposed as a name), or the file alone.
+    fn start_path(request: &DialogRequest) -> Option<String> {
+        match (&request.directory, &request.file_name) {
+            (Some(dir), Some(name)) => Some(dir.join(name).display().to_string()),
+            (Some(dir), None) => Some(format!("{}/", dir.display())),
+            (None, Some(name)) => Some(name.clone()),
+            (None, None) => None,
+        }
+    }
+
+    /// What `program`'s exit and output mean: status 0 and a path printed is the choice;
+    /// status 1 is a cancel (both programs' convention), unless the program could not reach
+    /// a display; anything else is a failure, named.
+    pub fn outcome(program: DialogProgram, out: &std::process::Output) -> DialogOutcome {
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        let path = stdout.lines().next().unwrap_or("").trim_end_matches('\r');
+        match out.status.code() {
+            Some(0) if !path.is_empty() => DialogOutcome::Picked(PathBuf::from(path)),
+            Some(0) => DialogOutcome::Cancelled,
+            Some(1) if !stderr.to_lowercase().contains("display") => DialogOutcome::Cancelled,
+            status => {
+                let why = stderr
+                    .lines()
+                    .map(str::trim)
+                    .rfind(|l| !l.is_empty())
+                    .unwrap_or("no message");
+                let code = status.map_or_else(|| "a signal".to_owned(), |c| c.to_string());
+                DialogOutcome::Unavailable(format!(
+                    "{} failed (exit {code}: {why}); type the path instead",
+                    program.name()
+                ))
+            }
+        }
+    }
+}
+
+/// The system's file dialog (rfd: the Windows and macOS dialogs).
+#[cfg(any(windows, target_os = "macos"))]
+pub struct NativeDialog;
+
+#[cfg(any(windows, target_os = "macos"))]
 impl DialogBackend for NativeDialog {
     fn run(&self, request: &DialogRequest) -> DialogOutcome {
         let mut dialog = rfd::AsyncFileDialog::new().set_title(&request.title);
@@ -198,108 +345,16 @@ impl DialogBackend for NativeDialog {
         if let Some(name) = &request.file_name {
             dialog = dialog.set_file_name(name);
         }
-        let watch = rfd_failures::Watch::start();
+        // The system dialog is always there: `None` is a cancel.
         let answer = match request.kind {
             DialogKind::Open => pollster::block_on(dialog.pick_file()),
             DialogKind::Save => pollster::block_on(dialog.save_file()),
         };
         match answer {
             Some(file) => DialogOutcome::Picked(file.path().to_path_buf()),
-            None if watch.no_dialog_shown() => {
-                DialogOutcome::Unavailable(UNAVAILABLE_MESSAGE.to_owned())
-            }
             None => DialogOutcome::Cancelled,
         }
     }
-}
-
-/// Telling "cancelled" from "no dialog could be shown": rfd answers `None` to both. It logs
-/// (`log::error!`) each backend that failed, on the thread that drives the dialog, so a
-/// logger that counts rfd's errors on that thread tells them apart: the portal failing and
-/// then `zenity` failing means nothing was shown.
-mod rfd_failures {
-    use std::cell::Cell;
-    use std::sync::OnceLock;
-
-    thread_local! {
-        /// rfd's "… with zenity" errors logged on this thread.
-        static ZENITY_FAILURES: Cell<u32> = const { Cell::new(0) };
-    }
-
-    struct RfdLogger;
-
-    impl log::Log for RfdLogger {
-        fn enabled(&self, metadata: &log::Metadata) -> bool {
-            metadata.level() == log::Level::Error && metadata.target().starts_with("rfd")
-        }
-
-        fn log(&self, record: &log::Record) {
-            // rfd's last resort on Linux is zenity; its failure is logged "… with zenity: …"
-            // (an error from the portal alone is followed by the zenity dialog).
-            if self.enabled(record.metadata()) && record.args().to_string().contains("zenity") {
-                ZENITY_FAILURES.with(|n| n.set(n.get().saturating_add(1)));
-            }
-        }
-
-        fn flush(&self) {}
-    }
-
-    static LOGGER: RfdLogger = RfdLogger;
-
-    /// True once the logger is installed (false if another one was first).
-    fn installed() -> bool {
-        static INSTALLED: OnceLock<bool> = OnceLock::new();
-        *INSTALLED.get_or_init(|| {
-            let ok = log::set_logger(&LOGGER).is_ok();
-            if ok {
-                log::set_max_level(log::LevelFilter::Error);
-            }
-            ok
-        })
-    }
-
-    /// Failures counted from its start, on the current thread.
-    pub(super) struct Watch {
-        counting: bool,
-        before: u32,
-    }
-
-    impl Watch {
-        pub(super) fn start() -> Self {
-            Self {
-                counting: installed(),
-                before: ZENITY_FAILURES.with(Cell::get),
-            }
-        }
-
-        /// True if rfd showed nothing since [`Self::start`]. Without the logger (another
-        /// one was installed first): true when there is neither `zenity` nor a D-Bus
-        /// session to reach a portal on.
-        pub(super) fn no_dialog_shown(&self) -> bool {
-            if self.counting {
-                ZENITY_FAILURES.with(Cell::get) != self.before
-            } else {
-                !super::on_path("zenity") && !super::session_bus_possible()
-            }
-        }
-    }
-}
-
-/// True if a file named `program` is in a folder of `PATH` (where `Command` looks).
-fn on_path(program: &str) -> bool {
-    std::env::var_os("PATH").is_some_and(|paths| {
-        std::env::split_paths(&paths).any(|dir| {
-            let p = dir.join(program);
-            p.metadata().is_ok_and(|m| m.is_file())
-        })
-    })
-}
-
-/// True if a D-Bus session bus may be there (its address is set, or its usual socket exists).
-fn session_bus_possible() -> bool {
-    std::env::var_os("DBUS_SESSION_BUS_ADDRESS").is_some()
-        || std::env::var_os("XDG_RUNTIME_DIR")
-            .is_some_and(|d| PathBuf::from(d).join("bus").exists())
 }
 
 #[cfg(test)]
@@ -405,10 +460,79 @@ mod tests {
         assert_eq!(woken.load(Ordering::SeqCst), 1, "woken despite the panic");
     }
 
+    #[cfg(not(any(windows, target_os = "macos")))]
     #[test]
-    fn path_lookup_finds_only_executable_files_by_name() {
-        // `sh` is on every PATH this builds on; a name nobody uses is not.
-        assert!(on_path("sh"));
-        assert!(!on_path("ubk-no-such-program-anywhere"));
+    fn the_dialog_programs_get_the_request_on_their_command_lines() {
+        let save = DialogRequest {
+            kind: DialogKind::Save,
+            title: "Export to".into(),
+            filters: vec![Filter::new("CSV", &["csv"]), Filter::new("BVH", &["bvh"])],
+            directory: Some("/data/takes".into()),
+            file_name: Some("walk.csv".into()),
+        };
+        assert_eq!(
+            DialogProgram::Zenity.args(&save).join(" "),
+            "--file-selection --save --confirm-overwrite --file-filter CSV | *.csv \
+             --file-filter BVH | *.bvh --filename /data/takes/walk.csv --title Export to"
+        );
+        assert_eq!(
+            DialogProgram::Kdialog.args(&save),
+            [
+                "--getsavefilename",
+                "/data/takes/walk.csv",
+                "CSV (*.csv)|BVH (*.bvh)",
+                "--title",
+                "Export to"
+            ]
+        );
+        let open = DialogRequest {
+            kind: DialogKind::Open,
+            file_name: None,
+            filters: vec![],
+            ..save
+        };
+        assert_eq!(
+            DialogProgram::Zenity.args(&open).join(" "),
+            "--file-selection --filename /data/takes/ --title Export to"
+        );
+        assert_eq!(
+            DialogProgram::Kdialog.args(&open)[..2],
+            ["--getopenfilename", "/data/takes/"]
+        );
+    }
+
+    #[cfg(not(any(windows, target_os = "macos")))]
+    #[test]
+    fn a_dialog_program_s_exit_reads_as_a_choice_a_cancel_or_a_named_failure() {
+        use std::os::unix::process::ExitStatusExt;
+        let out = |code: i32, stdout: &str, stderr: &str| std::process::Output {
+            status: std::process::ExitStatus::from_raw(code << 8),
+            stdout: stdout.as_bytes().to_vec(),
+            stderr: stderr.as_bytes().to_vec(),
+        };
+        let z = DialogProgram::Zenity;
+        assert_eq!(
+            dialog_program::outcome(z, &out(0, "/data/walk.csv\n", "Gtk-WARNING: x")),
+            DialogOutcome::Picked("/data/walk.csv".into())
+        );
+        assert_eq!(
+            dialog_program::outcome(z, &out(1, "", "")),
+            DialogOutcome::Cancelled
+        );
+        let DialogOutcome::Unavailable(no_display) =
+            dialog_program::outcome(z, &out(1, "", "cannot open display: :9"))
+        else {
+            panic!("no display is not a cancel");
+        };
+        assert!(no_display.contains("zenity failed (exit 1: cannot open display: :9)"));
+        let DialogOutcome::Unavailable(odd) =
+            dialog_program::outcome(DialogProgram::Kdialog, &out(5, "", ""))
+        else {
+            panic!("exit 5 is not a choice");
+        };
+        assert!(
+            odd.starts_with("kdialog failed (exit 5: no message)"),
+            "{odd}"
+        );
     }
 }

@@ -1,7 +1,6 @@
-//! The "Browse…" buttons through rfd's own Linux path, headless: no D-Bus session (the
-//! portal request fails) and a stub `zenity` first on PATH, which records its arguments and
-//! answers what the test wrote into it (rfd's fallback). Its own test binary with a single
-//! test: it changes PATH and the D-Bus address, which no other test may see change.
+//! The "Browse…" buttons through the tracker's own Linux path, headless: a stub `zenity`
+//! first on PATH, which records its arguments and answers what the test wrote into it. Its
+//! own test binary with a single test: it changes PATH, which no other test may see change.
 #![allow(clippy::unwrap_used)] // test helpers: a failure should stop the test
 #![cfg(target_os = "linux")]
 
@@ -71,7 +70,7 @@ fn browse(h: &mut H, nth: usize) {
 }
 
 /// Writes the stub `zenity`: it appends its arguments to `calls` and prints `answer` with
-/// `status` (rfd reads exit status 1 with nothing printed as a cancel); with `hold`, it
+/// `status` (exit status 1 with nothing printed is a cancel); with `hold`, it
 /// first waits until that file exists.
 fn stub_zenity(bin: &Path, calls: &Path, answer: &str, status: i32, hold: Option<&Path>) {
     let wait = hold.map_or(String::new(), |f| {
@@ -103,7 +102,7 @@ fn has_message(a: &TrackerApp, text: &str) -> bool {
 }
 
 #[test]
-fn browse_fills_the_fields_through_rfd_and_a_cancel_or_no_dialog_changes_nothing() {
+fn browse_fills_the_fields_through_zenity_and_a_cancel_or_no_dialog_changes_nothing() {
     let dir = std::env::temp_dir().join(format!("ubk-tracker-dialogs-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     let bin = dir.join("bin");
@@ -115,12 +114,8 @@ fn browse_fills_the_fields_through_rfd_and_a_cancel_or_no_dialog_changes_nothing
     let with_stub =
         std::env::join_paths(std::iter::once(bin.clone()).chain(std::env::split_paths(&old_path)))
             .unwrap();
-    // SAFETY: this binary's only test sets these before it starts any thread of its own.
+    // SAFETY: this binary's only test sets it before it starts any thread of its own.
     unsafe {
-        std::env::set_var(
-            "DBUS_SESSION_BUS_ADDRESS",
-            format!("unix:path={}", dir.join("no-bus").display()),
-        );
         std::env::set_var("PATH", &with_stub);
     }
     // A replay of nothing: no source threads, only the panels.
@@ -178,10 +173,12 @@ fn browse_fills_the_fields_through_rfd_and_a_cancel_or_no_dialog_changes_nothing
     assert_eq!(app(&h).settings.export_path, walk.display().to_string());
     let c = calls(&log);
     assert_eq!(c.len(), 1, "{c:?}");
+    // The proposed name in the folder the typed (relative) path resolves to.
+    let proposed = std::env::current_dir().unwrap().join("session.csv");
     assert!(
         c[0].contains("--file-selection --save --confirm-overwrite")
             && c[0].contains("--file-filter CSV | *.csv --file-filter OpenSim")
-            && c[0].contains("--filename session.csv"),
+            && c[0].contains(&format!("--filename {}", proposed.display())),
         "{c:?}"
     );
     assert!(
@@ -253,7 +250,7 @@ fn browse_fills_the_fields_through_rfd_and_a_cancel_or_no_dialog_changes_nothing
     });
     assert_eq!(app(&h).settings.body_file, tall.display().to_string());
 
-    // No portal and no zenity: one clear message, the typed path untouched and still used.
+    // Neither zenity nor kdialog: one clear message, the typed path untouched and still used.
     // SAFETY: as above, no thread of this test reads the environment meanwhile (the dialog
     // thread of the last step has ended: its answer was taken).
     unsafe { std::env::set_var("PATH", &empty_bin) };
