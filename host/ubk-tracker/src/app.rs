@@ -26,6 +26,9 @@ pub struct RunOptions {
     /// Write what the 3D view should show, per pixel, here once it is drawn
     /// ([`crate::view_check`]).
     pub view_reference: Option<PathBuf>,
+    /// The most frames a second live data asks for (`crate::repaint::live_repaint_hz` of
+    /// the renderer; `None`: [`crate::repaint::LIVE_REPAINT_HZ`]).
+    pub live_repaint_hz: Option<f64>,
 }
 
 /// The control panel's tabs.
@@ -158,7 +161,11 @@ impl TrackerApp {
         // New data (and the threads' other news) asks for a frame through the pacer: the
         // 200 Hz of solved frames make at most `LIVE_REPAINT_HZ` frames a second, paced
         // from the frames themselves (`crate::repaint`).
-        let pacer = Arc::new(crate::repaint::RepaintPacer::default());
+        let pacer = Arc::new(crate::repaint::RepaintPacer::new(
+            options
+                .live_repaint_hz
+                .unwrap_or(crate::repaint::LIVE_REPAINT_HZ),
+        ));
         let data_pacer = Arc::clone(&pacer);
         let waker: UiWaker = Arc::new(move || {
             if let Some(delay) = data_pacer.on_data(std::time::Instant::now()) {

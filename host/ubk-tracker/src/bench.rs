@@ -283,13 +283,17 @@ impl crate::app::TrackerApp {
                 }
                 let idle = cpu_percent_since(since, cpu_secs).unwrap_or(f64::NAN);
                 let live = b.live_cpu_percent.unwrap_or(f64::NAN);
+                let hz = self
+                    .options
+                    .live_repaint_hz
+                    .unwrap_or(crate::repaint::LIVE_REPAINT_HZ);
                 println!(
-                    "CPU, whole process: live (six simulated boards at 200 Hz, {} frames in {LIVE_SECS} s) {live:.1} %, idle (replay ended, no input, {} frames in {IDLE_SECS} s) {idle:.1} %",
+                    "CPU, whole process: live (six simulated boards at 200 Hz, drawn at up to {hz} Hz, {} frames in {LIVE_SECS} s) {live:.1} %, idle (replay ended, no input, {} frames in {IDLE_SECS} s) {idle:.1} %",
                     b.live_frames,
                     b.idle_frames.saturating_sub(1)
                 );
                 println!(
-                    "{{{},\"live_cpu_percent\":{live:.1},\"idle_cpu_percent\":{idle:.1}}}",
+                    "{{{},\"live_cpu_percent\":{live:.1},\"live_repaint_hz\":{hz},\"idle_cpu_percent\":{idle:.1}}}",
                     b.frames_json.clone().unwrap_or_default()
                 );
                 b.phase = BenchPhase::Done;

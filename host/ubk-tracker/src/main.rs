@@ -58,6 +58,8 @@ fn main() -> anyhow::Result<()> {
         print_view_rect: args.print_view_rect,
         test_pose,
         view_reference: args.view_reference.clone(),
+        // Set once the window's renderer is known.
+        live_repaint_hz: None,
     };
     let native = eframe::NativeOptions {
         viewport: egui::ViewportBuilder::default()
@@ -73,6 +75,15 @@ fn main() -> anyhow::Result<()> {
         "ubk-tracker",
         native,
         Box::new(move |cc| {
+            let mut options = options;
+            let renderer = cc.gl.as_ref().map(|gl| {
+                use eframe::glow::HasContext;
+                // SAFETY: a plain string query on the context eframe made current for
+                // this callback.
+                unsafe { gl.get_parameter_string(eframe::glow::RENDERER) }
+            });
+            options.live_repaint_hz =
+                Some(ubk_tracker::repaint::live_repaint_hz(renderer.as_deref()));
             let mut settings: Settings = if fresh {
                 Settings::default()
             } else {

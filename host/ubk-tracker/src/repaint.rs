@@ -14,6 +14,30 @@ use std::time::{Duration, Instant};
 /// the 3D view show nothing finer.
 pub const LIVE_REPAINT_HZ: f64 = 60.0;
 
+/// The live rate on a software rasteriser (llvmpipe, softpipe, swrast: no GPU, as under
+/// Xvfb or in a virtual machine). There every drawn frame costs the CPU the window's pixels
+/// (about two thirds of the process's CPU while live, measured with `--bench-frames`), and
+/// the frame rate is the one lever: half the rate, half the drawing. 30 frames a second is
+/// still smooth for the body and the plots.
+pub const SOFTWARE_LIVE_REPAINT_HZ: f64 = 30.0;
+
+/// The live rate for the OpenGL renderer named `renderer` (`GL_RENDERER`):
+/// [`SOFTWARE_LIVE_REPAINT_HZ`] for a software rasteriser, else [`LIVE_REPAINT_HZ`] (also
+/// when the name is not known).
+pub fn live_repaint_hz(renderer: Option<&str>) -> f64 {
+    let software = renderer.is_some_and(|r| {
+        let r = r.to_ascii_lowercase();
+        ["llvmpipe", "softpipe", "swrast", "software rasterizer"]
+            .iter()
+            .any(|s| r.contains(s))
+    });
+    if software {
+        SOFTWARE_LIVE_REPAINT_HZ
+    } else {
+        LIVE_REPAINT_HZ
+    }
+}
+
 /// The shortest wait asked for: egui treats a zero delay as "now, and once more after".
 const MIN_DELAY: Duration = Duration::from_millis(1);
 
@@ -76,6 +100,23 @@ impl RepaintPacer {
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn a_software_rasteriser_is_paced_at_the_lower_rate() {
+        assert_eq!(
+            live_repaint_hz(Some("llvmpipe (LLVM 15.0.6, 256 bits)")),
+            SOFTWARE_LIVE_REPAINT_HZ
+        );
+        assert_eq!(
+            live_repaint_hz(Some("Software Rasterizer")),
+            SOFTWARE_LIVE_REPAINT_HZ
+        );
+        assert_eq!(
+            live_repaint_hz(Some("Mesa Intel(R) UHD Graphics 620 (KBL GT2)")),
+            LIVE_REPAINT_HZ
+        );
+        assert_eq!(live_repaint_hz(None), LIVE_REPAINT_HZ);
+    }
+
     use super::*;
 
     #[test]
