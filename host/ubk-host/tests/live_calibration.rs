@@ -60,7 +60,7 @@ fn the_simulated_subject_follows_an_n_pose_calibration_while_its_script_moves() 
         panic!("{state:?}");
     };
     assert!(report.heading_from_trunk_sensors);
-    assert!(report.largest_drift_deg < 4.0);
+    assert!(report.largest_drift_rad < 4f64.to_radians());
     assert!(report.functional.is_none());
     assert!(
         seen.iter()

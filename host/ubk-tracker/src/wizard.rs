@@ -216,10 +216,10 @@ pub fn heading_text(report: &CalibrationReport) -> String {
     if report.heading_from_trunk_sensors {
         format!(
             "Heading {:.1}°, from the pelvis and torso sensors (assumed worn as the body model says: belt and vest facing forward)",
-            report.heading_deg
+            report.heading_rad.to_degrees()
         )
     } else {
-        format!("Heading {:.1}°, as stated", report.heading_deg)
+        format!("Heading {:.1}°, as stated", report.heading_rad.to_degrees())
     }
 }
 
@@ -240,14 +240,14 @@ mod tests {
 
     fn report() -> CalibrationReport {
         CalibrationReport {
-            mount_correction_deg: SegmentMap::splat(1.0),
-            heading_deg: 45.0,
+            mount_correction_rad: SegmentMap::splat(1f64.to_radians()),
+            heading_rad: 45f64.to_radians(),
             heading_from_trunk_sensors: true,
-            max_motion_deg_s: 1.0,
-            largest_drift_deg: 0.5,
+            max_motion_rad_s: 1f64.to_radians(),
+            largest_drift_rad: 0.5f64.to_radians(),
             still: true,
             poses: CalibrationPoses::NPose,
-            heading_offset_deg: SegmentMap::splat(0.0),
+            heading_offset_rad: SegmentMap::splat(0.0),
             functional: None,
         }
     }

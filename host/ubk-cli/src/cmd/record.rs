@@ -174,14 +174,14 @@ fn calibrate(
         CalibrationState::Done(report) => {
             eprintln!(
                 "calibrated: subject heading {:.1}° ({}), largest motion {:.1}°/s, largest drift {:.1}°",
-                report.heading_deg,
+                report.heading_rad.to_degrees(),
                 if report.heading_from_trunk_sensors {
                     "from the pelvis and torso sensors, worn as the body model says"
                 } else {
                     "as stated"
                 },
-                report.max_motion_deg_s,
-                report.largest_drift_deg
+                report.max_motion_rad_s.to_degrees(),
+                report.largest_drift_rad.to_degrees()
             );
             if let Some(f) = &report.functional {
                 for side in ubk_core::model::Side::ALL {
@@ -192,7 +192,7 @@ fn calibrate(
                 eprintln!(
                     "  {:<12} mount corrected by {:.1}°",
                     seg.name(),
-                    report.mount_correction_deg[seg]
+                    report.mount_correction_rad[seg].to_degrees()
                 );
             }
             true

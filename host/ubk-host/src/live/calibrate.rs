@@ -252,27 +252,24 @@ impl CalibrationRun {
             }
             None => (static_model, None),
         };
-        let largest_drift_deg = self
+        let largest_drift_rad = self
             .windows
             .iter()
             .map(|w| w.motion_rad)
-            .fold(0.0, f64::max)
-            .to_degrees();
+            .fold(0.0, f64::max);
         let report = CalibrationReport {
-            mount_correction_deg: SegmentMap::from_fn(|s| {
-                self.model.segment_from_sensor[s]
-                    .angle_to(&model.segment_from_sensor[s])
-                    .to_degrees()
+            mount_correction_rad: SegmentMap::from_fn(|s| {
+                self.model.segment_from_sensor[s].angle_to(&model.segment_from_sensor[s])
             }),
-            heading_deg: static_outcome.heading_rad.to_degrees(),
+            heading_rad: static_outcome.heading_rad,
             heading_from_trunk_sensors: static_outcome.heading_from_trunk_sensors,
-            max_motion_deg_s: static_outcome.max_rate_rad_s.to_degrees(),
-            largest_drift_deg,
+            max_motion_rad_s: static_outcome.max_rate_rad_s,
+            largest_drift_rad,
             still: true,
             poses: self.plan.poses,
-            heading_offset_deg: static_outcome
+            heading_offset_rad: static_outcome
                 .alignment
-                .map(|_, q| ubk_core::so3::log_quat(&q).z.to_degrees()),
+                .map(|_, q| ubk_core::so3::log_quat(&q).z),
             functional,
         };
         self.index = self.steps.len();

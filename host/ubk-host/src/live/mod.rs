@@ -333,26 +333,26 @@ impl CalibrationStep {
 #[derive(Debug, Clone, PartialEq)]
 pub struct CalibrationReport {
     /// Mount correction found per sensor: the angle between the mount used before and the
-    /// new `segment_from_sensor`, degrees.
-    pub mount_correction_deg: SegmentMap<f64>,
-    /// Heading of the subject (pelvis) found in the static window, degrees from east toward
+    /// new `segment_from_sensor`, rad.
+    pub mount_correction_rad: SegmentMap<f64>,
+    /// Heading of the subject (pelvis) found in the static window, rad from east toward
     /// north.
-    pub heading_deg: f64,
+    pub heading_rad: f64,
     /// The heading was taken from the pelvis and torso sensors worn as the body model says
     /// (belt and vest facing forward), not stated.
     pub heading_from_trunk_sensors: bool,
-    /// Largest rate between adjacent sub-window means, deg/s (a low-passed rotation rate).
-    pub max_motion_deg_s: f64,
+    /// Largest rate between adjacent sub-window means, rad/s (a low-passed rotation rate).
+    pub max_motion_rad_s: f64,
     /// Largest drift between two sub-window means of one sensor over the still windows,
-    /// degrees (the stillness figure; at most [`crate::calibration::MAX_STILL_DRIFT_RAD`]).
-    pub largest_drift_deg: f64,
+    /// rad (the stillness figure; at most [`crate::calibration::MAX_STILL_DRIFT_RAD`]).
+    pub largest_drift_rad: f64,
     /// The subject was still enough.
     pub still: bool,
     /// The poses held.
     pub poses: CalibrationPoses,
-    /// Per sensor, the heading offset a two-pose calibration measured, degrees (zero after
-    /// one pose).
-    pub heading_offset_deg: SegmentMap<f64>,
+    /// Per sensor, the heading offset a two-pose calibration measured, rad (zero after one
+    /// pose).
+    pub heading_offset_rad: SegmentMap<f64>,
     /// The functional step's result per arm, if it ran: the elbow axis and mounts found, or
     /// why that arm kept the model's axis ([`crate::calibration::describe_elbow`]).
     pub functional: Option<Sides<Result<ElbowReport, HingeError>>>,

@@ -92,7 +92,8 @@ fn body_ui(app: &mut TrackerApp, ui: &mut egui::Ui, boards: &[BoardStatus]) {
         ui.label(wizard::heading_text(r));
         ui.label(format!(
             "Stillness: largest drift {:.1}° · max {:.1}°/s",
-            r.largest_drift_deg, r.max_motion_deg_s
+            r.largest_drift_rad.to_degrees(),
+            r.max_motion_rad_s.to_degrees()
         ));
         for line in wizard::functional_lines(r) {
             ui.label(format!("Functional: {line}"));
@@ -102,16 +103,16 @@ fn body_ui(app: &mut TrackerApp, ui: &mut egui::Ui, boards: &[BoardStatus]) {
         egui::Grid::new("mounts").num_columns(3).show(ui, |ui| {
             for s in Segment::ALL {
                 ui.label(s.name());
-                let offset = r.heading_offset_deg[s];
+                let offset = r.heading_offset_rad[s].to_degrees();
                 if offset.abs() > 1e-9 {
                     ui.label(format!(
                         "mount corrected by {:.1}°, heading offset {offset:+.1}°",
-                        r.mount_correction_deg[s]
+                        r.mount_correction_rad[s].to_degrees()
                     ));
                 } else {
                     ui.label(format!(
                         "mount corrected by {:.1}°",
-                        r.mount_correction_deg[s]
+                        r.mount_correction_rad[s].to_degrees()
                     ));
                 }
                 let outcome = boards
