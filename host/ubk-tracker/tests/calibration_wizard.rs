@@ -4,38 +4,18 @@
 //! sensor named, and the Boards step calibrates a simulated board's sensors.
 #![allow(clippy::unwrap_used)] // test helpers: a failure should stop the test
 
-use egui_kittest::Harness;
 use egui_kittest::kittest::Queryable;
 use std::time::{Duration, Instant};
-use ubk_tracker::app::{RunOptions, TrackerApp};
+use ubk_tracker::app::TrackerApp;
 use ubk_tracker::settings::Settings;
 use ubk_tracker::wizard::WizardStep;
 
-type H = Harness<'static, Option<TrackerApp>>;
+mod support;
+use support::{H, app};
 
-/// A harness whose app runs in the harness's own context.
+/// The app in a window tall enough for the calibration tab.
 fn harness(settings: Settings) -> H {
-    let mut h = Harness::builder()
-        .with_size(egui::vec2(1280.0, 900.0))
-        .build_ui_state(
-            move |ui, app: &mut Option<TrackerApp>| {
-                if app.is_none() {
-                    *app = Some(
-                        TrackerApp::new(ui.ctx(), settings.clone(), RunOptions::default()).unwrap(),
-                    );
-                }
-                if let Some(a) = app {
-                    a.show(ui);
-                }
-            },
-            None,
-        );
-    h.step();
-    h
-}
-
-fn app(h: &H) -> &TrackerApp {
-    h.state().as_ref().unwrap()
+    support::harness_sized(settings, 1280.0, 900.0)
 }
 
 fn step_until(h: &mut H, secs: f64, what: &str, done: impl Fn(&TrackerApp) -> bool) {

@@ -4,46 +4,17 @@
 #![allow(clippy::unwrap_used)] // test helpers: a failure should stop the test
 #![cfg(target_os = "linux")]
 
-use egui_kittest::Harness;
 use egui_kittest::kittest::{NodeT, Queryable};
 use std::path::Path;
 use std::time::{Duration, Instant};
-use ubk_tracker::app::{RunOptions, Tab, TrackerApp};
+use ubk_tracker::app::{Tab, TrackerApp};
 use ubk_tracker::body::BodyDims;
 use ubk_tracker::file_dialog::UNAVAILABLE_MESSAGE;
 use ubk_tracker::settings::{Settings, SourceKind};
 use ubk_tracker::ui::BROWSE;
 
-type H = Harness<'static, Option<TrackerApp>>;
-
-/// The app made in the harness's context, so the dialog's wake reaches the context stepped.
-fn harness(settings: Settings) -> H {
-    let mut h = Harness::builder()
-        .with_size(egui::vec2(1280.0, 800.0))
-        .build_ui_state(
-            move |ui, app: &mut Option<TrackerApp>| {
-                if app.is_none() {
-                    *app = Some(
-                        TrackerApp::new(ui.ctx(), settings.clone(), RunOptions::default()).unwrap(),
-                    );
-                }
-                if let Some(a) = app {
-                    a.show(ui);
-                }
-            },
-            None,
-        );
-    h.step();
-    h
-}
-
-fn app(h: &H) -> &TrackerApp {
-    h.state().as_ref().unwrap()
-}
-
-fn app_mut(h: &mut H) -> &mut TrackerApp {
-    h.state_mut().as_mut().unwrap()
-}
+mod support;
+use support::{H, app, app_mut, harness};
 
 /// Steps frames (the UI thread never waits for the dialog) until `done`.
 fn step_until(h: &mut H, what: &str, done: impl Fn(&TrackerApp) -> bool) {

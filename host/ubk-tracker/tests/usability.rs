@@ -2,45 +2,15 @@
 //! message area, file numbering, a replay's end state and its idle repaint policy, glyphs.
 #![allow(clippy::unwrap_used)] // test helpers: a failure should stop the test
 
-use egui_kittest::Harness;
 use egui_kittest::kittest::Queryable;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
-use ubk_tracker::app::{RunOptions, Tab, TrackerApp};
+use ubk_tracker::app::{Tab, TrackerApp};
 use ubk_tracker::session::Message;
 use ubk_tracker::settings::Settings;
 
-type H = Harness<'static, Option<TrackerApp>>;
-
-/// A harness whose app runs in the harness's own context (so the session's wakes reach the
-/// context that is checked for repaint requests).
-fn harness(settings: Settings) -> H {
-    let mut h = Harness::builder()
-        .with_size(egui::vec2(1280.0, 800.0))
-        .build_ui_state(
-            move |ui, app: &mut Option<TrackerApp>| {
-                if app.is_none() {
-                    *app = Some(
-                        TrackerApp::new(ui.ctx(), settings.clone(), RunOptions::default()).unwrap(),
-                    );
-                }
-                if let Some(a) = app {
-                    a.show(ui);
-                }
-            },
-            None,
-        );
-    h.step();
-    h
-}
-
-fn app(h: &H) -> &TrackerApp {
-    h.state().as_ref().unwrap()
-}
-
-fn app_mut(h: &mut H) -> &mut TrackerApp {
-    h.state_mut().as_mut().unwrap()
-}
+mod support;
+use support::{H, app, app_mut, harness};
 
 fn step_until(h: &mut H, secs: f64, what: &str, done: impl Fn(&TrackerApp) -> bool) {
     let start = Instant::now();
