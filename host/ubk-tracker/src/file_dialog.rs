@@ -251,10 +251,8 @@ pub mod dialog_program {
                         args.extend(["--save".to_owned(), "--confirm-overwrite".to_owned()]);
                     }
                     for f in &request.filters {
-                        let patterns: Vec<String> =
-                            f.extensions.iter().map(|e| format!("*.{e}")).collect();
                         args.push("--file-filter".to_owned());
-                        args.push(format!("{} | {}", f.name, patterns.join(" ")));
+                        args.push(format!("{} | {}", f.name, patterns(f)));
                     }
                     if let Some(start) = start {
                         args.push("--filename".to_owned());
@@ -272,11 +270,7 @@ pub mod dialog_program {
                     let filters: Vec<String> = request
                         .filters
                         .iter()
-                        .map(|f| {
-                            let patterns: Vec<String> =
-                                f.extensions.iter().map(|e| format!("*.{e}")).collect();
-                            format!("{} ({})", f.name, patterns.join(" "))
-                        })
+                        .map(|f| format!("{} ({})", f.name, patterns(f)))
                         .collect();
                     vec![
                         verb.to_owned(),
@@ -288,6 +282,23 @@ pub mod dialog_program {
                 }
             }
         }
+    }
+
+    /// A filter's glob patterns: `*.ext` each, `*` for the extension `*` (every file, with or
+    /// without an extension).
+    fn patterns(filter: &super::Filter) -> String {
+        let globs: Vec<String> = filter
+            .extensions
+            .iter()
+            .map(|e| {
+                if e == "*" {
+                    "*".to_owned()
+                } else {
+                    format!("*.{e}")
+                }
+            })
+            .collect();
+        globs.join(" ")
     }
 
     /// Where the dialog starts: the proposed file in the folder, the folder (with a
@@ -466,21 +477,26 @@ mod tests {
         let save = DialogRequest {
             kind: DialogKind::Save,
             title: "Export to".into(),
-            filters: vec![Filter::new("CSV", &["csv"]), Filter::new("BVH", &["bvh"])],
+            filters: vec![
+                Filter::new("CSV", &["csv"]),
+                Filter::new("BVH", &["bvh"]),
+                Filter::new("All files", &["*"]),
+            ],
             directory: Some("/data/takes".into()),
             file_name: Some("walk.csv".into()),
         };
         assert_eq!(
             DialogProgram::Zenity.args(&save).join(" "),
             "--file-selection --save --confirm-overwrite --file-filter CSV | *.csv \
-             --file-filter BVH | *.bvh --filename /data/takes/walk.csv --title Export to"
+             --file-filter BVH | *.bvh --file-filter All files | * \
+             --filename /data/takes/walk.csv --title Export to"
         );
         assert_eq!(
             DialogProgram::Kdialog.args(&save),
             [
                 "--getsavefilename",
                 "/data/takes/walk.csv",
-                "CSV (*.csv)|BVH (*.bvh)",
+                "CSV (*.csv)|BVH (*.bvh)|All files (*)",
                 "--title",
                 "Export to"
             ]
