@@ -142,8 +142,6 @@ pub struct LiveSmoother {
     arms: Sides<BlockState<4>>,
     /// The frames not yet given out, oldest first (`lag + 1` at most).
     pending: VecDeque<BodyFrame>,
-    /// The previous frame pushed, to tell a refused solve.
-    previous: Option<BodyFrame>,
 }
 
 impl LiveSmoother {
@@ -160,7 +158,6 @@ impl LiveSmoother {
             waist: BlockState::new(lag, &config),
             arms: Sides::from_fn(|_| BlockState::new(lag, &config)),
             pending: VecDeque::with_capacity(lag + 1),
-            previous: None,
         }
     }
 
@@ -198,11 +195,9 @@ impl LiveSmoother {
     /// Takes the next solved frame; returns the frame `lag` frames back, smoothed (`None`
     /// while the first `lag` frames fill the window).
     pub fn push(&mut self, frame: BodyFrame) -> Option<BodyFrame> {
-        let refused = self.previous.is_some_and(|p| {
-            p.joints.to_array().map(f64::to_bits) == frame.joints.to_array().map(f64::to_bits)
-                && frame.residual_rad.iter().all(|(_, r)| *r == 0.0)
-        });
-        self.previous = Some(frame);
+        // The solver's own flag ([`BodyFrame::refused`]): a still subject measured without
+        // noise repeats its joints too, and is measured.
+        let refused = frame.refused;
         let (config, rate, t) = (self.config, self.rate_hz, frame.t_secs);
         let waist_measured = !refused
             && !frame.gaps[Segment::Pelvis]

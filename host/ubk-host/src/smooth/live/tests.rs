@@ -1,6 +1,7 @@
 use super::*;
 use crate::smooth::tests::{RATE_HZ, model, take};
 use ubk_core::kinematics::JointVariables;
+use ubk_core::model::SegmentMap;
 use ubk_core::so3;
 
 fn run(smoother: &mut LiveSmoother, frames: &[BodyFrame]) -> Vec<BodyFrame> {
@@ -145,4 +146,46 @@ fn never_nan() {
             assert!(j.confidence.is_finite() && j.sigma_rad.is_finite());
         }
     }
+}
+
+#[test]
+fn a_perfectly_still_stream_is_measured_and_a_refused_solve_is_not() {
+    // Identical joints frame after frame with zero residuals: a still subject measured
+    // without noise. Only the solver's flag marks a refused solve, so the blocks measure
+    // σ from these frames (a guess from repeated joints took them all for refused).
+    let (frames, _) = take(1, 0.0, false, 9);
+    let still: Vec<BodyFrame> = (0..600)
+        .map(|k| BodyFrame {
+            t_secs: k as f64 / RATE_HZ,
+            residual_rad: SegmentMap::splat(0.0),
+            ..frames[0]
+        })
+        .collect();
+    let mut s = LiveSmoother::new(3, RATE_HZ, model());
+    let out = run(&mut s, &still);
+    assert!(
+        s.sigma_rad().iter().all(Option::is_some),
+        "{:?}",
+        s.sigma_rad()
+    );
+    for (a, b) in out.iter().zip(&still) {
+        for (x, y) in a.joints.to_array().iter().zip(b.joints.to_array()) {
+            assert!((x - y).abs() < 1e-9);
+        }
+    }
+    // The same stream with every frame flagged refused measures nothing.
+    let refused: Vec<BodyFrame> = still
+        .iter()
+        .map(|f| BodyFrame {
+            refused: true,
+            ..*f
+        })
+        .collect();
+    let mut r = LiveSmoother::new(3, RATE_HZ, model());
+    run(&mut r, &refused);
+    assert!(
+        r.sigma_rad().iter().all(Option::is_none),
+        "{:?}",
+        r.sigma_rad()
+    );
 }
