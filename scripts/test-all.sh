@@ -216,7 +216,10 @@ end_step
 # ubk-core's default features off; the boards' release builds compile and link them too.
 # `ubk bench firmware` runs QEMU under an instruction-counting plugin: its figures are
 # instruction counts, which the job's low priority does not change.
-bg_start "firmware: boards (format, clippy, release builds, sizes), no_std gate, M3 cost" \
+# The docs go with the firmware: measured, the firmware job took 73 s and the fuzz job with
+# the docs 200 s (fuzz build 54 s, run 61 s, docs 85 s), so the whole run waited on the
+# second job alone.
+bg_start "firmware: boards (format, clippy, release builds, sizes), no_std gate, M3 cost; docs" \
   bash -c '
     set -euo pipefail
     bash firmware/scripts/ci.sh boards
@@ -226,13 +229,13 @@ bg_start "firmware: boards (format, clippy, release builds, sizes), no_std gate,
     CARGO_TARGET_DIR="$1/no-std-gate" cargo check --locked -p ubk-proto -p ubk-drivers \
       --target thumbv7m-none-eabi
     UBK_BIN="$1/debug/ubk" bash firmware/scripts/ci.sh bench
+    echo "==> docs: cargo doc, warnings are errors"
+    RUSTDOCFLAGS="-D warnings" CARGO_TARGET_DIR="$1/ci-doc" cargo doc --workspace --no-deps --locked
   ' _ "$target_dir"
-bg_start "fuzz (the ubk-proto decoder for 60 s, cargo-fuzz on nightly); docs" \
+bg_start "fuzz (the ubk-proto decoder for 60 s, cargo-fuzz on nightly)" \
   bash -c '
     set -euo pipefail
     bash scripts/fuzz-proto.sh 60
-    echo "==> docs: cargo doc, warnings are errors"
-    RUSTDOCFLAGS="-D warnings" CARGO_TARGET_DIR="$1/ci-doc" cargo doc --workspace --no-deps --locked
   ' _ "$target_dir"
 
 bg_wait 0

@@ -92,9 +92,9 @@ pub struct PortRefusion {
     pub compared: usize,
     /// See [`PortRefusion::compared`].
     pub identical: usize,
-    /// The largest angle between a compared board sample and its re-fused one (degrees),
-    /// once the re-fused filter has its first inclination and heading.
-    pub max_difference_deg: f64,
+    /// The largest angle between a compared board sample and its re-fused one, rad, once
+    /// the re-fused filter has its first inclination and heading.
+    pub max_difference_rad: f64,
 }
 
 impl core::fmt::Display for PortRefusion {
@@ -141,7 +141,9 @@ impl core::fmt::Display for PortRefusion {
             write!(
                 f,
                 ", {} of {} board samples identical (largest difference {:.2}°)",
-                self.identical, self.compared, self.max_difference_deg
+                self.identical,
+                self.compared,
+                self.max_difference_rad.to_degrees()
             )?;
         }
         Ok(())
@@ -320,7 +322,7 @@ fn refuse_port(
         gyro_scale: None,
         compared: 0,
         identical: 0,
-        max_difference_deg: 0.0,
+        max_difference_rad: 0.0,
     };
     let mut frames = HashMap::new();
     let Some(rate_hz) = report.rate_hz else {
@@ -420,8 +422,8 @@ fn refuse_port(
                 // Before its first accelerometer window and magnetometer sample the re-fused
                 // filter has no inclination or heading yet, which says nothing about
                 // agreement.
-                let angle = angle_between_deg(board, &packed);
-                report.max_difference_deg = report.max_difference_deg.max(angle);
+                let angle = angle_between_rad(board, &packed);
+                report.max_difference_rad = report.max_difference_rad.max(angle);
             }
         }
         if let Ok(n) = encode_frame(&Message::Sample(sample), &mut buf) {
@@ -432,14 +434,14 @@ fn refuse_port(
 }
 
 /// The rotation angle between two packed orientations (degrees).
-fn angle_between_deg(a: &PackedQuaternion, b: &PackedQuaternion) -> f64 {
+fn angle_between_rad(a: &PackedQuaternion, b: &PackedQuaternion) -> f64 {
     let (a, b) = (a.unpack().to_wxyz(), b.unpack().to_wxyz());
     let dot: f64 = a
         .iter()
         .zip(&b)
         .map(|(x, y)| f64::from(*x) * f64::from(*y))
         .sum();
-    2.0 * dot.abs().min(1.0).acos().to_degrees()
+    2.0 * dot.abs().min(1.0).acos()
 }
 
 /// Samples the board took between `prev` and `next` that the recording lacks. The sequence
@@ -888,6 +890,6 @@ mod tests {
         let r = &reports[0];
         assert_eq!(r.raw_samples, n, "{r}");
         assert_eq!((r.compared, r.identical), (n, n), "{r}");
-        assert_eq!(r.max_difference_deg, 0.0, "{r}");
+        assert_eq!(r.max_difference_rad, 0.0, "{r}");
     }
 }

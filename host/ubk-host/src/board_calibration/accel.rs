@@ -55,10 +55,10 @@ pub struct StillPeriod {
 pub struct AccelFitLimits {
     /// Fewest distinct still orientations.
     pub min_orientations: usize,
-    /// Two still means closer than this count as one orientation, degrees.
-    pub distinct_deg: f64,
-    /// Each of ±x, ±y, ±z must point within this of up at some still moment, degrees.
-    pub axis_up_within_deg: f64,
+    /// Two still means closer than this count as one orientation, rad.
+    pub distinct_rad: f64,
+    /// Each of ±x, ±y, ±z must point within this of up at some still moment, rad.
+    pub axis_up_within_rad: f64,
     /// Largest RMS of `|corrected|/g − 1` over the still moments, %.
     pub max_residual_pct: f64,
     /// Largest plausible offset, as a fraction of g.
@@ -71,8 +71,8 @@ impl Default for AccelFitLimits {
     fn default() -> Self {
         Self {
             min_orientations: 6,
-            distinct_deg: 20.0,
-            axis_up_within_deg: 60.0,
+            distinct_rad: 20f64.to_radians(),
+            axis_up_within_rad: 60f64.to_radians(),
             max_residual_pct: 0.5,
             max_offset_g: 0.5,
             max_scale_error: 0.15,
@@ -294,18 +294,18 @@ pub fn fit_with(
         .iter()
         .filter_map(|m| m.try_normalize(1e-9))
         .collect();
-    let distinct = distinct_orientations(&directions, limits.distinct_deg.to_radians().cos());
+    let distinct = distinct_orientations(&directions, limits.distinct_rad.cos());
     let need = limits.min_orientations.max(6);
     if distinct < need {
         return Err(AccelFitError::TooFewOrientations { distinct, need });
     }
-    let up_cos = limits.axis_up_within_deg.to_radians().cos();
+    let up_cos = limits.axis_up_within_rad.cos();
     for (k, axis) in AXES.iter().enumerate() {
         let sign = if k % 2 == 0 { 1.0 } else { -1.0 };
         if !directions.iter().any(|u| sign * u[k / 2] >= up_cos) {
             return Err(AccelFitError::AxisNeverUp {
                 axis,
-                within_deg: limits.axis_up_within_deg,
+                within_deg: limits.axis_up_within_rad.to_degrees(),
             });
         }
     }
