@@ -254,5 +254,22 @@ pub fn frame_quality(
     }
 }
 
+/// [`frame_quality`] of a solved frame from its own residuals and flags: how a smoother
+/// redoes a frame's quality with its σ and ratios.
+pub fn quality_of(
+    frame: &crate::pipeline::BodyFrame,
+    noise_rad: f64,
+    smoothed: Option<&SmoothedRatios>,
+) -> FrameQuality {
+    frame_quality(
+        &frame.residual_rad,
+        &frame.gaps,
+        &frame.mag_disturbed,
+        &frame.rest,
+        noise_rad,
+        smoothed,
+    )
+}
+
 #[cfg(test)]
 mod tests;

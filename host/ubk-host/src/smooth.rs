@@ -187,14 +187,7 @@ fn smooth_windowed(
             BodyFrame {
                 joints: q,
                 pose: forward(model, &pelvis, &q),
-                quality: confidence::frame_quality(
-                    &f.residual_rad,
-                    &f.gaps,
-                    &f.mag_disturbed,
-                    &f.rest,
-                    noise_rad,
-                    Some(ratios),
-                ),
+                quality: confidence::quality_of(f, noise_rad, Some(ratios)),
                 ..*f
             }
         })

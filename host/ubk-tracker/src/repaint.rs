@@ -100,6 +100,8 @@ impl RepaintPacer {
 
 #[cfg(test)]
 mod tests {
+    use super::*;
+
     #[test]
     fn a_software_rasteriser_is_paced_at_the_lower_rate() {
         assert_eq!(
@@ -116,8 +118,6 @@ mod tests {
         );
         assert_eq!(live_repaint_hz(None), LIVE_REPAINT_HZ);
     }
-
-    use super::*;
 
     #[test]
     fn data_asks_once_per_frame_and_never_sooner_than_the_interval() {

@@ -292,14 +292,7 @@ impl LiveSmoother {
                 &frame.pose.world_from_segment[Segment::Pelvis],
                 &joints,
             ),
-            quality: confidence::frame_quality(
-                &frame.residual_rad,
-                &frame.gaps,
-                &frame.mag_disturbed,
-                &frame.rest,
-                noise,
-                Some(&ratios),
-            ),
+            quality: confidence::quality_of(&frame, noise, Some(&ratios)),
             ..frame
         }
     }

@@ -256,14 +256,7 @@ fn the_smoother_s_covariance_reaches_the_confidence() {
         .copied()
         .fold(0.0, f64::max);
     let f = &frames[k];
-    let alone = crate::confidence::frame_quality(
-        &f.residual_rad,
-        &f.gaps,
-        &f.mag_disturbed,
-        &f.rest,
-        noise,
-        None,
-    );
+    let alone = crate::confidence::quality_of(f, noise, None);
     for (a, b) in [
         (alone.elbow.right, smoothed[k].quality.elbow.right),
         (alone.shoulder.left, smoothed[k].quality.shoulder.left),
