@@ -282,6 +282,8 @@ pub struct Motion {
     script: MotionScript,
     keys: Vec<Key>,
     sway: [(f64, f64, f64); JointVariables::COUNT],
+    /// The functional step performed after the neutral window ([`Motion::with_functional_step`]).
+    functional_step: Option<Directed>,
 }
 
 impl Motion {
@@ -300,7 +302,12 @@ impl Motion {
                 rng.range(0.0, core::f64::consts::TAU),
             )
         });
-        Self { script, keys, sway }
+        Self {
+            script,
+            keys,
+            sway,
+            functional_step: None,
+        }
     }
 
     /// The same motion with a T-pose between the neutral window and the script's movement
@@ -357,6 +364,25 @@ impl Motion {
         self
     }
 
+    /// The same motion with the functional calibration step between the neutral window and
+    /// the script's movement: the subject bends and straightens both elbows while swinging
+    /// the upper arms ([`Direction::ElbowMotion`], as the tracker's wizard asks for it),
+    /// blended in and out over [`DIRECTION_BLEND_SECS`]. Everything after the neutral window
+    /// is [`FUNCTIONAL_PREFIX_SECS`] later. Applied after [`Motion::with_t_pose`], the step
+    /// comes first and the T-pose after it.
+    pub fn with_functional_step(mut self) -> Self {
+        let motion_secs = FUNCTIONAL_PREFIX_SECS - DIRECTION_BLEND_SECS;
+        // The elbow motion draws no pose error (only held poses do).
+        let mut unused = SimRng::new(0);
+        self.functional_step = Directed::new(
+            Direction::ElbowMotion { secs: motion_secs },
+            STATIC_SECS,
+            0.0,
+            &mut unused,
+        );
+        self
+    }
+
     /// The script.
     pub fn script(&self) -> MotionScript {
         self.script
@@ -364,12 +390,31 @@ impl Motion {
 
     /// Length of the script, seconds (it holds its last posture afterwards).
     pub fn duration_secs(&self) -> f64 {
-        self.keys.last().map_or(0.0, |k| k.t_secs)
+        let prefix = if self.functional_step.is_some() {
+            FUNCTIONAL_PREFIX_SECS
+        } else {
+            0.0
+        };
+        self.keys.last().map_or(0.0, |k| k.t_secs) + prefix
     }
 
     /// The pose at `t_secs`. The pelvis stays fixed (the paper's grounded segment), facing
     /// world north-east so that heading is not trivially zero.
     pub fn pose_at(&self, t_secs: f64) -> ScriptPose {
+        let Some(step) = &self.functional_step else {
+            return self.script_pose_at(t_secs);
+        };
+        // The script waits in its neutral pose while the step runs, then resumes.
+        let script_secs = if t_secs <= STATIC_SECS {
+            t_secs
+        } else {
+            (t_secs - FUNCTIONAL_PREFIX_SECS).max(STATIC_SECS)
+        };
+        step.apply(t_secs, self.script_pose_at(script_secs))
+    }
+
+    /// The script's own pose at `t_secs` (no functional step).
+    fn script_pose_at(&self, t_secs: f64) -> ScriptPose {
         let after = self.keys.partition_point(|k| k.t_secs <= t_secs);
         let mut q = match (
             after.checked_sub(1).and_then(|i| self.keys.get(i)),
@@ -419,6 +464,10 @@ pub enum Direction {
 
 /// How long the subject takes to get into a directed pose or motion, and back, seconds.
 pub const DIRECTION_BLEND_SECS: f64 = 1.0;
+
+/// Length of the functional step of [`Motion::with_functional_step`], blends included:
+/// 10 s of elbow motion, as the tracker's wizard asks for, and a second to get into it.
+pub const FUNCTIONAL_PREFIX_SECS: f64 = 11.0;
 
 /// Sway while holding a directed pose: amplitude (rad) and frequency (Hz). A person never
 /// holds perfectly still; about a third of a degree moves the sub-window means by far less
@@ -877,6 +926,39 @@ mod tests {
         let a = plain.pose_at(t).joints.shoulder.right;
         let b = with.pose_at(t + T_POSE_PREFIX_SECS).joints.shoulder.right;
         assert!((a - b).norm() < 0.05, "{a} vs {b}");
+    }
+
+    #[test]
+    fn the_functional_step_bends_both_elbows_then_the_script_resumes_unchanged() {
+        let plain = Motion::new(MotionScript::ArmsOverHead);
+        let with = Motion::new(MotionScript::ArmsOverHead).with_functional_step();
+        let shift = FUNCTIONAL_PREFIX_SECS;
+        assert!((with.duration_secs() - plain.duration_secs() - shift).abs() < 1e-12);
+        // The neutral window is untouched.
+        for t in [0.0, 1.0, STATIC_SECS] {
+            assert_eq!(with.pose_at(t), plain.pose_at(t));
+        }
+        // Both elbows bend well during the step.
+        let mut largest = Sides::from_fn(|_| 0.0_f64);
+        let mut t = STATIC_SECS;
+        while t < STATIC_SECS + shift {
+            let j = with.pose_at(t).joints;
+            for side in Side::ALL {
+                largest[side] = largest[side].max(j.elbow_rad[side]);
+            }
+            t += 0.05;
+        }
+        for side in Side::ALL {
+            assert!(
+                largest[side] > deg(80.0),
+                "{side:?}: {}°",
+                largest[side].to_degrees()
+            );
+        }
+        // Afterwards the script, exactly, later by the step.
+        for t in [STATIC_SECS + 0.5, STATIC_SECS + 4.0, plain.duration_secs()] {
+            assert_eq!(with.pose_at(t + shift), plain.pose_at(t), "{t}");
+        }
     }
 
     #[test]

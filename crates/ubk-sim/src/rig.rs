@@ -53,6 +53,9 @@ pub struct RigConfig {
     /// Insert a T-pose after the neutral window ([`Motion::with_t_pose`]), for a two-pose
     /// calibration.
     pub t_pose_prefix: bool,
+    /// The subject performs the functional calibration step (both elbows bent and
+    /// straightened) after the neutral window ([`Motion::with_functional_step`]).
+    pub functional_prefix: bool,
     /// How far the subject's T-pose is from the ideal one, degrees rms per joint angle
     /// ([`Motion::with_t_pose`]); default [`T_POSE_IMPRECISION_DEG`].
     pub t_pose_imprecision_deg: f64,
@@ -84,6 +87,7 @@ impl RigConfig {
             fusion: FusionConfig::DEFAULT,
             per_sensor_errors: None,
             t_pose_prefix: false,
+            functional_prefix: false,
             t_pose_imprecision_deg: T_POSE_IMPRECISION_DEG,
             calibration_pose_error_deg: 0.0,
             board_calibrations: Vec::new(),
@@ -116,6 +120,11 @@ impl Rig {
         let motion = Motion::new(config.script);
         let motion = if config.t_pose_prefix {
             motion.with_t_pose(config.seed, config.t_pose_imprecision_deg)
+        } else {
+            motion
+        };
+        let motion = if config.functional_prefix {
+            motion.with_functional_step()
         } else {
             motion
         };

@@ -26,9 +26,15 @@
 //! measures the offsets ([`calib::calibrate_two_poses`]); the pipeline applies them as
 //! [`CalibrationOutcome::alignment`].
 
-use ubk_core::calib::hinge::{HingeAxes, HingeError, RelativeAxisAccumulator};
-use ubk_core::calib::{self, ElbowAxisCalibration, Heading, StaticPose};
-use ubk_core::model::{BodyModel, Segment, SegmentMap, Side, Sides};
+mod functional;
+
+pub use functional::{
+    ElbowHeading, ElbowReport, FunctionalOutcome, HeadingKept, MAX_ELBOW_HEADING_CORRECTION_RAD,
+    apply_elbow_axes, describe_elbow, describe_heading, elbow_axes, functional_calibration,
+    functional_elbows, functional_elbows_with_gaps,
+};
+use ubk_core::calib::{self, Heading, StaticPose};
+use ubk_core::model::{BodyModel, Segment, SegmentMap};
 use ubk_core::types::{Quat, Vec3};
 
 /// The largest drift (rad, 4°) between two sub-window means of one sensor of a still
@@ -80,6 +86,10 @@ pub struct CalibrationOutcome {
     pub alignment: SegmentMap<Quat>,
     /// The mean sensor orientations over the window (raw readings, before any alignment).
     pub mean_world_from_sensor: SegmentMap<Quat>,
+    /// The pose held in the window (for a two-pose calibration, the first).
+    pub pose: StaticPose,
+    /// A two-pose calibration ([`two_pose_outcome`]).
+    pub two_pose: bool,
 }
 
 /// Collects the static window frame by frame.
@@ -270,6 +280,8 @@ impl CalibrationCollector {
             still,
             alignment: SegmentMap::splat(Quat::identity()),
             mean_world_from_sensor: mean,
+            pose: self.pose,
+            two_pose: false,
         }
     }
 }
@@ -322,60 +334,9 @@ pub fn two_pose_outcome(
         still,
         alignment: calibration.map_or(SegmentMap::splat(Quat::identity()), |c| c.alignment),
         mean_world_from_sensor: *n,
+        pose: first.pose,
+        two_pose: true,
     }
-}
-
-/// One arm's functional elbow step ([`functional_elbows`]).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct ElbowReport {
-    /// The hinge axes in the two sensors' frames, with the quality figures.
-    pub axes: HingeAxes,
-    /// The axis in the upper-arm frame and the turned mounts.
-    pub calibration: ElbowAxisCalibration,
-}
-
-/// The functional step for both elbows: estimates each elbow's hinge axis from the take's
-/// sensor orientations (`world_from_sensor` per frame, one common world frame) and, from the
-/// static-pose mounts of `model`, the elbow axis in the upper-arm frame and the arm mounts
-/// ([`calib::functional_elbow`]). An arm whose motion was too small or not a hinge keeps
-/// `model`'s axis and mounts; its entry says why.
-pub fn functional_elbows<'a>(
-    model: &BodyModel,
-    frames: impl IntoIterator<Item = &'a SegmentMap<Quat>>,
-) -> (BodyModel, Sides<Result<ElbowReport, HingeError>>) {
-    static NO_GAPS: SegmentMap<bool> = SegmentMap([false; Segment::COUNT]);
-    functional_elbows_with_gaps(model, frames.into_iter().map(|f| (f, &NO_GAPS)))
-}
-
-/// [`functional_elbows`] over frames with gap flags (a recording's, as the pipeline solved
-/// them): an arm skips every frame where either of its two sensors has a gap, since a held
-/// or extrapolated reading against a moving one reads as elbow motion that never happened.
-pub fn functional_elbows_with_gaps<'a>(
-    model: &BodyModel,
-    frames: impl IntoIterator<Item = (&'a SegmentMap<Quat>, &'a SegmentMap<bool>)>,
-) -> (BodyModel, Sides<Result<ElbowReport, HingeError>>) {
-    let mut acc = Sides::from_fn(|_| RelativeAxisAccumulator::new());
-    for (f, gaps) in frames {
-        for side in Side::ALL {
-            let (ua, fa) = (side.upper_arm(), side.forearm());
-            if !(gaps[ua] || gaps[fa]) {
-                acc[side].push(&f[ua], &f[fa]);
-            }
-        }
-    }
-    let mut out = *model;
-    let reports = Sides::from_fn(|side| {
-        let axes = acc[side].estimate()?;
-        let c = calib::functional_elbow(model, side, &model.segment_from_sensor, &axes);
-        out.arms[side].elbow_axis_in_upper_arm = c.axis_in_upper_arm;
-        out.segment_from_sensor[side.upper_arm()] = c.upper_arm_from_sensor;
-        out.segment_from_sensor[side.forearm()] = c.forearm_from_sensor;
-        Ok(ElbowReport {
-            axes,
-            calibration: c,
-        })
-    });
-    (out, reports)
 }
 
 /// A sensor's name for people (`right forearm`), by its segment.
@@ -387,32 +348,6 @@ pub fn sensor_name(s: Segment) -> &'static str {
         Segment::UpperArmL => "left upper-arm",
         Segment::ForearmR => "right forearm",
         Segment::ForearmL => "left forearm",
-    }
-}
-
-/// One line on one arm's functional step, as `ubk solve` and the live calibration report it.
-pub fn describe_elbow(side: Side, report: &Result<ElbowReport, HingeError>) -> String {
-    let arm = match side {
-        Side::Right => "right",
-        Side::Left => "left",
-    };
-    match report {
-        Ok(r) => {
-            let a = r.calibration.axis_in_upper_arm;
-            format!(
-                "{arm} elbow axis in the upper arm ({:.3}, {:.3}, {:.3}), {:.1}° from the model's; \
-                 the two sensors agree within {:.1}°; off-axis ratio {:.2} over {} pairs \
-                 (0 is an ideal hinge)",
-                a.x,
-                a.y,
-                a.z,
-                r.calibration.change_rad.to_degrees(),
-                r.calibration.disagreement_rad.to_degrees(),
-                r.axes.off_axis_ratio,
-                r.axes.samples
-            )
-        }
-        Err(e) => format!("{arm} elbow keeps the model's axis and the static mounts: {e}"),
     }
 }
 
@@ -664,7 +599,7 @@ mod tests {
         assert!((right.calibration.change_rad - 0.25).abs() < 1e-9);
         assert!(matches!(
             reports.left,
-            Err(HingeError::TooLittleMotion { .. })
+            Err(ubk_core::calib::hinge::HingeError::TooLittleMotion { .. })
         ));
         assert_eq!(m.arms.left, host.arms.left);
     }

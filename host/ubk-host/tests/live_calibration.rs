@@ -6,6 +6,7 @@
 
 use std::time::{Duration, Instant};
 use ubk_core::model::BodyModel;
+use ubk_host::calibration::ElbowHeading;
 use ubk_host::live::{
     BoardRunPhase, CalibrationPlan, CalibrationPoses, CalibrationState, LinkState, LiveSession,
     SourceConfig,
@@ -73,23 +74,34 @@ fn the_simulated_subject_follows_an_n_pose_calibration_while_its_script_moves() 
 }
 
 #[test]
-fn n_then_t_with_the_functional_step_measures_offsets_and_both_elbow_axes() {
+fn the_functional_step_after_an_n_pose_gives_both_elbow_axes_and_the_heading() {
     let s = start(MotionScript::ArmStill, 7);
-    let mut plan = CalibrationPlan::parse_steps("nt+functional").unwrap();
+    let mut plan = CalibrationPlan::parse_steps("n+functional").unwrap();
     plan.countdown_secs = 1.5;
     plan.functional_secs = 10.0;
-    assert_eq!(plan.poses, CalibrationPoses::NThenT);
+    assert_eq!(plan.poses, CalibrationPoses::NPose);
     s.calibrate_plan(plan).unwrap();
     let (state, _) = wait(&s, 40.0);
     let CalibrationState::Done(report) = state else {
         panic!("{state:?}");
     };
-    assert_eq!(report.poses, CalibrationPoses::NThenT);
     let functional = report.functional.expect("the functional step ran");
     for side in ubk_core::model::Side::ALL {
         let r = functional[side].as_ref().expect("an axis per elbow");
         assert!(r.axes.off_axis_ratio < 0.5, "{side:?}: {r:?}");
     }
+    // The heading from both elbows: the simulated subject faces 40° (its trunk straps are
+    // worn about 2° rms off, its boards' headings a degree or two apart).
+    let Some(ElbowHeading::FromElbows { heading_rad, .. }) = report.functional_heading else {
+        panic!("{:?}", report.functional_heading);
+    };
+    assert_eq!(report.heading_rad, heading_rad);
+    assert!(
+        (heading_rad.to_degrees() - 40.0).abs() < 4.0,
+        "{}",
+        heading_rad.to_degrees()
+    );
+    assert!(report.heading_source().contains("elbow axes"));
     // The model in use has the estimated elbow axes.
     let m = s.body_model();
     let right = functional.right.unwrap().calibration.axis_in_upper_arm;

@@ -213,14 +213,11 @@ pub fn drift_text(drift: Option<Drift>) -> String {
 
 /// Where the report's heading came from, in a sentence.
 pub fn heading_text(report: &CalibrationReport) -> String {
-    if report.heading_from_trunk_sensors {
-        format!(
-            "Heading {:.1}°, from the pelvis and torso sensors (assumed worn as the body model says: belt and vest facing forward)",
-            report.heading_rad.to_degrees()
-        )
-    } else {
-        format!("Heading {:.1}°, as stated", report.heading_rad.to_degrees())
-    }
+    format!(
+        "Heading {:.1}°, {}",
+        report.heading_rad.to_degrees(),
+        report.heading_source()
+    )
 }
 
 /// The functional step's lines, one per arm, if it ran.
@@ -249,6 +246,7 @@ mod tests {
             poses: CalibrationPoses::NPose,
             heading_offset_rad: SegmentMap::splat(0.0),
             functional: None,
+            functional_heading: None,
         }
     }
 

@@ -16,7 +16,9 @@ use ubk_core::types::Quat;
 use ubk_core::types::Vec3;
 use ubk_host::capture::Capture;
 use ubk_host::offline::{solve_capture, solve_capture_two_pose};
-use ubk_sim::motion::{MotionScript, STATIC_SECS, T_POSE_PREFIX_SECS, T_POSE_WINDOW_SECS};
+use ubk_sim::motion::{
+    FUNCTIONAL_PREFIX_SECS, MotionScript, STATIC_SECS, T_POSE_PREFIX_SECS, T_POSE_WINDOW_SECS,
+};
 use ubk_sim::rig::{OfflineRun, Rig, RigConfig};
 use ubk_sim::subject::nominal_placements;
 
@@ -39,10 +41,14 @@ pub struct Args {
     /// joint (spherical joints about a random axis, elbows flexed).
     #[arg(long, default_value_t = 0.0)]
     pub pose_error_deg: f64,
-    /// After the static calibration, the functional step: each elbow's hinge axis and the
-    /// arm mounts from the take's motion (`ubk_host::calibration::functional_elbows`).
+    /// Leave out the functional step. By default the subject bends and straightens both
+    /// elbows for 10 s after the neutral pose, as the tracker's wizard and docs/CALIBRATION.md
+    /// ask, and the host estimates each elbow's hinge axis, the arm mounts and the subject's
+    /// heading from it (`ubk_host::calibration::functional_calibration`); with this flag the
+    /// heading comes from the trunk sensors' nominal mounts and nothing is estimated from
+    /// motion.
     #[arg(long)]
-    pub functional: bool,
+    pub no_functional: bool,
     /// The boards' own sensor calibration: `calibrated` (the default) simulates boards with
     /// their raw hard/soft iron and accelerometer errors that were calibrated the way the
     /// README tells users (`ubk calibrate-boards`: a 20 s tumble each, fitted on the host and
@@ -211,6 +217,7 @@ pub fn run_experiment(
     config.errors = boards.errors;
     config.board_calibrations = boards.calibrations.clone();
     config.t_pose_prefix = protocol == Protocol::TwoPose;
+    config.functional_prefix = functional;
     config.t_pose_imprecision_deg = t_pose_imprecision_deg;
     config.calibration_pose_error_deg = pose_error_deg;
     let run = OfflineRun::generate(&config, None)
@@ -223,20 +230,30 @@ pub fn run_experiment(
     host_model =
         host_model.with_mounts(nominal_placements(&host_model).map(|_, p| p.segment_from_sensor));
     let n_window = (0.5, STATIC_SECS - 0.5);
+    // The functional step comes right after the neutral window; a T-pose after it.
+    let step_secs = if functional {
+        FUNCTIONAL_PREFIX_SECS
+    } else {
+        0.0
+    };
     let (frames, calib) = match protocol {
         Protocol::OnePose => solve_capture(&capture, &host_model, Some(n_window), &mut |_| {}),
         Protocol::TwoPose => solve_capture_two_pose(
             &capture,
             &host_model,
             n_window,
-            T_POSE_WINDOW_SECS,
+            (
+                T_POSE_WINDOW_SECS.0 + step_secs,
+                T_POSE_WINDOW_SECS.1 + step_secs,
+            ),
             &mut |_| {},
         ),
     };
-    let compare_from = match protocol {
-        Protocol::OnePose => STATIC_SECS,
-        Protocol::TwoPose => STATIC_SECS + T_POSE_PREFIX_SECS,
-    };
+    let compare_from = step_secs
+        + match protocol {
+            Protocol::OnePose => STATIC_SECS,
+            Protocol::TwoPose => STATIC_SECS + T_POSE_PREFIX_SECS,
+        };
     if !calib.as_ref().is_some_and(|c| c.still) {
         anyhow::bail!(
             "{}: calibration rejected (largest rotation rate {:.1}°/s)",
@@ -245,11 +262,21 @@ pub fn run_experiment(
         );
     }
     let calibrated = calib.as_ref().and_then(|c| c.model);
-    let (frames, solved_with) = match (functional, calibrated) {
-        (true, Some(calibrated)) => {
-            let streamed = streamed_orientations(&config)?;
-            let (m, _) = ubk_host::calibration::functional_elbows(&calibrated, &streamed);
-            (solve_capture(&capture, &m, None, &mut |_| {}).0, m)
+    let (frames, solved_with) = match (functional, calibrated, calib.as_ref()) {
+        (true, Some(calibrated), Some(outcome)) => {
+            // The step's own seconds, as the wizard collects them (the experiment after it
+            // is not part of the calibration).
+            let streamed = streamed_orientations(&config, STATIC_SECS + step_secs)?;
+            let no_gaps = SegmentMap::splat(false);
+            let f = ubk_host::calibration::functional_calibration(
+                &calibrated,
+                outcome,
+                streamed.iter().map(|q| (q, &no_gaps)),
+            );
+            (
+                solve_capture(&capture, &f.model, None, &mut |_| {}).0,
+                f.model,
+            )
         }
         _ => (frames, calibrated.unwrap_or(host_model)),
     };
@@ -318,13 +345,17 @@ pub fn run_experiment(
     })
 }
 
-/// Every board's streamed orientation at every tick where all six streamed (the same run
-/// again at the boards, without the link): what the functional step reads.
-fn streamed_orientations(config: &RigConfig) -> anyhow::Result<Vec<SegmentMap<Quat>>> {
+/// Every board's streamed orientation at every tick up to `until_secs` where all six
+/// streamed (the same run again at the boards, without the link): what the functional step
+/// reads.
+fn streamed_orientations(
+    config: &RigConfig,
+    until_secs: f64,
+) -> anyhow::Result<Vec<SegmentMap<Quat>>> {
     let mut config = config.clone();
     config.autostart = true;
     let mut rig = Rig::new(&config).ok_or_else(|| anyhow::anyhow!("could not build the rig"))?;
-    let duration = rig.subject.motion().duration_secs();
+    let duration = rig.subject.motion().duration_secs().min(until_secs);
     let mut out = Vec::new();
     while rig.now_secs() < duration {
         let (_, samples) = rig.tick();
@@ -426,7 +457,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             protocol,
             args.t_pose_imprecision_deg,
             args.pose_error_deg,
-            args.functional,
+            !args.no_functional,
             &boards,
             args.smooth,
         )?);
@@ -447,7 +478,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     println!(
         "calibration pose error {}° per joint, functional step {}, {}",
         args.pose_error_deg,
-        if args.functional { "on" } else { "off" },
+        if args.no_functional {
+            "off (heading from the trunk sensors)"
+        } else {
+            "on (elbow axes, arm mounts and heading from 10 s of elbow motion)"
+        },
         if args.smooth {
             "smoothed (offline smoother)"
         } else {
@@ -496,7 +531,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         "max_joint_rms_deg": max_joint,
         "calibration": protocol_name,
         "pose_error_deg": args.pose_error_deg,
-        "functional": args.functional,
+        "functional": !args.no_functional,
         "smoothed": args.smooth,
         "boards": match args.boards {
             Boards::Calibrated => "calibrated",

@@ -175,11 +175,7 @@ fn calibrate(
             eprintln!(
                 "calibrated: subject heading {:.1}° ({}), largest motion {:.1}°/s, largest drift {:.1}°",
                 report.heading_rad.to_degrees(),
-                if report.heading_from_trunk_sensors {
-                    "from the pelvis and torso sensors, worn as the body model says"
-                } else {
-                    "as stated"
-                },
+                report.heading_source(),
                 report.max_motion_rad_s.to_degrees(),
                 report.largest_drift_rad.to_degrees()
             );

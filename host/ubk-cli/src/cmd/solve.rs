@@ -9,7 +9,8 @@ use ubk_core::model::{BodyModel, Segment, SegmentMap, Side, Sides};
 use ubk_core::types::Quat;
 use ubk_host::calibration::{
     CalibrationCollector, CalibrationOutcome, ElbowReport, Facing, MAX_STILL_DRIFT_RAD,
-    describe_elbow, functional_elbows, functional_elbows_with_gaps,
+    describe_elbow, describe_heading, functional_calibration, functional_elbows,
+    functional_elbows_with_gaps,
 };
 use ubk_host::capture::Capture;
 use ubk_host::export::{ExportFormat, export_file};
@@ -519,10 +520,17 @@ fn solve_recording(
         ]
     } else {
         // From the very orientations the solve gave the IK, each arm skipping its gaps.
-        let (m, lines) = functional_lines(functional_elbows_with_gaps(
-            &used,
-            inputs.iter().map(|f| (&f.world_from_sensor, &f.gaps)),
-        ));
+        let frames_with_gaps = inputs.iter().map(|f| (&f.world_from_sensor, &f.gaps));
+        let (m, lines) = match calibration.as_ref() {
+            // With this take's static window, the elbows also tell the subject's heading.
+            Some(outcome) => {
+                let f = functional_calibration(&used, outcome, frames_with_gaps);
+                let (m, mut lines) = functional_lines((f.model, f.elbows));
+                lines.push(format!("functional: {}", describe_heading(&f.heading)));
+                (m, lines)
+            }
+            None => functional_lines(functional_elbows_with_gaps(&used, frames_with_gaps)),
+        };
         if m != used {
             used = m;
             frames = solve(&used, None, false, progress).frames;

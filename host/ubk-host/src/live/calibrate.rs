@@ -9,8 +9,8 @@ use super::{
     SIMULATOR_SETTLE_SECS,
 };
 use crate::calibration::{
-    CalibrationCollector, CalibrationOutcome, MAX_STILL_DRIFT_RAD, functional_elbows, sensor_name,
-    two_pose_outcome,
+    CalibrationCollector, CalibrationOutcome, ElbowHeading, MAX_STILL_DRIFT_RAD,
+    functional_calibration, sensor_name, two_pose_outcome,
 };
 use ubk_core::model::{BodyModel, Segment, SegmentMap};
 use ubk_core::types::Quat;
@@ -245,12 +245,21 @@ impl CalibrationRun {
             Phase::Motion { frames, .. } => Some(frames.as_slice()),
             _ => None,
         };
-        let (model, functional) = match frames {
+        let (model, functional, functional_heading) = match frames {
             Some(f) => {
-                let (m, reports) = functional_elbows(&static_model, f);
-                (m, Some(reports))
+                static NO_GAPS: SegmentMap<bool> = SegmentMap([false; Segment::COUNT]);
+                let outcome = functional_calibration(
+                    &static_model,
+                    &static_outcome,
+                    f.iter().map(|q| (q, &NO_GAPS)),
+                );
+                (outcome.model, Some(outcome.elbows), Some(outcome.heading))
             }
-            None => (static_model, None),
+            None => (static_model, None, None),
+        };
+        let heading_rad = match functional_heading {
+            Some(ElbowHeading::FromElbows { heading_rad, .. }) => heading_rad,
+            _ => static_outcome.heading_rad,
         };
         let largest_drift_rad = self
             .windows
@@ -261,7 +270,7 @@ impl CalibrationRun {
             mount_correction_rad: SegmentMap::from_fn(|s| {
                 self.model.segment_from_sensor[s].angle_to(&model.segment_from_sensor[s])
             }),
-            heading_rad: static_outcome.heading_rad,
+            heading_rad,
             heading_from_trunk_sensors: static_outcome.heading_from_trunk_sensors,
             max_motion_rad_s: static_outcome.max_rate_rad_s,
             largest_drift_rad,
@@ -271,6 +280,7 @@ impl CalibrationRun {
                 .alignment
                 .map(|_, q| ubk_core::so3::log_quat(&q).z),
             functional,
+            functional_heading,
         };
         self.index = self.steps.len();
         self.phase = Phase::Countdown {

@@ -356,6 +356,30 @@ pub struct CalibrationReport {
     /// The functional step's result per arm, if it ran: the elbow axis and mounts found, or
     /// why that arm kept the model's axis ([`crate::calibration::describe_elbow`]).
     pub functional: Option<Sides<Result<ElbowReport, HingeError>>>,
+    /// Where the functional step left the heading, if it ran: re-estimated from both elbow
+    /// axes (then [`CalibrationReport::heading_rad`] is that heading) or kept, and why.
+    pub functional_heading: Option<crate::calibration::ElbowHeading>,
+}
+
+impl CalibrationReport {
+    /// Where [`CalibrationReport::heading_rad`] came from, as a phrase ("from both elbow
+    /// axes (…)", "from the pelvis and torso sensors, …", "as stated").
+    pub fn heading_source(&self) -> String {
+        use crate::calibration::ElbowHeading;
+        match self.functional_heading {
+            Some(ElbowHeading::FromElbows { correction_rad, .. }) => format!(
+                "from both elbow axes in the functional step, {:+.1}° from the pelvis and \
+                 torso sensors'",
+                correction_rad.to_degrees()
+            ),
+            _ if self.heading_from_trunk_sensors => {
+                "from the pelvis and torso sensors, assumed worn as the body model says (belt \
+                 and vest facing forward)"
+                    .to_string()
+            }
+            _ => "as stated".to_string(),
+        }
+    }
 }
 
 /// The sensor that moved most during a still window so far.

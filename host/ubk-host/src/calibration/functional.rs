@@ -1,0 +1,479 @@
+//! The functional step: each elbow's hinge axis from the subject's own elbow motion, and
+//! from the two axes the subject's heading.
+//!
+//! # Heading from the elbows
+//!
+//! A static pose fixes every mount but one common turn about the vertical, the subject's
+//! heading, which the static calibration takes from the pelvis and torso sensors through
+//! their nominal mounts ([`super::Facing::TrunkSensors`]). A belt or vest worn a few degrees
+//! off turns every segment frame by that much, which shows as joint error wherever a joint
+//! moves far from the pose (the simulator's trunk straps, 2° rms per axis, cost up to 2° of
+//! joint RMS over the paper's experiments).
+//!
+//! The functional step measures each elbow's hinge axis in its upper-arm sensor's frame
+//! from the motion alone, whatever the mount. Through the static mounts, the axis lands in
+//! the upper-arm frame of the static pose; its yaw there against the model's elbow axis (the
+//! turn about the subject's vertical, read in the subject frame of the pose) is how far that
+//! arm says the heading is off. In the neutral pose, with the arms hanging and palms to the
+//! thighs, a humerus turned in or out turns its elbow axis about the vertical too, but a
+//! mirror image: the right arm's yaw by `+ε`, the left arm's by `−ε`. The mean of the two
+//! arms cancels such a symmetric turn and keeps the common one, the heading error:
+//!
+//! `ψ' = ψ + atan2(Σ sin δ_side, Σ cos δ_side)`, `δ_side` the yaw from the model's axis to
+//! the measured one.
+//!
+//! The mounts are then calibrated again from the same static window with `ψ'`, and the axes
+//! applied to them. Only both arms together tell the heading, so an arm that did not move
+//! enough (or whose axis is near vertical in the pose, as in a T-pose) keeps the static
+//! heading; so do a stated heading and a two-pose calibration. With noise-free data the
+//! step recovers the true heading and mounts exactly (tests below).
+
+use super::CalibrationOutcome;
+use ubk_core::calib::hinge::{HingeAxes, HingeError, RelativeAxisAccumulator};
+use ubk_core::calib::{self, ElbowAxisCalibration, Heading};
+use ubk_core::model::{BodyModel, Segment, SegmentMap, Side, Sides};
+use ubk_core::types::{Quat, Vec3};
+
+/// The largest heading correction the elbows may make, rad (45°). More means the arms were
+/// not held as the pose asks (both turned the same way), not that the trunk sensors are
+/// worn that far off; the static heading is kept and the report says so.
+pub const MAX_ELBOW_HEADING_CORRECTION_RAD: f64 = core::f64::consts::FRAC_PI_4;
+
+/// An axis whose horizontal part, in the subject frame of the pose, is shorter than this
+/// (unit axis) tells no heading: within 30° of the vertical.
+const MIN_HORIZONTAL_AXIS: f64 = 0.5;
+
+/// One arm's functional elbow step ([`functional_elbows`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ElbowReport {
+    /// The hinge axes in the two sensors' frames, with the quality figures.
+    pub axes: HingeAxes,
+    /// The axis in the upper-arm frame and the turned mounts.
+    pub calibration: ElbowAxisCalibration,
+}
+
+/// Why the functional step kept the static calibration's heading.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum HeadingKept {
+    /// The heading was stated (`--facing`, or a `.sto`'s convention).
+    Stated,
+    /// A two-pose calibration: its heading offsets are measured per sensor already.
+    TwoPose,
+    /// This arm gave no axis (too little elbow motion, or not a hinge).
+    NoAxis(Side),
+    /// This arm's axis is near vertical in the static pose (a T-pose): it tells no heading.
+    AxisNotHorizontal(Side),
+    /// The elbows asked for a correction larger than
+    /// [`MAX_ELBOW_HEADING_CORRECTION_RAD`] (rad).
+    TooFar(f64),
+    /// The static window's mean orientations gave no mounts.
+    NoMounts,
+}
+
+/// The subject's heading after the functional step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ElbowHeading {
+    /// Re-estimated from both elbow axes (module docs).
+    FromElbows {
+        /// The new heading, rad from east toward north.
+        heading_rad: f64,
+        /// The new heading minus the static calibration's, rad.
+        correction_rad: f64,
+        /// Each arm's yaw from the model's axis to the measured one, rad.
+        arm_yaw_rad: Sides<f64>,
+    },
+    /// The static calibration's heading is kept.
+    Kept(HeadingKept),
+}
+
+/// The functional step's result: the model to solve with, each arm's report, the heading.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FunctionalOutcome {
+    /// The model with the functional elbow axes and the arm mounts (and, when the heading
+    /// came from the elbows, every mount calibrated again with it).
+    pub model: BodyModel,
+    /// Per arm, the axis found or why that arm kept the model's.
+    pub elbows: Sides<Result<ElbowReport, HingeError>>,
+    /// Where the heading stands.
+    pub heading: ElbowHeading,
+}
+
+/// Each elbow's hinge axes in its two sensors' frames from a take's orientations, skipping
+/// an arm's frames where either of its sensors has a gap (a held or extrapolated reading
+/// against a moving one reads as elbow motion that never happened). The axes do not depend
+/// on the mounts.
+pub fn elbow_axes<'a>(
+    frames: impl IntoIterator<Item = (&'a SegmentMap<Quat>, &'a SegmentMap<bool>)>,
+) -> Sides<Result<HingeAxes, HingeError>> {
+    let mut acc = Sides::from_fn(|_| RelativeAxisAccumulator::new());
+    for (f, gaps) in frames {
+        for side in Side::ALL {
+            let (ua, fa) = (side.upper_arm(), side.forearm());
+            if !(gaps[ua] || gaps[fa]) {
+                acc[side].push(&f[ua], &f[fa]);
+            }
+        }
+    }
+    Sides::from_fn(|side| acc[side].estimate())
+}
+
+/// The elbow axes `axes` applied to `model`'s mounts ([`calib::functional_elbow`]): the new
+/// axis in each upper-arm frame and the turned arm mounts; an arm without axes keeps
+/// `model`'s.
+pub fn apply_elbow_axes(
+    model: &BodyModel,
+    axes: &Sides<Result<HingeAxes, HingeError>>,
+) -> (BodyModel, Sides<Result<ElbowReport, HingeError>>) {
+    let mut out = *model;
+    let reports = Sides::from_fn(|side| {
+        let axes = axes[side]?;
+        let c = calib::functional_elbow(model, side, &model.segment_from_sensor, &axes);
+        out.arms[side].elbow_axis_in_upper_arm = c.axis_in_upper_arm;
+        out.segment_from_sensor[side.upper_arm()] = c.upper_arm_from_sensor;
+        out.segment_from_sensor[side.forearm()] = c.forearm_from_sensor;
+        Ok(ElbowReport {
+            axes,
+            calibration: c,
+        })
+    });
+    (out, reports)
+}
+
+/// The functional step for both elbows: estimates each elbow's hinge axis from the take's
+/// sensor orientations (`world_from_sensor` per frame, one common world frame) and, from the
+/// static-pose mounts of `model`, the elbow axis in the upper-arm frame and the arm mounts
+/// ([`calib::functional_elbow`]). An arm whose motion was too small or not a hinge keeps
+/// `model`'s axis and mounts; its entry says why. The heading stays as it is: see
+/// [`functional_calibration`] for the step with the heading.
+pub fn functional_elbows<'a>(
+    model: &BodyModel,
+    frames: impl IntoIterator<Item = &'a SegmentMap<Quat>>,
+) -> (BodyModel, Sides<Result<ElbowReport, HingeError>>) {
+    static NO_GAPS: SegmentMap<bool> = SegmentMap([false; Segment::COUNT]);
+    functional_elbows_with_gaps(model, frames.into_iter().map(|f| (f, &NO_GAPS)))
+}
+
+/// [`functional_elbows`] over frames with gap flags (a recording's, as the pipeline solved
+/// them): an arm skips every frame where either of its two sensors has a gap.
+pub fn functional_elbows_with_gaps<'a>(
+    model: &BodyModel,
+    frames: impl IntoIterator<Item = (&'a SegmentMap<Quat>, &'a SegmentMap<bool>)>,
+) -> (BodyModel, Sides<Result<ElbowReport, HingeError>>) {
+    apply_elbow_axes(model, &elbow_axes(frames))
+}
+
+/// The functional step with the heading (module docs): `model` carries the mounts that the
+/// static calibration `static_outcome` gave (or that were solved with despite it), `frames`
+/// the take's orientations with their gap flags.
+pub fn functional_calibration<'a>(
+    model: &BodyModel,
+    static_outcome: &CalibrationOutcome,
+    frames: impl IntoIterator<Item = (&'a SegmentMap<Quat>, &'a SegmentMap<bool>)>,
+) -> FunctionalOutcome {
+    let axes = elbow_axes(frames);
+    let (first, elbows) = apply_elbow_axes(model, &axes);
+    let kept = |why| FunctionalOutcome {
+        model: first,
+        elbows,
+        heading: ElbowHeading::Kept(why),
+    };
+    if !static_outcome.heading_from_trunk_sensors {
+        return kept(HeadingKept::Stated);
+    }
+    if static_outcome.two_pose {
+        return kept(HeadingKept::TwoPose);
+    }
+    let subject_from_segment = static_outcome.pose.subject_from_segment(model);
+    let mut arm_yaw_rad = Sides::from_fn(|_| 0.0);
+    for side in Side::ALL {
+        let Ok(report) = &elbows[side] else {
+            return kept(HeadingKept::NoAxis(side));
+        };
+        let to_subject = subject_from_segment[side.upper_arm()];
+        let was = to_subject * model.arms[side].elbow_axis_in_upper_arm;
+        let now = to_subject * report.calibration.axis_in_upper_arm;
+        match yaw_between(&was, &now) {
+            Some(yaw) => arm_yaw_rad[side] = yaw,
+            None => return kept(HeadingKept::AxisNotHorizontal(side)),
+        }
+    }
+    let correction_rad = f64::atan2(
+        Side::ALL.iter().map(|s| arm_yaw_rad[*s].sin()).sum(),
+        Side::ALL.iter().map(|s| arm_yaw_rad[*s].cos()).sum(),
+    );
+    if correction_rad.abs() > MAX_ELBOW_HEADING_CORRECTION_RAD {
+        return kept(HeadingKept::TooFar(correction_rad));
+    }
+    let heading_rad = static_outcome.heading_rad + correction_rad;
+    let Ok(mounts) = calib::calibrate_static(
+        model,
+        static_outcome.pose,
+        &static_outcome.mean_world_from_sensor,
+        Heading::Known {
+            subject_heading_rad: heading_rad,
+        },
+    ) else {
+        return kept(HeadingKept::NoMounts);
+    };
+    let (model, elbows) = apply_elbow_axes(&model.with_mounts(mounts.segment_from_sensor), &axes);
+    FunctionalOutcome {
+        model,
+        elbows,
+        heading: ElbowHeading::FromElbows {
+            heading_rad,
+            correction_rad,
+            arm_yaw_rad,
+        },
+    }
+}
+
+/// The turn about the vertical (z) from `from`'s horizontal part to `to`'s, rad; `None`
+/// when either is too near the vertical to have a direction.
+fn yaw_between(from: &Vec3, to: &Vec3) -> Option<f64> {
+    let (a, b) = (from.xy(), to.xy());
+    if a.norm() < MIN_HORIZONTAL_AXIS * from.norm() || b.norm() < MIN_HORIZONTAL_AXIS * to.norm() {
+        return None;
+    }
+    Some(f64::atan2(a.perp(&b), a.dot(&b)))
+}
+
+/// One line on where the heading stands after the functional step, as `ubk solve` and the
+/// live calibration report it.
+pub fn describe_heading(heading: &ElbowHeading) -> String {
+    let arm = |side: Side| match side {
+        Side::Right => "right",
+        Side::Left => "left",
+    };
+    match heading {
+        ElbowHeading::FromElbows {
+            heading_rad,
+            correction_rad,
+            arm_yaw_rad,
+        } => format!(
+            "heading {:.1}°, from both elbow axes: {:+.1}° from the trunk sensors' (right arm \
+             {:+.1}°, left arm {:+.1}°); every mount calibrated again with it",
+            heading_rad.to_degrees(),
+            correction_rad.to_degrees(),
+            arm_yaw_rad.right.to_degrees(),
+            arm_yaw_rad.left.to_degrees()
+        ),
+        ElbowHeading::Kept(why) => {
+            let why = match why {
+                HeadingKept::Stated => "it was stated".to_string(),
+                HeadingKept::TwoPose => {
+                    "a two-pose calibration measures each sensor's heading".to_string()
+                }
+                HeadingKept::NoAxis(side) => format!("the {} elbow gave no axis", arm(*side)),
+                HeadingKept::AxisNotHorizontal(side) => format!(
+                    "the {} elbow's axis is near vertical in the calibration pose",
+                    arm(*side)
+                ),
+                HeadingKept::TooFar(c) => format!(
+                    "the elbows asked for {:+.1}°, more than {:.0}° (were both arms turned the \
+                     same way in the pose?)",
+                    c.to_degrees(),
+                    MAX_ELBOW_HEADING_CORRECTION_RAD.to_degrees()
+                ),
+                HeadingKept::NoMounts => "the static window gave no mounts".to_string(),
+            };
+            format!("heading kept from the static calibration: {why}")
+        }
+    }
+}
+
+/// One line on one arm's functional step, as `ubk solve` and the live calibration report it.
+pub fn describe_elbow(side: Side, report: &Result<ElbowReport, HingeError>) -> String {
+    let arm = match side {
+        Side::Right => "right",
+        Side::Left => "left",
+    };
+    match report {
+        Ok(r) => {
+            let a = r.calibration.axis_in_upper_arm;
+            format!(
+                "{arm} elbow axis in the upper arm ({:.3}, {:.3}, {:.3}), {:.1}° from the model's; \
+                 the two sensors agree within {:.1}°; off-axis ratio {:.2} over {} pairs \
+                 (0 is an ideal hinge)",
+                a.x,
+                a.y,
+                a.z,
+                r.calibration.change_rad.to_degrees(),
+                r.calibration.disagreement_rad.to_degrees(),
+                r.axes.off_axis_ratio,
+                r.axes.samples
+            )
+        }
+        Err(e) => format!("{arm} elbow keeps the model's axis and the static mounts: {e}"),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::{CalibrationCollector, Facing};
+    use super::*;
+    use ubk_core::calib::StaticPose;
+    use ubk_core::kinematics::{JointVariables, forward};
+    use ubk_core::so3;
+
+    const HEADING_RAD: f64 = 0.7;
+
+    /// A subject with carrying angles (mirror images), arbitrary true mounts, and a host model
+    /// that knows the geometry but believes the pelvis and torso sensors are worn `trunk_yaw`
+    /// (rad, each its own) from where they are.
+    fn subject(trunk_yaw: [f64; 2]) -> (BodyModel, BodyModel) {
+        let mut truth = BodyModel::from_height(1.7).unwrap();
+        truth.arms.right.elbow_axis_in_upper_arm =
+            so3::exp_quat(&Vec3::new(0.2, 0.0, 0.0)) * -Vec3::y();
+        truth.arms.left.elbow_axis_in_upper_arm =
+            so3::exp_quat(&Vec3::new(-0.2, 0.0, 0.0)) * -Vec3::y();
+        let mounts = SegmentMap::from_fn(|s| {
+            so3::exp_quat(&Vec3::new(
+                0.4,
+                1.0 - 0.3 * s.index() as f64,
+                2.0 - 0.5 * s.index() as f64,
+            ))
+        });
+        let truth = truth.with_mounts(mounts);
+        let mut believed = mounts;
+        for (s, yaw) in [Segment::Pelvis, Segment::Torso].into_iter().zip(trunk_yaw) {
+            believed[s] = so3::exp_quat(&Vec3::new(0.0, 0.0, yaw)) * mounts[s];
+        }
+        (
+            truth,
+            BodyModel::from_height(1.7).unwrap().with_mounts(believed),
+        )
+    }
+
+    /// One second of the neutral pose (humeri turned `±axial` rad, a mirror image), then 15 s
+    /// of both elbows bending while the upper arms swing.
+    fn take(truth: &BodyModel, axial: f64) -> (Vec<SegmentMap<Quat>>, Vec<SegmentMap<Quat>>) {
+        let facing = so3::exp_quat(&Vec3::new(0.0, 0.0, HEADING_RAD));
+        let mut neutral = JointVariables::ZERO;
+        neutral.shoulder.right = Vec3::new(0.0, 0.0, axial);
+        neutral.shoulder.left = Vec3::new(0.0, 0.0, -axial);
+        let still = vec![forward(truth, &facing, &neutral).world_from_sensor(truth); 100];
+        let moving = (0..1500)
+            .map(|k| {
+                let t = k as f64 * 0.01;
+                let mut q = JointVariables::ZERO;
+                q.shoulder.right = Vec3::new(-0.3 * (0.6 * t).sin(), -0.4 * (0.4 * t).sin(), 0.2);
+                q.shoulder.left = Vec3::new(0.3 * (0.5 * t).sin(), -0.3 * (0.7 * t).sin(), -0.1);
+                q.elbow_rad.right = 1.0 - (1.5 * t).cos();
+                q.elbow_rad.left = 1.0 - (1.1 * t + 0.5).cos();
+                forward(truth, &facing, &q).world_from_sensor(truth)
+            })
+            .collect();
+        (still, moving)
+    }
+
+    fn static_outcome(
+        host: &BodyModel,
+        still: &[SegmentMap<Quat>],
+        facing: Facing,
+    ) -> CalibrationOutcome {
+        let mut c = CalibrationCollector::new(0.9, StaticPose::NPose);
+        for (k, f) in still.iter().enumerate() {
+            c.push(k as f64 * 0.01, f);
+        }
+        c.finish_facing(host, facing)
+    }
+
+    fn no_gaps(
+        frames: &[SegmentMap<Quat>],
+    ) -> impl Iterator<Item = (&SegmentMap<Quat>, &SegmentMap<bool>)> {
+        static NONE: SegmentMap<bool> = SegmentMap([false; Segment::COUNT]);
+        frames.iter().map(|f| (f, &NONE))
+    }
+
+    fn largest_mount_error(a: &BodyModel, b: &BodyModel) -> f64 {
+        Segment::ALL
+            .iter()
+            .map(|s| a.segment_from_sensor[*s].angle_to(&b.segment_from_sensor[*s]))
+            .fold(0.0, f64::max)
+    }
+
+    #[test]
+    fn the_elbows_recover_the_heading_and_every_mount_that_worn_trunk_sensors_got_wrong() {
+        let (truth, host) = subject([0.08, -0.02]);
+        let (still, moving) = take(&truth, 0.0);
+        let outcome = static_outcome(&host, &still, Facing::TrunkSensors);
+        let static_model = outcome.model.unwrap();
+        // The trunk sensors' heading is off by the mean of their yaws, and so is every mount.
+        assert!((outcome.heading_rad - HEADING_RAD + 0.03).abs() < 1e-9);
+        assert!(largest_mount_error(&static_model, &truth) > 0.02);
+        let f = functional_calibration(&static_model, &outcome, no_gaps(&moving));
+        let ElbowHeading::FromElbows {
+            heading_rad,
+            correction_rad,
+            ..
+        } = f.heading
+        else {
+            panic!("{:?}", f.heading);
+        };
+        assert!((heading_rad - HEADING_RAD).abs() < 1e-9, "{heading_rad}");
+        assert!((correction_rad - 0.03).abs() < 1e-9);
+        assert!(largest_mount_error(&f.model, &truth) < 1e-9);
+        for side in Side::ALL {
+            let (got, want) = (
+                f.model.arms[side].elbow_axis_in_upper_arm,
+                truth.arms[side].elbow_axis_in_upper_arm,
+            );
+            assert!((got - want).norm() < 1e-9, "{side:?}: {got} vs {want}");
+        }
+        // The elbows alone (today's step) keep the heading error in every mount.
+        let (alone, _) = functional_elbows(&static_model, &moving);
+        assert!(largest_mount_error(&alone, &truth) > 0.02);
+    }
+
+    #[test]
+    fn humeri_turned_in_symmetrically_in_the_pose_do_not_move_the_heading() {
+        let (truth, host) = subject([0.05, 0.05]);
+        let (still, moving) = take(&truth, 0.15);
+        let outcome = static_outcome(&host, &still, Facing::TrunkSensors);
+        let f = functional_calibration(&outcome.model.unwrap(), &outcome, no_gaps(&moving));
+        let ElbowHeading::FromElbows {
+            heading_rad,
+            arm_yaw_rad,
+            ..
+        } = f.heading
+        else {
+            panic!("{:?}", f.heading);
+        };
+        assert!((heading_rad - HEADING_RAD).abs() < 1e-9, "{heading_rad}");
+        // Each arm alone would have been off by its humerus's turn.
+        assert!((arm_yaw_rad.right - arm_yaw_rad.left).abs() > 0.25);
+        // The trunk mounts are the true ones.
+        for s in [Segment::Pelvis, Segment::Torso] {
+            assert!(f.model.segment_from_sensor[s].angle_to(&truth.segment_from_sensor[s]) < 1e-9);
+        }
+    }
+
+    #[test]
+    fn a_stated_heading_or_one_still_arm_keeps_the_static_heading_and_says_why() {
+        let (truth, host) = subject([0.08, 0.0]);
+        let (still, moving) = take(&truth, 0.0);
+        let stated = static_outcome(&host, &still, Facing::Known { heading_rad: 0.5 });
+        let f = functional_calibration(&stated.model.unwrap(), &stated, no_gaps(&moving));
+        assert_eq!(f.heading, ElbowHeading::Kept(HeadingKept::Stated));
+        assert!(describe_heading(&f.heading).contains("stated"));
+
+        let outcome = static_outcome(&host, &still, Facing::TrunkSensors);
+        let static_model = outcome.model.unwrap();
+        // The left forearm's sensor held still against its upper arm's: no left axis.
+        let mut one_arm = moving.clone();
+        for f in &mut one_arm {
+            f[Segment::ForearmL] = f[Segment::UpperArmL]
+                * still[0][Segment::UpperArmL].inverse()
+                * still[0][Segment::ForearmL];
+        }
+        let f = functional_calibration(&static_model, &outcome, no_gaps(&one_arm));
+        assert_eq!(
+            f.heading,
+            ElbowHeading::Kept(HeadingKept::NoAxis(Side::Left))
+        );
+        assert!(describe_heading(&f.heading).contains("left elbow gave no axis"));
+        // The right arm's step still ran, on the static mounts.
+        let (alone, _) = functional_elbows(&static_model, &one_arm);
+        assert_eq!(f.model, alone);
+    }
+}
