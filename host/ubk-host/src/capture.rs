@@ -108,6 +108,8 @@ pub fn segment_from_text(text: &str) -> Option<Segment> {
 impl Capture {
     /// The capture of a simulated offline run: every frame of the six virtual boards as it
     /// arrived, on ports `sim:0`…`sim:5` (no header: segments come from the boards' hellos).
+    /// With the `simulator` feature.
+    #[cfg(feature = "simulator")]
     pub fn from_simulation(run: &ubk_sim::rig::OfflineRun) -> Capture {
         Capture {
             ports: (0..6).map(|i| format!("sim:{i}")).collect(),

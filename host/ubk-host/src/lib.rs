@@ -2,6 +2,10 @@
 //!
 //! Serial links, board identification, clock mapping, the common timeline, calibration and
 //! the IK pipeline, recordings and exports. The `ubk` CLI and the tracker are thin over it.
+//!
+//! The `simulator` feature (off by default; the CLI and the tracker turn it on) adds the
+//! simulator as a source: `live::SourceConfig::Simulator`, `capture::Capture::from_simulation`
+//! and `board_calibration::simulated`. Without it the library does not depend on ubk-sim.
 
 pub mod board_calibration;
 pub mod broad;

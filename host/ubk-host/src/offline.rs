@@ -401,6 +401,7 @@ mod tests {
 
     /// A simulated take (a Bluetooth-like link, so with some gaps) and a model with the
     /// simulator's nominal strap orientations.
+    #[cfg(feature = "simulator")]
     fn simulated(secs: f64) -> (Capture, BodyModel) {
         let config = ubk_sim::rig::RigConfig::realistic(ubk_sim::motion::MotionScript::ArmStill, 3);
         let run = ubk_sim::rig::OfflineRun::generate(&config, Some(secs)).unwrap();
@@ -412,6 +413,7 @@ mod tests {
         )
     }
 
+    #[cfg(feature = "simulator")]
     #[test]
     fn the_boards_rest_flags_reach_the_frames_and_their_confidence() {
         // Experiment (b): the right arm is raised and held there for 12 s, so the boards
@@ -443,6 +445,7 @@ mod tests {
 
     /// The inputs kept belong one to one to the frames, and are what the IK was given: a
     /// fresh solver fed them gives the very same joints.
+    #[cfg(feature = "simulator")]
     fn check_inputs(solved: &SolvedWithInputs, model: &BodyModel) {
         assert_eq!(solved.inputs.len(), solved.frames.len());
         let mut solver = FrameSolver::new(*model);
@@ -459,6 +462,7 @@ mod tests {
         }
     }
 
+    #[cfg(feature = "simulator")]
     #[test]
     fn a_capture_solved_with_inputs_keeps_what_the_ik_was_given() {
         let (capture, model) = simulated(8.0);
@@ -487,6 +491,7 @@ mod tests {
         );
     }
 
+    #[cfg(feature = "simulator")]
     #[test]
     fn a_parallel_solve_keeps_the_inputs_of_every_piece() {
         let (capture, model) = simulated(4.0 * PARALLEL_WARMUP_SECS * 2.0 + 1.0);

@@ -34,7 +34,7 @@
 //!   recording does not hold is re-fused uncalibrated, which the report says.
 //! - A recording without a board's hello (it is asked for when a recording starts) is
 //!   converted with the default scales ([`RawScales::default`]), which the report says.
-//! - The simulator's boards run the firmware's node ([`ubk_sim::board`]), so they are
+//! - The simulator's boards run the firmware's node (`ubk_sim::board`), so they are
 //!   reproduced like real ones: bit for bit when the recording holds their raw stream from
 //!   its start.
 

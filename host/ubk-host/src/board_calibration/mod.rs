@@ -21,6 +21,7 @@ pub mod from_raw;
 pub mod gyro;
 pub mod mag;
 pub mod on_port;
+#[cfg(feature = "simulator")]
 pub mod simulated;
 pub mod tumble_run;
 

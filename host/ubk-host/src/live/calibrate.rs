@@ -12,16 +12,25 @@ use crate::calibration::{
     CalibrationCollector, CalibrationOutcome, MAX_STILL_DRIFT_RAD, functional_elbows, sensor_name,
     two_pose_outcome,
 };
+use std::sync::Arc;
 use ubk_core::model::{BodyModel, Segment, SegmentMap};
 use ubk_core::types::Quat;
-use ubk_sim::motion::Direction;
-use ubk_sim::rig::RigDirector;
 
 /// A sensor without readings for this long during a step fails the calibration, seconds.
 const MISSING_FAILS_SECS: f64 = 1.0;
 /// The simulated subject holds a pose this much longer than the window needs (the frames
 /// come a moment after the readings), seconds.
 const DIRECTION_MARGIN_SECS: f64 = 0.6;
+
+/// A subject the calibration tells what to do: the simulator's virtual one
+/// ([`super::simulator`]). A person reads the step's instructions instead, so a session of
+/// real boards has none.
+pub(super) trait DirectedSubject: Send + Sync {
+    /// Do `step` (get into its pose, or start its motion) now, and keep at it for `secs`.
+    fn perform(&self, step: CalibrationStep, secs: f64);
+    /// Stop following the calibration: go back to what the subject did before it.
+    fn follow_script(&self);
+}
 
 /// What a finished calibration puts in use.
 pub(super) struct Applied {
@@ -56,7 +65,7 @@ pub(super) struct CalibrationRun {
     index: usize,
     phase: Phase,
     model: BodyModel,
-    director: Option<RigDirector>,
+    director: Option<Arc<dyn DirectedSubject>>,
     windows: Vec<CalibrationOutcome>,
     /// Frame time since when a sensor has had no readings.
     missing_since: Option<(f64, Segment)>,
@@ -69,7 +78,7 @@ impl CalibrationRun {
         plan: CalibrationPlan,
         model: BodyModel,
         now_secs: f64,
-        director: Option<RigDirector>,
+        director: Option<Arc<dyn DirectedSubject>>,
     ) -> Self {
         let mut run = Self {
             steps: plan.steps(),
@@ -105,15 +114,11 @@ impl CalibrationRun {
         let (Some(director), Some(step)) = (&self.director, self.steps.get(self.index)) else {
             return;
         };
-        director.direct(match step {
-            CalibrationStep::Pose(p) => Direction::HoldPose {
-                pose: p.static_pose(),
-                secs: countdown + self.plan.hold_secs + DIRECTION_MARGIN_SECS,
-            },
-            CalibrationStep::Functional => Direction::ElbowMotion {
-                secs: countdown + self.plan.functional_secs + DIRECTION_MARGIN_SECS,
-            },
-        });
+        let step_secs = match step {
+            CalibrationStep::Pose(_) => self.plan.hold_secs,
+            CalibrationStep::Functional => self.plan.functional_secs,
+        };
+        director.perform(*step, countdown + step_secs + DIRECTION_MARGIN_SECS);
     }
 
     /// Moves on with the session clock; returns what the worker must do.
@@ -221,7 +226,7 @@ impl CalibrationRun {
 
     fn fail(&mut self, why: String) -> Event {
         if let Some(d) = &self.director {
-            d.direct(Direction::Script);
+            d.follow_script();
         }
         self.index = self.steps.len();
         self.phase = Phase::Countdown {

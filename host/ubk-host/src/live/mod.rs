@@ -16,7 +16,8 @@
 //! tracks the bias at rest) and never fails the pose calibration.
 //!
 //! Inside, this module holds the types and the handle; its workers depend only on it:
-//! `source` opens a source (serial threads or a replay), `worker` runs the pipeline
+//! `source` opens a source (serial threads or a replay; `simulator`, with the feature of
+//! that name, the virtual boards and their subject), `worker` runs the pipeline
 //! thread and dispatches the controls, `commands` talks to the boards (one command-id
 //! allocator, what is asked again), `recorder` writes the recording, `replay` keeps the
 //! replay clock, and `status` turns the pipeline's state into [`BoardStatus`]es.
@@ -33,8 +34,6 @@ use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 use ubk_core::calib::hinge::HingeError;
 use ubk_core::model::{BodyModel, Segment, SegmentMap, Sides};
-use ubk_sim::motion::MotionScript;
-use ubk_sim::rig::PtyRig;
 
 pub use crate::board_calibration::tumble_run::{Phase as BoardRunPhase, TumbleReport};
 pub use crate::calibration::ElbowReport;
@@ -46,6 +45,8 @@ mod commands;
 mod raw_tap;
 mod recorder;
 mod replay;
+#[cfg(feature = "simulator")]
+mod simulator;
 mod source;
 mod status;
 mod worker;
@@ -65,10 +66,11 @@ pub struct PortAssignment {
 #[derive(Debug, Clone, PartialEq)]
 pub enum SourceConfig {
     /// Six virtual boards on pseudo-terminals, read through the same serial path as real
-    /// boards.
+    /// boards (the `simulator` feature).
+    #[cfg(feature = "simulator")]
     Simulator {
         /// The subject's motion (loops when it ends).
-        script: MotionScript,
+        script: ubk_sim::motion::MotionScript,
         /// Seed of the sensor errors, clocks and link faults.
         seed: u64,
     },
@@ -219,7 +221,8 @@ impl CalibrationPoses {
 pub const DEFAULT_FUNCTIONAL_SECS: f64 = 10.0;
 
 /// The least time a simulated subject is given to get into a pose before its window
-/// starts, seconds: it blends into the pose over [`ubk_sim::motion::DIRECTION_BLEND_SECS`].
+/// starts, seconds: it blends into the pose over the simulator's
+/// `ubk_sim::motion::DIRECTION_BLEND_SECS`.
 pub const SIMULATOR_SETTLE_SECS: f64 = 1.5;
 
 /// A whole calibration: which poses, whether the functional step follows, and the times.
@@ -443,6 +446,7 @@ pub type Waker = Box<dyn Fn() + Send + Sync>;
 #[non_exhaustive]
 pub enum LiveError {
     /// The virtual boards could not be started.
+    #[cfg(feature = "simulator")]
     #[error("simulator: {0}")]
     Simulator(#[from] ubk_sim::pty::PtyError),
     /// A thread could not be spawned.
@@ -535,7 +539,8 @@ pub struct LiveSession {
     control: SyncSender<Control>,
     stop: Arc<AtomicBool>,
     threads: Vec<JoinHandle<()>>,
-    rig: Option<PtyRig>,
+    /// The simulator's boards (simulator source), stopped after the threads.
+    rig: Option<source::RigGuard>,
     sim_paths: Vec<PathBuf>,
     port_names: Vec<String>,
     /// The model the session started with (the recording header's body model).
@@ -843,9 +848,8 @@ impl LiveSession {
             // A worker that panicked has nothing left to hand over.
             let _ = t.join();
         }
-        if let Some(r) = self.rig.take() {
-            r.stop();
-        }
+        // Dropping the rig stops the virtual boards and closes their ports.
+        drop(self.rig.take());
     }
 }
 

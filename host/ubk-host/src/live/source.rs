@@ -1,21 +1,19 @@
-//! Opening a session's source: virtual boards or serial ports (a reader thread each), or a
-//! recording to replay.
+//! Opening a session's source: serial ports (a reader thread each), a recording to replay,
+//! or, with the `simulator` feature, virtual boards ([`super::simulator`]).
 
+use super::calibrate::DirectedSubject;
 use super::replay::ReplayState;
 use super::{LiveError, SourceConfig};
 use crate::capture::Capture;
 use crate::serial::{PortEvent, spawn_reader_with_commands};
 use std::path::PathBuf;
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::atomic::AtomicBool;
 use std::sync::mpsc::{Receiver, SyncSender, sync_channel};
 use std::thread::JoinHandle;
 use ubk_core::model::{BodyModel, Segment};
 use ubk_proto::Streams;
-use ubk_sim::rig::{PtyRig, RigConfig, RigDirector};
 
-/// The virtual boards' baud rate (ptys ignore it; it only has to be valid).
-const SIMULATOR_BAUD: u32 = 115_200;
 /// Frames waiting in one port's command queue at most (a calibration queues one).
 const COMMAND_QUEUE_CAP: usize = 8;
 /// Port events waiting for the worker at most (about 0.3 s of six boards' reads).
@@ -40,79 +38,46 @@ pub(super) struct Opened {
     pub(super) model: BodyModel,
     /// The model the session started with, for a recording's header.
     pub(super) initial_model: BodyModel,
-    pub(super) rig: Option<PtyRig>,
+    /// What runs the virtual boards (simulator source): dropped after the session's threads
+    /// have stopped, which stops the boards.
+    pub(super) rig: Option<RigGuard>,
     /// Directs the simulated subject (simulator source).
-    pub(super) director: Option<RigDirector>,
+    pub(super) director: Option<Arc<dyn DirectedSubject>>,
+    /// The virtual boards' device paths (simulator source).
     pub(super) sim_paths: Vec<PathBuf>,
 }
 
-static SESSION_COUNTER: AtomicU64 = AtomicU64::new(0);
+/// Keeps a simulator's boards running until it is dropped (the session holds it and need
+/// not know what runs them).
+pub(super) type RigGuard = Box<dyn Send + Sync>;
 
 /// Opens `source`: its threads go into `threads`, stopped by `stop`.
 pub(super) fn open(
     source: SourceConfig,
-    mut model: BodyModel,
+    model: BodyModel,
     streams: Streams,
     stop: &Arc<AtomicBool>,
     threads: &mut Vec<JoinHandle<()>>,
 ) -> Result<Opened, LiveError> {
-    if matches!(source, SourceConfig::Simulator { .. }) {
-        // The virtual subject wears its boards in the simulator's nominal placement (the
-        // pelvis board on the sacrum facing backward, the arm boards on the lateral side).
-        // Start from that placement, as a user who strapped real boards by the instructions
-        // starts from theirs; the static-pose calibration then measures the mounting errors.
-        let nominal = ubk_sim::subject::nominal_placements(&model);
-        model = model.with_mounts(nominal.map(|_, p| p.segment_from_sensor));
-    }
-    let initial_model = model;
-    let mut commands = Vec::new();
-    let mut rig = None;
-    let mut sim_paths = Vec::new();
-    let (feed, ports) = match source {
+    match source {
+        #[cfg(feature = "simulator")]
         SourceConfig::Simulator { script, seed } => {
-            let dir = std::env::temp_dir().join(format!(
-                "ubk-sim-{}-{}",
-                std::process::id(),
-                SESSION_COUNTER.fetch_add(1, Ordering::Relaxed)
-            ));
-            let r = match PtyRig::spawn(RigConfig::realistic(script, seed), &dir) {
-                Ok(r) => r,
-                Err(e) => {
-                    let _ = std::fs::remove_dir_all(&dir);
-                    return Err(e.into());
-                }
-            };
-            sim_paths = r.paths().to_vec();
-            let ports: Vec<_> = sim_paths
-                .iter()
-                .zip(Segment::ALL)
-                .map(|(p, s)| (p.clone(), Some(s)))
-                .collect();
-            let first_reader = threads.len();
-            let feed = match spawn_serial(
-                &ports,
-                SIMULATOR_BAUD,
-                streams,
-                stop,
-                threads,
-                &mut commands,
-            ) {
-                Ok(feed) => feed,
-                Err(e) => {
-                    drop(r);
-                    let _ = std::fs::remove_dir_all(&dir);
-                    return Err(e);
-                }
-            };
-            rig = Some(r);
-            let readers: Vec<JoinHandle<()>> = threads.drain(first_reader..).collect();
-            threads.push(remove_dir_after(readers, dir)?);
-            (feed, names(&ports))
+            super::simulator::open(script, seed, model, streams, stop, threads)
         }
         SourceConfig::Serial { ports, baud } => {
+            let mut commands = Vec::new();
             let ports: Vec<_> = ports.into_iter().map(|p| (p.path, p.segment)).collect();
             let feed = spawn_serial(&ports, baud, streams, stop, threads, &mut commands)?;
-            (feed, names(&ports))
+            Ok(Opened {
+                feed,
+                ports: names(&ports),
+                commands,
+                model,
+                initial_model: model,
+                rig: None,
+                director: None,
+                sim_paths: Vec::new(),
+            })
         }
         SourceConfig::Replay {
             path,
@@ -121,44 +86,26 @@ pub(super) fn open(
         } => {
             let capture = Capture::read(&path)?;
             // A recording made after a calibration replays with its calibrated mounts.
-            if let Some(m) = capture.calibrated_model {
-                model = m;
-            }
+            let initial_model = model;
+            let model = capture.calibrated_model.unwrap_or(model);
             let ports = capture.ingest_ports();
             let replay = ReplayState::new(capture, speed, start_paused);
-            (Feed::Replay(Box::new(replay)), ports)
+            Ok(Opened {
+                feed: Feed::Replay(Box::new(replay)),
+                ports,
+                commands: Vec::new(),
+                model,
+                initial_model,
+                rig: None,
+                director: None,
+                sim_paths: Vec::new(),
+            })
         }
-    };
-    let director = rig.as_ref().map(PtyRig::director);
-    Ok(Opened {
-        feed,
-        ports,
-        commands,
-        model,
-        initial_model,
-        rig,
-        director,
-        sim_paths,
-    })
+    }
 }
 
-/// A thread that waits for the simulator's readers (they end when the session stops) and
-/// then removes the rig's temporary folder of links, which would otherwise stay behind.
-fn remove_dir_after(
-    readers: Vec<JoinHandle<()>>,
-    dir: PathBuf,
-) -> Result<JoinHandle<()>, LiveError> {
-    Ok(std::thread::Builder::new()
-        .name("ubk-sim-cleanup".into())
-        .spawn(move || {
-            for r in readers {
-                let _ = r.join();
-            }
-            let _ = std::fs::remove_dir_all(&dir);
-        })?)
-}
-
-fn names(ports: &[(PathBuf, Option<Segment>)]) -> Vec<(String, Option<Segment>)> {
+/// Port names from their paths.
+pub(super) fn names(ports: &[(PathBuf, Option<Segment>)]) -> Vec<(String, Option<Segment>)> {
     ports
         .iter()
         .map(|(p, s)| (p.to_string_lossy().into_owned(), *s))
@@ -166,7 +113,7 @@ fn names(ports: &[(PathBuf, Option<Segment>)]) -> Vec<(String, Option<Segment>)>
 }
 
 /// Spawns a reader per port; `commands` receives each port's command queue, in port order.
-fn spawn_serial(
+pub(super) fn spawn_serial(
     ports: &[(PathBuf, Option<Segment>)],
     baud: u32,
     streams: Streams,

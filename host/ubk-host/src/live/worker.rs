@@ -2,7 +2,7 @@
 //! solves, and publishes frames and status.
 
 use super::board_run::BoardRuns;
-use super::calibrate::{CalibrationRun, Event};
+use super::calibrate::{CalibrationRun, DirectedSubject, Event};
 use super::commands::BoardCommands;
 use super::raw_tap::RawTap;
 use super::recorder::Recorder;
@@ -55,9 +55,9 @@ pub(super) struct Worker {
     calibration: Option<CalibrationRun>,
     board_runs: BoardRuns,
     /// The simulated subject's director while it follows the calibration.
-    director: Option<ubk_sim::rig::RigDirector>,
+    director: Option<Arc<dyn DirectedSubject>>,
     /// The simulated subject's director, followed or not.
-    sim_director: Option<ubk_sim::rig::RigDirector>,
+    sim_director: Option<Arc<dyn DirectedSubject>>,
     /// The live smoother, when on (off: frames are published as solved).
     smoother: Option<LiveSmoother>,
 }
