@@ -1,11 +1,12 @@
 //! The live session: what the tracker (and `ubk record`) drive.
 //!
-//! [`LiveSession::start`] spawns the threads of a source — virtual boards on ptys, real
-//! serial ports, or a recording being replayed — and of the solve pipeline, and returns at
-//! once. The caller then polls without blocking: [`LiveSession::drain_frames`] for solved
-//! [`BodyFrame`]s, [`LiveSession::boards`] for per-board link status, and the calibration,
-//! recording and replay state. A waker ([`LiveSession::set_waker`]) is called whenever new
-//! frames or status exist, so a UI can request a repaint instead of polling in a loop.
+//! [`LiveSession::start`] spawns the threads of a source — virtual boards on ptys (the
+//! `simulator` feature), real serial ports, or a recording being replayed — and of the solve
+//! pipeline, and returns at once. The caller then polls without blocking:
+//! [`LiveSession::drain_frames`] for solved [`BodyFrame`]s, [`LiveSession::boards`] for
+//! per-board link status, and the calibration, recording and replay state. A waker
+//! ([`LiveSession::set_waker`]) is called whenever new frames or status exist, so a UI can
+//! request a repaint instead of polling in a loop.
 //! Dropping the session (or [`LiveSession::stop`]) stops and joins every thread.
 //!
 //! A calibration ([`LiveSession::calibrate`]) does two things over the same static hold: the
