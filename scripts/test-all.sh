@@ -90,7 +90,7 @@ report() {
 }
 
 # Jobs that need none of the host's tests (the boards' release builds, the no_std gate, the
-# docs, the fuzzer) run as two background jobs at low CPU priority, beside each other and the
+# docs, the fuzzer, ubk-host without the simulator) run as two background jobs at low CPU priority, beside each other and the
 # QEMU test, after the host's real-time tests are done. Each job writes its lines, stamped, to its own log;
 # bg_wait prints the log and books the job and its "==> " sub-steps in the table. A job runs
 # without the clippy wrapper set below: the firmware, the fuzzer and the docs have their own
@@ -232,10 +232,25 @@ bg_start "firmware: boards (format, clippy, release builds, sizes), no_std gate,
     echo "==> docs: cargo doc, warnings are errors"
     RUSTDOCFLAGS="-D warnings" CARGO_TARGET_DIR="$1/ci-doc" cargo doc --workspace --no-deps --locked
   ' _ "$target_dir"
-bg_start "fuzz (the ubk-proto decoder for 60 s, cargo-fuzz on nightly)" \
+# ubk-host without its simulator feature goes with the fuzzer: the workspace's builds above
+# unify the feature on (the tracker and the CLI turn it on), so only this one builds the
+# library, its tests and examples without ubk-sim; checked (clippy), not built, in its own
+# target directory: 53 s of CPU (76 s wall, niced, with the machine's load at 3–4). Measured
+# before it, the fuzz job ended 68 s before the firmware's (123 s and 191 s), so the run
+# need not wait for it.
+bg_start "fuzz (ubk-proto decoder, 60 s, nightly); ubk-host without the simulator" \
   bash -c '
     set -euo pipefail
     bash scripts/fuzz-proto.sh 60
+    echo "==> ubk-host without the simulator feature: no ubk-sim among its dependencies, clippy"
+    tree=$(cargo tree --locked -p ubk-host -e normal --no-default-features)
+    if grep -q "ubk-sim" <<<"$tree"; then
+      echo "test-all.sh: ubk-host depends on ubk-sim without its simulator feature:" >&2
+      echo "$tree" >&2
+      exit 1
+    fi
+    CARGO_TARGET_DIR="$1/no-simulator" cargo clippy --locked -p ubk-host \
+      --no-default-features --all-targets -- -D warnings
   ' _ "$target_dir"
 
 bg_wait 0
