@@ -1,11 +1,12 @@
 //! The live session: what the tracker (and `ubk record`) drive.
 //!
-//! [`LiveSession::start`] spawns the threads of a source — virtual boards on ptys, real
-//! serial ports, or a recording being replayed — and of the solve pipeline, and returns at
-//! once. The caller then polls without blocking: [`LiveSession::drain_frames`] for solved
-//! [`BodyFrame`]s, [`LiveSession::boards`] for per-board link status, and the calibration,
-//! recording and replay state. A waker ([`LiveSession::set_waker`]) is called whenever new
-//! frames or status exist, so a UI can request a repaint instead of polling in a loop.
+//! [`LiveSession::start`] spawns the threads of a source — virtual boards on ptys (the
+//! `simulator` feature), real serial ports, or a recording being replayed — and of the solve
+//! pipeline, and returns at once. The caller then polls without blocking:
+//! [`LiveSession::drain_frames`] for solved [`BodyFrame`]s, [`LiveSession::boards`] for
+//! per-board link status, and the calibration, recording and replay state. A waker
+//! ([`LiveSession::set_waker`]) is called whenever new frames or status exist, so a UI can
+//! request a repaint instead of polling in a loop.
 //! Dropping the session (or [`LiveSession::stop`]) stops and joins every thread.
 //!
 //! A calibration ([`LiveSession::calibrate`]) does two things over the same static hold: the
@@ -16,7 +17,8 @@
 //! tracks the bias at rest) and never fails the pose calibration.
 //!
 //! Inside, this module holds the types and the handle; its workers depend only on it:
-//! `source` opens a source (serial threads or a replay), `worker` runs the pipeline
+//! `source` opens a source (serial threads or a replay; `simulator`, with the feature of
+//! that name, the virtual boards and their subject), `worker` runs the pipeline
 //! thread and dispatches the controls, `commands` talks to the boards (one command-id
 //! allocator, what is asked again), `recorder` writes the recording, `replay` keeps the
 //! replay clock, and `status` turns the pipeline's state into [`BoardStatus`]es.
@@ -33,8 +35,6 @@ use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 use ubk_core::calib::hinge::HingeError;
 use ubk_core::model::{BodyModel, Segment, SegmentMap, Sides};
-use ubk_sim::motion::MotionScript;
-use ubk_sim::rig::PtyRig;
 
 pub use crate::board_calibration::tumble_run::{Phase as BoardRunPhase, TumbleReport};
 pub use crate::calibration::ElbowReport;
@@ -46,6 +46,8 @@ mod commands;
 mod raw_tap;
 mod recorder;
 mod replay;
+#[cfg(feature = "simulator")]
+mod simulator;
 mod source;
 mod status;
 mod worker;
@@ -65,10 +67,11 @@ pub struct PortAssignment {
 #[derive(Debug, Clone, PartialEq)]
 pub enum SourceConfig {
     /// Six virtual boards on pseudo-terminals, read through the same serial path as real
-    /// boards.
+    /// boards (the `simulator` feature).
+    #[cfg(feature = "simulator")]
     Simulator {
         /// The subject's motion (loops when it ends).
-        script: MotionScript,
+        script: ubk_sim::motion::MotionScript,
         /// Seed of the sensor errors, clocks and link faults.
         seed: u64,
     },
@@ -219,7 +222,8 @@ impl CalibrationPoses {
 pub const DEFAULT_FUNCTIONAL_SECS: f64 = 10.0;
 
 /// The least time a simulated subject is given to get into a pose before its window
-/// starts, seconds: it blends into the pose over [`ubk_sim::motion::DIRECTION_BLEND_SECS`].
+/// starts, seconds: it blends into the pose over the simulator's
+/// `ubk_sim::motion::DIRECTION_BLEND_SECS`.
 pub const SIMULATOR_SETTLE_SECS: f64 = 1.5;
 
 /// A whole calibration: which poses, whether the functional step follows, and the times.
@@ -467,6 +471,7 @@ pub type Waker = Box<dyn Fn() + Send + Sync>;
 #[non_exhaustive]
 pub enum LiveError {
     /// The virtual boards could not be started.
+    #[cfg(feature = "simulator")]
     #[error("simulator: {0}")]
     Simulator(#[from] ubk_sim::pty::PtyError),
     /// A thread could not be spawned.
@@ -559,7 +564,8 @@ pub struct LiveSession {
     control: SyncSender<Control>,
     stop: Arc<AtomicBool>,
     threads: Vec<JoinHandle<()>>,
-    rig: Option<PtyRig>,
+    /// The simulator's boards (simulator source), stopped after the threads.
+    rig: Option<source::RigGuard>,
     sim_paths: Vec<PathBuf>,
     port_names: Vec<String>,
     /// The model the session started with (the recording header's body model).
@@ -867,9 +873,8 @@ impl LiveSession {
             // A worker that panicked has nothing left to hand over.
             let _ = t.join();
         }
-        if let Some(r) = self.rig.take() {
-            r.stop();
-        }
+        // Dropping the rig stops the virtual boards and closes their ports.
+        drop(self.rig.take());
     }
 }
 
