@@ -7,6 +7,8 @@ use crate::messages::MessageLog;
 use crate::moveid::{MoveDetector, swap_assignments};
 use crate::session::{BodyFrame, Message, PortAssignment, SessionManager, SourceConfig, UiWaker};
 use crate::settings::{Settings, SourceKind};
+use crate::stream::StreamSwitch;
+use crate::ui::{Action, PanelContext, Panels, ReplayCommand};
 use crate::wizard::{CalibWizard, WizardAction};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicBool;
@@ -78,57 +80,37 @@ const REPLAY_GRACE_SECS: f64 = 1.0;
 /// How long a source's first frames are left out of the plots, seconds.
 pub const SETTLE_SECS: f64 = 0.5;
 
-/// The tracker application.
+/// The tracker application: the session, the data the panels share, and the one place
+/// their [`Action`]s are applied ([`TrackerApp::apply`]). Each panel's own state is the
+/// panel's ([`crate::ui::Panels`]).
 pub struct TrackerApp {
-    /// Persisted settings.
+    /// Persisted settings: the user's choices, edited by the panels and saved by eframe
+    /// (public: they are what a caller sets up a tracker with and what a test checks).
     pub settings: Settings,
     /// The live session and its background operations.
-    pub sessions: SessionManager,
+    pub(crate) sessions: SessionManager,
     /// The newest solved frame.
-    pub latest: Option<BodyFrame>,
+    pub(crate) latest: Option<BodyFrame>,
     /// The body model of the running session (with calibrated mounts once calibrated).
-    pub model: BodyModel,
-    /// The plots' data.
-    pub history: History,
-    /// The calibration wizard.
-    pub wizard: CalibWizard,
-    /// A running "move this sensor" identification.
-    pub move_detector: Option<MoveDetector>,
-    /// A running export.
-    pub export: Option<ExportJob>,
+    pub(crate) model: BodyModel,
     /// The last recording finished in this run (offered for replay and export).
-    pub last_recording: Option<PathBuf>,
+    pub(crate) last_recording: Option<PathBuf>,
     /// Messages shown in the window.
-    pub messages: MessageLog,
-    /// Serial ports found by the last listing (filled off the UI thread).
-    pub ports_found: Arc<Mutex<Option<Vec<String>>>>,
+    pub(crate) messages: MessageLog,
     /// Solved frames received since the session started.
-    pub frames_received: u64,
+    pub(crate) frames_received: u64,
     /// Options of this run.
-    pub options: RunOptions,
+    pub(crate) options: RunOptions,
     /// Benchmark state, for `--bench-frames`.
-    pub bench: Option<Bench>,
-    /// The 3D view's rectangle in the last frame, points.
-    pub view_rect: Option<egui::Rect>,
-    /// The view rectangle has been printed (`--print-view-rect`).
-    pub view_rect_printed: bool,
+    pub(crate) bench: Option<Bench>,
     /// UI clock of the current frame, seconds.
-    pub now_secs: f64,
+    pub(crate) now_secs: f64,
     /// The control panel's open tab.
-    pub tab: Tab,
-    /// The "Stream VMC" switch and its sender.
-    pub stream: crate::stream::StreamSwitch,
-    /// The 3D view's last scene, reused while nothing moved.
-    pub scene_cache: crate::scene::SceneCache,
-    /// The 3D view's OpenGL renderer (made on the first paint).
-    pub gl_view: crate::render3d::GlView,
-    /// The 3D view's zoom animation.
-    pub zoom: crate::zoom::SmoothZoom,
+    pub(crate) tab: Tab,
     /// The "Browse…" buttons' file dialogs (tests replace the backend).
-    pub dialogs: crate::file_dialog::FileDialogs,
-    /// The view rectangle (pixels: x, y, width, height) whose expected pixels were last
-    /// written (`--view-reference`).
-    pub view_reference_rect: Option<[i64; 4]>,
+    pub(crate) dialogs: crate::file_dialog::FileDialogs,
+    /// The window's panels, each with its own state.
+    pub(crate) panels: Panels,
     /// A replay waits (paused) for its boards to be listed: the fallback segments by board
     /// index, as they were when the last recording was made (see `prepare_replay`).
     pending_replay: Option<Vec<Option<Segment>>>,
@@ -184,26 +166,16 @@ impl TrackerApp {
             settings,
             sessions: SessionManager::new(Arc::clone(&waker), Arc::clone(&data_wakes_muted)),
             latest: None,
-            history: History::default(),
-            wizard: CalibWizard::default(),
-            move_detector: None,
-            export: None,
             last_recording: None,
             messages: MessageLog::default(),
-            ports_found: Arc::new(Mutex::new(None)),
             frames_received: 0,
+            // The sources panel lists the serial ports at once.
+            panels: Panels::new(Arc::clone(&waker), &options),
             options,
             bench,
-            view_rect: None,
-            view_rect_printed: false,
             now_secs: 0.0,
             tab: settings_tab,
-            stream: crate::stream::StreamSwitch::default(),
-            scene_cache: crate::scene::SceneCache::default(),
-            gl_view: crate::render3d::GlView::default(),
-            zoom: crate::zoom::SmoothZoom::default(),
             dialogs: crate::file_dialog::FileDialogs::default(),
-            view_reference_rect: None,
             pending_replay: None,
             replay_grace_until_secs: 0.0,
             ctx: ctx.clone(),
@@ -213,7 +185,6 @@ impl TrackerApp {
             waker,
             pacer,
         };
-        app.refresh_ports();
         if let Some(pose) = app.options.test_pose {
             // One static frame and its camera; no source, so nothing replaces it.
             app.latest = Some(pose.frame(&app.model));
@@ -232,6 +203,176 @@ impl TrackerApp {
     /// Shows a message in the window.
     pub fn push_message(&mut self, m: Message) {
         self.messages.push(m, self.now_secs);
+    }
+
+    /// Draws the window's panels and applies what they asked for.
+    pub fn draw(&mut self, ui: &mut egui::Ui) {
+        let session = self.sessions.session();
+        // Only the Sensors and Calibration tabs show the boards (a list copied per call).
+        let boards = match self.tab {
+            Tab::Sensors | Tab::Calibration => session.map(|s| s.boards()).unwrap_or_default(),
+            _ => Vec::new(),
+        };
+        let recording = session.and_then(|s| s.recording());
+        let cx = PanelContext {
+            running: session.is_some(),
+            starting: self.sessions.starting(),
+            boards: &boards,
+            replay: session.and_then(|s| s.replay()),
+            recording: recording.as_ref(),
+            latest: self.latest.as_ref(),
+            model: &self.model,
+            frames_received: self.frames_received,
+            dialog_open: self.dialogs.waiting_for(),
+            last_recording: self.last_recording.as_deref(),
+        };
+        let actions = self
+            .panels
+            .show(ui, &cx, &mut self.settings, &mut self.tab, &self.messages);
+        for action in actions {
+            self.apply(action);
+        }
+    }
+
+    /// Does what a panel asked for.
+    pub fn apply(&mut self, action: Action) {
+        match action {
+            Action::StartSource => self.apply_source(),
+            Action::ApplyLiveSmooth => self.apply_live_smooth(),
+            Action::Browse(purpose) => self.browse(purpose),
+            Action::Replay(command) => self.control_replay(command),
+            Action::SaveBody => self.save_body(),
+            Action::LoadBody => self.load_body(),
+            Action::StartRecording => self.start_recording(),
+            Action::StopRecording => self.stop_recording(),
+            Action::ReplayRecording(path) => self.replay(path),
+            Action::StartExport(recording) => self.start_export(recording),
+            Action::AssignSegment { board, segment } => self.assign(board, segment),
+            Action::SwapMovedBoard { moved, target } => self.swap_moved_board(moved, target),
+            Action::CalibrateBoardSensors { board, motion_secs } => {
+                if let Some(session) = self.sessions.session()
+                    && let Err(e) = session.calibrate_board_sensors(board, motion_secs)
+                {
+                    self.push_message(Message::error(format!(
+                        "Could not start the board's calibration: {e}"
+                    )));
+                }
+            }
+            Action::ClearMessages => self.messages.clear(),
+            Action::DismissMessage(index) => self.messages.dismiss(index),
+        }
+    }
+
+    /// Runs a replay's transport control; a seek or a play lets an ended replay repaint
+    /// again ([`TrackerApp::replay_control_used`]).
+    fn control_replay(&mut self, command: ReplayCommand) {
+        let Some(session) = self.sessions.session() else {
+            return;
+        };
+        match command {
+            ReplayCommand::Seek(position_secs) => session.seek(position_secs),
+            ReplayCommand::SetPaused(paused) => session.set_paused(paused),
+            ReplayCommand::SetSpeed(speed) => {
+                session.set_speed(speed);
+                return;
+            }
+        }
+        self.replay_control_used();
+    }
+
+    /// The live session and its background operations.
+    pub fn sessions(&self) -> &SessionManager {
+        &self.sessions
+    }
+
+    /// Stops the running source now, waiting for it (as at exit).
+    pub fn stop_now(&mut self) {
+        self.sessions.stop_now();
+    }
+
+    /// The newest solved frame.
+    pub fn latest(&self) -> Option<&BodyFrame> {
+        self.latest.as_ref()
+    }
+
+    /// The body model of the running session (with calibrated mounts once calibrated).
+    pub fn model(&self) -> &BodyModel {
+        &self.model
+    }
+
+    /// The plots' data.
+    pub fn history(&self) -> &History {
+        self.panels.plots.history()
+    }
+
+    /// The calibration wizard.
+    pub fn wizard(&self) -> &CalibWizard {
+        self.panels.calibration.wizard()
+    }
+
+    /// A running "move this sensor" identification.
+    pub fn move_detector(&self) -> Option<&MoveDetector> {
+        self.panels.sensors.move_detector()
+    }
+
+    /// A running export.
+    pub fn export(&self) -> Option<&ExportJob> {
+        self.panels.record.export()
+    }
+
+    /// The last recording finished in this run.
+    pub fn last_recording(&self) -> Option<&Path> {
+        self.last_recording.as_deref()
+    }
+
+    /// The messages shown in the window.
+    pub fn messages(&self) -> &MessageLog {
+        &self.messages
+    }
+
+    /// Clears every message.
+    pub fn clear_messages(&mut self) {
+        self.messages.clear();
+    }
+
+    /// Solved frames received since the session started.
+    pub fn frames_received(&self) -> u64 {
+        self.frames_received
+    }
+
+    /// Options of this run.
+    pub fn options(&self) -> &RunOptions {
+        &self.options
+    }
+
+    /// The control panel's open tab.
+    pub fn tab(&self) -> Tab {
+        self.tab
+    }
+
+    /// Opens `tab` in the control panel.
+    pub fn set_tab(&mut self, tab: Tab) {
+        self.tab = tab;
+    }
+
+    /// The "Stream VMC" switch and its sender.
+    pub fn stream(&self) -> &StreamSwitch {
+        self.panels.stream.switch()
+    }
+
+    /// The "Stream VMC" switch, to change (its address).
+    pub fn stream_mut(&mut self) -> &mut StreamSwitch {
+        self.panels.stream.switch_mut()
+    }
+
+    /// The "Browse…" buttons' file dialogs.
+    pub fn dialogs(&self) -> &crate::file_dialog::FileDialogs {
+        &self.dialogs
+    }
+
+    /// The 3D view's rectangle in the last frame, points.
+    pub fn view_rect(&self) -> Option<egui::Rect> {
+        self.panels.view.view_rect()
     }
 
     /// The session configuration the settings describe, and a label for it.
@@ -267,15 +408,9 @@ impl TrackerApp {
         }
     }
 
-    /// Lists serial ports on a background thread.
+    /// Lists serial ports on a background thread (the Source panel shows them).
     pub fn refresh_ports(&self) {
-        let slot = Arc::clone(&self.ports_found);
-        let waker = Arc::clone(&self.waker);
-        std::thread::spawn(move || {
-            let ports = ubk_host::serial::available_ports();
-            *slot.lock().unwrap_or_else(|p| p.into_inner()) = Some(ports);
-            waker();
-        });
+        self.panels.sources.refresh_ports();
     }
 
     /// A function a background thread calls with its outcome (it wakes the UI).
@@ -350,11 +485,11 @@ impl TrackerApp {
         self.follow_replay_end(&mut polled.frames);
         if polled.started {
             self.apply_live_smooth();
-            self.history.clear();
+            self.panels.plots.clear();
             self.latest = None;
             self.frames_received = 0;
-            self.wizard = CalibWizard::default();
-            self.move_detector = None;
+            self.panels.calibration.reset();
+            self.panels.sensors.cancel_identification();
         }
         for m in polled.messages {
             self.push_message(m);
@@ -382,37 +517,35 @@ impl TrackerApp {
             b.body_frames += polled.frames.len() as u64;
         }
         for f in &polled.frames[settled..] {
-            self.history.push(Sample::of(f));
+            self.panels.plots.push(Sample::of(f));
         }
         for f in &polled.frames {
-            if let Some(d) = self.move_detector.as_mut() {
-                d.push(f);
-            }
+            self.panels.sensors.push_frame(f);
         }
         if let Some(f) = polled.frames.last() {
             self.latest = Some(*f);
-            if self.stream.is_on() {
+            let stream = self.panels.stream.switch_mut();
+            if stream.is_on() {
                 let calibrated = self.sessions.session().is_some_and(|s| {
                     matches!(s.calibration(), ubk_host::live::CalibrationState::Done(_))
                 });
-                self.stream.publish(f, calibrated);
+                stream.publish(f, calibrated);
             }
         }
         self.prepare_replay();
         if let Some(session) = self.sessions.session() {
             self.model = session.body_model();
             let state = session.calibration();
-            if let Some(WizardAction::StartCalibration(plan)) = self.wizard.tick(&state)
+            if let Some(WizardAction::StartCalibration(plan)) = self.panels.calibration.tick(&state)
                 && let Err(e) = session.calibrate_plan(plan)
             {
-                self.wizard.step = crate::wizard::WizardStep::Failed(e.to_string());
+                self.panels.calibration.failed(e.to_string());
             }
         }
-        self.finish_move_detection();
-        if let Some(job) = &self.export
-            && let Some(r) = job.try_finish()
-        {
-            self.export = None;
+        if let Some(swap) = self.panels.sensors.take_identified() {
+            self.apply(swap);
+        }
+        if let Some(r) = self.panels.record.poll_export() {
             self.push_message(match r {
                 Ok(done) => Message::info(format!(
                     "Exported {} frames to {}",
@@ -514,16 +647,12 @@ impl TrackerApp {
 
     /// Starts "move this sensor" for `target`.
     pub fn identify_sensor(&mut self, target: Segment) {
-        self.move_detector = Some(MoveDetector::new(target));
+        self.panels.sensors.identify_sensor(target);
     }
 
-    fn finish_move_detection(&mut self) {
-        let Some(d) = &self.move_detector else { return };
-        let Some(moved) = d.moved_segment() else {
-            return;
-        };
-        let target = d.target;
-        self.move_detector = None;
+    /// "Move this sensor" found that the board on `moved` is the one for `target`: the two
+    /// boards swap segments.
+    fn swap_moved_board(&mut self, moved: Segment, target: Segment) {
         let Some(session) = self.sessions.session() else {
             return;
         };
@@ -566,12 +695,9 @@ impl TrackerApp {
         self.sessions.start_recording(path);
     }
 
-    /// Where an export to the configured destination goes: the destination, made absolute,
-    /// or the next free number after it when that file exists (an export never replaces a
-    /// file silently).
+    /// Where an export to the configured destination goes ([`export_destination`]).
     pub fn export_destination(&self) -> Option<PathBuf> {
-        let wanted = crate::files::absolute(Path::new(self.settings.export_path.trim()));
-        crate::files::next_free_path(&wanted)
+        export_destination(&self.settings.export_path)
     }
 
     /// Stops the recording.
@@ -588,7 +714,7 @@ impl TrackerApp {
 
     /// Exports `recording` to the configured destination, off the UI thread.
     pub fn start_export(&mut self, recording: PathBuf) {
-        if self.export.is_some() {
+        if self.panels.record.export().is_some() {
             return;
         }
         let Some(out) = self.export_destination() else {
@@ -606,10 +732,17 @@ impl TrackerApp {
             segments,
             Arc::clone(&self.waker),
         ) {
-            Ok(job) => self.export = Some(job),
+            Ok(job) => self.panels.record.set_export(job),
             Err(e) => self.push_message(Message::error(format!("Export: {e}"))),
         }
     }
+}
+
+/// Where an export to `export_path` (as typed) goes: the path, made absolute, or the next
+/// free number after it when that file exists (an export never replaces a file silently).
+pub fn export_destination(export_path: &str) -> Option<PathBuf> {
+    let wanted = crate::files::absolute(Path::new(export_path.trim()));
+    crate::files::next_free_path(&wanted)
 }
 
 /// The session configuration the settings describe, and a label for it.

@@ -1,7 +1,8 @@
 //! ubk-tracker: the desktop tracker (eframe). Live 3D body, sensors, calibration, plots,
 //! record, replay and export, over `ubk_host::live`.
 //!
-//! [`app::TrackerApp`] holds the state and the logic; [`ui`] draws it. The pure parts (the
+//! [`app::TrackerApp`] holds the session and the logic and applies what the panels ask
+//! for; [`ui`]'s panels (each a small struct with its own state) draw it. The pure parts (the
 //! camera, the scene geometry, the plot history, the calibration wizard, sensor
 //! identification, the body dimensions) are modules of their own with their own tests.
 
@@ -38,7 +39,7 @@ impl TrackerApp {
     pub fn show(&mut self, ui: &mut egui::Ui) {
         let now = ui.input(|i| i.time);
         self.tick(now);
-        ui::app_ui(self, ui);
+        self.draw(ui);
         self.settings.tab = self.tab;
     }
 }
@@ -91,7 +92,7 @@ impl eframe::App for TrackerApp {
 
     fn on_exit(&mut self, gl: Option<&eframe::glow::Context>) {
         if let Some(gl) = gl {
-            self.gl_view.destroy(gl);
+            self.panels.view.destroy(gl);
         }
         // Stop the source here, not on a thread the exiting process would not wait for: a
         // simulator's boards and their temporary folder go with it.

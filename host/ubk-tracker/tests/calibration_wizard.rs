@@ -24,8 +24,8 @@ fn step_until(h: &mut H, secs: f64, what: &str, done: impl Fn(&TrackerApp) -> bo
         assert!(
             start.elapsed().as_secs_f64() < secs,
             "timed out waiting for {what}; wizard {:?}; messages: {:?}",
-            app(h).wizard.step,
-            app(h).messages.lines()
+            app(h).wizard().step,
+            app(h).messages().lines()
         );
         h.step();
         std::thread::sleep(Duration::from_millis(20));
@@ -36,14 +36,14 @@ fn step_until(h: &mut H, secs: f64, what: &str, done: impl Fn(&TrackerApp) -> bo
 /// Opens the calibration tab once frames arrive.
 fn calibration_tab(settings: Settings) -> H {
     let mut h = harness(settings);
-    step_until(&mut h, 60.0, "frames", |a| a.frames_received > 200);
+    step_until(&mut h, 60.0, "frames", |a| a.frames_received() > 200);
     h.get_by_label("Calibration").click();
     h.step();
     h
 }
 
 fn finished(a: &TrackerApp) -> bool {
-    matches!(a.wizard.step, WizardStep::Done(_) | WizardStep::Failed(_))
+    matches!(a.wizard().step, WizardStep::Done(_) | WizardStep::Failed(_))
 }
 
 #[test]
@@ -55,15 +55,15 @@ fn the_default_n_pose_calibration_succeeds_on_the_simulator() {
     h.step();
     // The countdown says what comes and what to do.
     step_until(&mut h, 10.0, "the countdown", |a| {
-        matches!(&a.wizard.step, WizardStep::Running { state, .. }
+        matches!(&a.wizard().step, WizardStep::Running { state, .. }
             if matches!(state.as_ref(), ubk_host::live::CalibrationState::Countdown { .. }))
     });
     assert!(h.query_by_label_contains("get ready").is_some());
     step_until(&mut h, 30.0, "the calibration", finished);
     assert!(
-        matches!(app(&h).wizard.step, WizardStep::Done(_)),
+        matches!(app(&h).wizard().step, WizardStep::Done(_)),
         "{:?}",
-        app(&h).wizard.step
+        app(&h).wizard().step
     );
     // It says which heading it used.
     assert!(
@@ -80,13 +80,13 @@ fn the_default_n_and_t_pose_calibration_succeeds_on_the_simulator() {
     h.get_by_label("Calibrate").click();
     h.step();
     step_until(&mut h, 40.0, "the T-pose step", |a| {
-        matches!(&a.wizard.step, WizardStep::Running { state, .. }
+        matches!(&a.wizard().step, WizardStep::Running { state, .. }
             if matches!(state.as_ref(), ubk_host::live::CalibrationState::Countdown { index: 1, .. }))
     });
     assert!(h.query_by_label_contains("T-pose").is_some());
     step_until(&mut h, 40.0, "the calibration", finished);
-    let WizardStep::Done(report) = app(&h).wizard.step.clone() else {
-        panic!("{:?}", app(&h).wizard.step);
+    let WizardStep::Done(report) = app(&h).wizard().step.clone() else {
+        panic!("{:?}", app(&h).wizard().step);
     };
     assert_eq!(report.poses, ubk_host::live::CalibrationPoses::NThenT);
     assert!(h.query_all_by_label_contains("heading offset").count() >= 4);
@@ -101,7 +101,7 @@ fn a_subject_that_moves_fails_live_naming_the_sensor() {
     let mut h = calibration_tab(settings);
     // This subject ignores the wizard and keeps moving its right arm.
     app(&h)
-        .sessions
+        .sessions()
         .session()
         .unwrap()
         .set_subject_follows_calibration(false)
@@ -110,8 +110,8 @@ fn a_subject_that_moves_fails_live_naming_the_sensor() {
     h.step();
     let begun = Instant::now();
     step_until(&mut h, 30.0, "the calibration", finished);
-    let WizardStep::Failed(why) = app(&h).wizard.step.clone() else {
-        panic!("{:?}", app(&h).wizard.step);
+    let WizardStep::Failed(why) = app(&h).wizard().step.clone() else {
+        panic!("{:?}", app(&h).wizard().step);
     };
     // Countdown 3 s, then a hold of 8 s: the failure comes during the hold, not after it.
     assert!(
@@ -136,7 +136,7 @@ fn the_boards_step_calibrates_a_simulated_boards_sensors() {
         .click();
     h.step();
     step_until(&mut h, 15.0, "the motion", |a| {
-        a.sessions.session().is_some_and(|s| {
+        a.sessions().session().is_some_and(|s| {
             s.boards()[0].sensor_calibration.as_ref().is_some_and(|r| {
                 matches!(r.phase, ubk_host::live::BoardRunPhase::Collecting { .. })
             })
@@ -144,7 +144,7 @@ fn the_boards_step_calibrates_a_simulated_boards_sensors() {
     });
     assert!(h.query_by_label_contains("turn the board").is_some());
     step_until(&mut h, 60.0, "the board's calibration", |a| {
-        a.sessions.session().is_some_and(|s| {
+        a.sessions().session().is_some_and(|s| {
             s.boards()[0].sensor_calibration.as_ref().is_some_and(|r| {
                 matches!(
                     r.phase,
@@ -155,7 +155,7 @@ fn the_boards_step_calibrates_a_simulated_boards_sensors() {
         })
     });
     let run = app(&h)
-        .sessions
+        .sessions()
         .session()
         .and_then(|s| s.boards()[0].sensor_calibration.clone());
     assert!(

@@ -23,7 +23,7 @@ fn step_until(h: &mut H, what: &str, done: impl Fn(&TrackerApp) -> bool) {
         assert!(
             start.elapsed() < Duration::from_secs(30),
             "timed out waiting for {what}; messages: {:?}",
-            app(h).messages.lines()
+            app(h).messages().lines()
         );
         h.step();
         std::thread::sleep(Duration::from_millis(10));
@@ -36,7 +36,7 @@ fn browse(h: &mut H, nth: usize) {
     h.query_all_by_label(BROWSE).nth(nth).unwrap().click();
     h.step();
     step_until(h, "the dialog's answer", |a| {
-        a.dialogs.waiting_for().is_none()
+        a.dialogs().waiting_for().is_none()
     });
 }
 
@@ -66,7 +66,7 @@ fn calls(path: &Path) -> Vec<String> {
 }
 
 fn has_message(a: &TrackerApp, text: &str) -> bool {
-    a.messages
+    a.messages()
         .lines()
         .iter()
         .any(|l| l.display_text().contains(text))
@@ -98,8 +98,8 @@ fn browse_fills_the_fields_through_zenity_and_a_cancel_or_no_dialog_changes_noth
     };
     let mut h = harness(settings);
     // (The empty replay's "choose a recording" error: not what is checked here.)
-    app_mut(&mut h).messages.clear();
-    app_mut(&mut h).tab = Tab::Record;
+    app_mut(&mut h).clear_messages();
+    app_mut(&mut h).set_tab(Tab::Record);
     h.step();
     // The buttons fit beside their fields in the control panel (360 points wide at first):
     // a row wider than the panel widens it, moving everything under the pointer.
@@ -138,7 +138,7 @@ fn browse_fills_the_fields_through_zenity_and_a_cancel_or_no_dialog_changes_noth
     );
     std::fs::write(&hold, b"").unwrap();
     step_until(&mut h, "the export dialog's answer", |a| {
-        a.dialogs.waiting_for().is_none()
+        a.dialogs().waiting_for().is_none()
     });
     let walk = dir.join("walk.csv");
     assert_eq!(app(&h).settings.export_path, walk.display().to_string());
@@ -165,9 +165,9 @@ fn browse_fills_the_fields_through_zenity_and_a_cancel_or_no_dialog_changes_noth
     assert_eq!(app(&h).settings.record_dir, before.record_dir);
     assert_eq!(app(&h).settings.record_name, before.record_name);
     assert!(
-        app(&h).messages.is_empty(),
+        app(&h).messages().is_empty(),
         "{:?}",
-        app(&h).messages.lines()
+        app(&h).messages().lines()
     );
 
     // Recording: an existing file picked in the save dialog (which asked) fills folder and
@@ -187,7 +187,7 @@ fn browse_fills_the_fields_through_zenity_and_a_cancel_or_no_dialog_changes_noth
     assert!(
         has_message(app(&h), &format!("will go to {}", next.display())),
         "{:?}",
-        app(&h).messages.lines()
+        app(&h).messages().lines()
     );
     assert!(
         calls(&log)[2].contains("--file-filter ubk recording | *.ubkrec"),
@@ -197,7 +197,7 @@ fn browse_fills_the_fields_through_zenity_and_a_cancel_or_no_dialog_changes_noth
     assert_eq!(std::fs::read(&taken).unwrap(), b"an earlier take");
 
     // Replay: an open dialog; its answer fills the field (starting it stays a button).
-    app_mut(&mut h).tab = Tab::Source;
+    app_mut(&mut h).set_tab(Tab::Source);
     h.step();
     stub_zenity(&bin, &log, &taken.display().to_string(), 0, None);
     browse(&mut h, 0);
@@ -211,7 +211,7 @@ fn browse_fills_the_fields_through_zenity_and_a_cancel_or_no_dialog_changes_noth
     // Body: "Open…" picks a model and loads it.
     let tall = dir.join("tall.toml");
     std::fs::write(&tall, BodyDims::from_height(2.05).to_toml().unwrap()).unwrap();
-    app_mut(&mut h).tab = Tab::Body;
+    app_mut(&mut h).set_tab(Tab::Body);
     h.step();
     stub_zenity(&bin, &log, &tall.display().to_string(), 0, None);
     h.get_by_label("Open…").click();
@@ -225,14 +225,14 @@ fn browse_fills_the_fields_through_zenity_and_a_cancel_or_no_dialog_changes_noth
     // SAFETY: as above, no thread of this test reads the environment meanwhile (the dialog
     // thread of the last step has ended: its answer was taken).
     unsafe { std::env::set_var("PATH", &empty_bin) };
-    app_mut(&mut h).tab = Tab::Record;
+    app_mut(&mut h).set_tab(Tab::Record);
     h.step();
     let export_before = app(&h).settings.export_path.clone();
     browse(&mut h, 1);
     assert!(
         has_message(app(&h), UNAVAILABLE_MESSAGE),
         "{:?}",
-        app(&h).messages.lines()
+        app(&h).messages().lines()
     );
     assert_eq!(app(&h).settings.export_path, export_before);
     assert_eq!(calls(&log).len(), 5, "the stub was not on PATH");

@@ -38,7 +38,7 @@ fn harness() -> H {
 fn live_data_asks_for_one_frame_per_frame_paced_from_its_start() {
     let mut h = harness();
     let start = Instant::now();
-    while h.state().as_ref().unwrap().frames_received < 400 {
+    while h.state().as_ref().unwrap().frames_received() < 400 {
         assert!(start.elapsed() < Duration::from_secs(60), "no frames");
         h.step();
         std::thread::sleep(Duration::from_millis(20));

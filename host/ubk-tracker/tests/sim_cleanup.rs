@@ -21,7 +21,7 @@ fn a_stopped_simulator_removes_its_folder() {
     let ctx = egui::Context::default();
     let mut app = TrackerApp::new(&ctx, Settings::default(), RunOptions::default()).unwrap();
     let start = Instant::now();
-    while app.frames_received < 50 {
+    while app.frames_received() < 50 {
         assert!(start.elapsed() < Duration::from_secs(60), "no frames");
         app.tick(start.elapsed().as_secs_f64());
         std::thread::sleep(Duration::from_millis(20));
@@ -43,12 +43,12 @@ fn a_stopped_simulator_removes_its_folder() {
     // And one stopped when the window closes (eframe's on_exit).
     app.settings.source = SourceKind::Simulator;
     app.apply_source();
-    app.frames_received = 0;
-    while app.frames_received < 50 || sim_dirs().is_empty() {
+    let before = app.frames_received();
+    while app.frames_received() < before + 50 || sim_dirs().is_empty() {
         assert!(start.elapsed() < Duration::from_secs(90), "no frames");
         app.tick(start.elapsed().as_secs_f64());
         std::thread::sleep(Duration::from_millis(20));
     }
-    app.sessions.stop_now();
+    app.stop_now();
     assert!(sim_dirs().is_empty(), "left behind: {:?}", sim_dirs());
 }

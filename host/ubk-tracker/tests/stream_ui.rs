@@ -14,8 +14,8 @@ fn ticking_stream_vmc_sends_to_the_address_typed() {
     socket.set_nonblocking(true).unwrap();
     let ctx = egui::Context::default();
     let mut app = TrackerApp::new(&ctx, Settings::default(), RunOptions::default()).unwrap();
-    app.tab = Tab::Record;
-    app.stream.target = socket.local_addr().unwrap().to_string();
+    app.set_tab(Tab::Record);
+    app.stream_mut().target = socket.local_addr().unwrap().to_string();
     let mut h = Harness::builder()
         .with_size(egui::vec2(1280.0, 800.0))
         .build_ui_state(|ui, app: &mut TrackerApp| app.show(ui), app);
@@ -23,7 +23,7 @@ fn ticking_stream_vmc_sends_to_the_address_typed() {
     h.get_by_role_and_label(Role::CheckBox, "Stream VMC to")
         .click();
     h.step();
-    assert!(h.state().stream.is_on(), "{:?}", h.state().stream.error);
+    assert!(h.state().stream().is_on(), "{:?}", h.state().stream().error);
     let start = Instant::now();
     let mut buf = [0u8; 2048];
     let mut received = 0;
@@ -31,7 +31,7 @@ fn ticking_stream_vmc_sends_to_the_address_typed() {
         assert!(
             start.elapsed() < Duration::from_secs(60),
             "no datagrams; messages {:?}",
-            h.state().messages
+            h.state().messages()
         );
         h.step();
         std::thread::sleep(Duration::from_millis(20));
@@ -43,14 +43,14 @@ fn ticking_stream_vmc_sends_to_the_address_typed() {
     h.step();
     assert!(
         h.state()
-            .stream
+            .stream()
             .status_line()
             .is_some_and(|l| l.contains("sent"))
     );
     h.get_by_role_and_label(Role::CheckBox, "Stream VMC to")
         .click();
     h.step();
-    assert!(!h.state().stream.is_on());
+    assert!(!h.state().stream().is_on());
 }
 
 /// An OSC bundle starts with `#bundle\0` (decoding is tested in ubk-host).

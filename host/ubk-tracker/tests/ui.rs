@@ -29,10 +29,10 @@ fn step_until(
         assert!(
             start.elapsed().as_secs_f64() < secs,
             "timed out waiting for {what}; messages: {:?}; frames {}; replay {:?}; boards {:?}",
-            h.state().messages.lines(),
-            h.state().frames_received,
-            h.state().sessions.session().and_then(|s| s.replay()),
-            h.state().sessions.session().map(|s| s.boards())
+            h.state().messages().lines(),
+            h.state().frames_received(),
+            h.state().sessions().session().and_then(|s| s.replay()),
+            h.state().sessions().session().map(|s| s.boards())
         );
         h.step();
         std::thread::sleep(Duration::from_millis(20));
@@ -55,17 +55,17 @@ fn starts_on_the_simulator_and_the_joints_move() {
     };
     assert_eq!(settings.source, SourceKind::Simulator);
     let mut h = harness(settings);
-    step_until(&mut h, 60.0, "frames", |a| a.history.len() > 100);
+    step_until(&mut h, 60.0, "frames", |a| a.history().len() > 100);
     // The script holds still for its first seconds, then moves every joint.
     let spread = |a: &TrackerApp, f: &dyn Fn(&ubk_tracker::history::Sample) -> f64| {
-        let v = a.history.series(1e9, usize::MAX, f);
+        let v = a.history().series(1e9, usize::MAX, f);
         v.iter().map(|p| p[1]).fold(f64::MIN, f64::max)
             - v.iter().map(|p| p[1]).fold(f64::MAX, f64::min)
     };
     step_until(&mut h, 90.0, "the joints to move", |a| {
         spread(a, &|s| s.angles_deg[4]) > 5.0 && spread(a, &|s| s.wrist_cm[0][2]) > 2.0
     });
-    let shown = format!("{:.1}", h.state().history.latest().unwrap().angles_deg[4]);
+    let shown = format!("{:.1}", h.state().history().latest().unwrap().angles_deg[4]);
     assert!(!shown.is_empty());
     // The window shows the sensors and the plots.
     assert!(
@@ -73,7 +73,11 @@ fn starts_on_the_simulator_and_the_joints_move() {
         "a rate per board"
     );
     assert!(h.query_by_label("Pause plots").is_some());
-    assert!(!h.state().messages.has_error(), "{:?}", h.state().messages);
+    assert!(
+        !h.state().messages().has_error(),
+        "{:?}",
+        h.state().messages()
+    );
 }
 
 #[test]
@@ -85,7 +89,7 @@ fn the_calibration_wizard_runs_to_a_result() {
         ..Settings::default()
     };
     let mut h = harness(settings);
-    step_until(&mut h, 60.0, "frames", |a| a.frames_received > 200);
+    step_until(&mut h, 60.0, "frames", |a| a.frames_received() > 200);
     h.get_by_label("Calibration").click();
     h.step();
     // The two-pose calibration is offered (the simulated subject follows either).
@@ -96,16 +100,16 @@ fn the_calibration_wizard_runs_to_a_result() {
     h.step();
     h.get_by_label("Calibrate").click();
     h.step();
-    assert!(h.state().wizard.is_running());
+    assert!(h.state().wizard().is_running());
     step_until(&mut h, 60.0, "the calibration", |a| {
-        matches!(a.wizard.step, WizardStep::Done(_) | WizardStep::Failed(_))
+        matches!(a.wizard().step, WizardStep::Done(_) | WizardStep::Failed(_))
     });
     assert!(
-        matches!(h.state().wizard.step, WizardStep::Done(_)),
+        matches!(h.state().wizard().step, WizardStep::Done(_)),
         "{:?}",
-        h.state().wizard.step
+        h.state().wizard().step
     );
-    assert!(h.state().wizard.last_report.is_some());
+    assert!(h.state().wizard().last_report.is_some());
     assert!(h.query_by_label_contains("Calibrated").is_some());
     assert_eq!(
         h.query_all_by_label_contains("mount corrected by").count(),
@@ -114,7 +118,7 @@ fn the_calibration_wizard_runs_to_a_result() {
     // Every board was asked to measure its gyro bias over the hold; each answer (or its
     // absence, after the deadline) is shown with the mount.
     step_until(&mut h, 30.0, "the boards' gyro-bias answers", |a| {
-        a.sessions.session().is_some_and(|s| {
+        a.sessions().session().is_some_and(|s| {
             s.boards()
                 .iter()
                 .all(|b| b.gyro_bias.is_some_and(|o| o.is_final()))
@@ -134,22 +138,22 @@ fn record_then_replay_then_export_the_file() {
         ..Settings::default()
     };
     let mut h = harness(settings);
-    step_until(&mut h, 60.0, "frames", |a| a.frames_received > 100);
+    step_until(&mut h, 60.0, "frames", |a| a.frames_received() > 100);
     h.get_by_label("Record / export").click();
     h.step();
     h.get_by_label("Start recording").click();
     step_until(&mut h, 30.0, "the recording to start", |a| {
-        a.sessions
+        a.sessions()
             .session()
             .and_then(|s| s.recording())
             .is_some_and(|r| r.elapsed_secs > 2.5)
     });
     h.get_by_label("Stop recording").click();
     step_until(&mut h, 30.0, "the recording to finish", |a| {
-        a.last_recording.is_some()
+        a.last_recording().is_some()
     });
     let file = dir.join("take1.ubkrec");
-    assert_eq!(h.state().last_recording.as_deref(), Some(file.as_path()));
+    assert_eq!(h.state().last_recording(), Some(file.as_path()));
     assert!(std::fs::metadata(&file).unwrap().len() > 10_000);
     // The recording's header keeps which board was on which segment.
     let capture = ubk_host::capture::Capture::read(&file).unwrap();
@@ -164,9 +168,9 @@ fn record_then_replay_then_export_the_file() {
     h.step();
     assert_eq!(h.state().settings.source, SourceKind::Replay);
     step_until(&mut h, 60.0, "replayed frames", |a| {
-        a.sessions.session().is_some_and(|s| s.replay().is_some()) && a.frames_received > 50
+        a.sessions().session().is_some_and(|s| s.replay().is_some()) && a.frames_received() > 50
     });
-    let boards = h.state().sessions.session().unwrap().boards();
+    let boards = h.state().sessions().session().unwrap().boards();
     assert!(
         boards.len() == 6 && boards.iter().all(|b| b.segment.is_some()),
         "{boards:?}"
@@ -182,21 +186,25 @@ fn record_then_replay_then_export_the_file() {
 
     h.get_by_label_contains("Export take1").click();
     h.step();
-    step_until(&mut h, 120.0, "the export", |a| a.export.is_none());
+    step_until(&mut h, 120.0, "the export", |a| a.export().is_none());
     let csv = std::fs::read_to_string(dir.join("take1.csv")).unwrap();
     assert!(csv.lines().count() > 10, "{csv:.200}");
-    assert!(!h.state().messages.has_error(), "{:?}", h.state().messages);
+    assert!(
+        !h.state().messages().has_error(),
+        "{:?}",
+        h.state().messages()
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]
 fn each_joint_shows_its_confidence_and_live_smoothing_can_be_ticked() {
     let mut h = harness(Settings::default());
-    step_until(&mut h, 60.0, "frames", |a| a.history.len() > 50);
+    step_until(&mut h, 60.0, "frames", |a| a.history().len() > 50);
     for name in ["waist", "shoulder R", "elbow R", "shoulder L", "elbow L"] {
         h.get_by_label(&format!("confidence {name}"));
     }
-    let q = h.state().latest.unwrap().quality;
+    let q = h.state().latest().copied().unwrap().quality;
     for j in q.joints() {
         assert!((0.0..=1.0).contains(&j.confidence) && j.sigma_rad.is_finite());
     }
@@ -207,8 +215,8 @@ fn each_joint_shows_its_confidence_and_live_smoothing_can_be_ticked() {
     h.get_by_label("Smooth live joints (adds 20 ms)").click();
     h.step();
     assert!(h.state().settings.live_smooth);
-    let before = h.state().frames_received;
+    let before = h.state().frames_received();
     step_until(&mut h, 30.0, "smoothed frames", |a| {
-        a.frames_received > before + 100
+        a.frames_received() > before + 100
     });
 }

@@ -18,7 +18,7 @@ fn step_until(h: &mut H, secs: f64, what: &str, done: impl Fn(&TrackerApp) -> bo
         assert!(
             start.elapsed().as_secs_f64() < secs,
             "timed out waiting for {what}; messages: {:?}",
-            app(h).messages.lines()
+            app(h).messages().lines()
         );
         h.step();
         std::thread::sleep(Duration::from_millis(20));
@@ -37,10 +37,12 @@ fn temp_dir(name: &str) -> PathBuf {
 fn a_source_start_does_not_stretch_the_angle_plot() {
     let mut h = harness(Settings::default());
     step_until(&mut h, 60.0, "a second of plotted frames", |a| {
-        a.history.len() > 200
+        a.history().len() > 200
     });
     // The default script stands facing forward: the trunk hardly turns.
-    let axial = app(&h).history.series(1e9, usize::MAX, |s| s.angles_deg[2]);
+    let axial = app(&h)
+        .history()
+        .series(1e9, usize::MAX, |s| s.angles_deg[2]);
     let worst = axial.iter().map(|p| p[1].abs()).fold(0.0, f64::max);
     assert!(worst < 45.0, "trunk axial rotation reached {worst:.0}°");
 }
@@ -55,7 +57,7 @@ fn identical_messages_merge_and_the_layout_holds_still() {
     for _ in 0..5 {
         h.step();
     }
-    let view_before = app(&h).view_rect.unwrap();
+    let view_before = app(&h).view_rect().unwrap();
     for _ in 0..3 {
         app_mut(&mut h).push_message(Message::error("Board 3 went silent"));
     }
@@ -66,7 +68,7 @@ fn identical_messages_merge_and_the_layout_holds_still() {
     assert!(h.query_by_label("Board 3 went silent (×3)").is_some());
     assert_eq!(
         app(&h)
-            .messages
+            .messages()
             .lines()
             .iter()
             .filter(|l| l.message.text == "Board 3 went silent")
@@ -74,7 +76,7 @@ fn identical_messages_merge_and_the_layout_holds_still() {
         1
     );
     assert_eq!(
-        app(&h).view_rect.unwrap(),
+        app(&h).view_rect().unwrap(),
         view_before,
         "the 3D view moved when messages arrived"
     );
@@ -83,21 +85,21 @@ fn identical_messages_merge_and_the_layout_holds_still() {
 /// Records about `secs` of the simulator into `dir` (whose `take.ubkrec` and `take.csv`
 /// may already exist); returns the recording's path.
 fn record(h: &mut H, secs: f64) -> PathBuf {
-    step_until(h, 60.0, "frames", |a| a.frames_received > 100);
+    step_until(h, 60.0, "frames", |a| a.frames_received() > 100);
     h.get_by_label("Record / export").click();
     h.step();
     h.get_by_label("Start recording").click();
     step_until(h, 30.0, "the recording to start", |a| {
-        a.sessions
+        a.sessions()
             .session()
             .and_then(|s| s.recording())
             .is_some_and(|r| r.elapsed_secs > secs)
     });
     h.get_by_label("Stop recording").click();
     step_until(h, 30.0, "the recording to finish", |a| {
-        a.last_recording.is_some()
+        a.last_recording().is_some()
     });
-    app(h).last_recording.clone().unwrap()
+    app(h).last_recording().unwrap().to_path_buf()
 }
 
 #[test]
@@ -127,7 +129,7 @@ fn a_taken_name_is_numbered_never_overwritten_and_an_ended_replay_goes_quiet() {
     );
     h.get_by_label_contains("Export take-2.ubkrec").click();
     h.step();
-    step_until(&mut h, 120.0, "the export", |a| a.export.is_none());
+    step_until(&mut h, 120.0, "the export", |a| a.export().is_none());
     assert_eq!(
         std::fs::read(dir.join("take.csv")).unwrap(),
         b"an older export"
@@ -143,18 +145,18 @@ fn a_taken_name_is_numbered_never_overwritten_and_an_ended_replay_goes_quiet() {
     // Replay to the end: the button, the clock, the counter and the plots stop.
     h.get_by_label("Replay it").click();
     step_until(&mut h, 60.0, "the replay to end", |a| {
-        a.sessions
+        a.sessions()
             .session()
             .and_then(|s| s.replay())
             .is_some_and(|r| r.finished)
     });
-    app_mut(&mut h).tab = Tab::Source;
+    app_mut(&mut h).set_tab(Tab::Source);
     for _ in 0..5 {
         h.step();
         std::thread::sleep(Duration::from_millis(50));
     }
     let duration = app(&h)
-        .sessions
+        .sessions()
         .session()
         .unwrap()
         .replay()
@@ -162,11 +164,14 @@ fn a_taken_name_is_numbered_never_overwritten_and_an_ended_replay_goes_quiet() {
         .duration_secs;
     assert!(h.query_by_label("Play again").is_some());
     assert!(h.query_by_label("Pause").is_none());
-    let (frames, t) = (app(&h).frames_received, app(&h).latest.unwrap().t_secs);
+    let (frames, t) = (
+        app(&h).frames_received(),
+        app(&h).latest().copied().unwrap().t_secs,
+    );
     assert!(t <= duration + 0.1, "t = {t} for a {duration} s file");
     // Idle is idle: the ended replay's worker keeps solving, but nothing asks for a frame
     // (info messages ask for one when they expire: none are left for this check).
-    app_mut(&mut h).messages.clear();
+    app_mut(&mut h).clear_messages();
     h.step();
     std::thread::sleep(Duration::from_millis(1200));
     h.step();
@@ -176,10 +181,18 @@ fn a_taken_name_is_numbered_never_overwritten_and_an_ended_replay_goes_quiet() {
         "an ended replay still asks for frames"
     );
     h.step();
-    assert_eq!(app(&h).frames_received, frames, "the frame counter ran on");
-    assert_eq!(app(&h).latest.unwrap().t_secs, t, "the clock ran on");
+    assert_eq!(
+        app(&h).frames_received(),
+        frames,
+        "the frame counter ran on"
+    );
+    assert_eq!(
+        app(&h).latest().copied().unwrap().t_secs,
+        t,
+        "the clock ran on"
+    );
     // Sensors shows the recording's boards, not the old simulator ports as silent.
-    app_mut(&mut h).tab = Tab::Sensors;
+    app_mut(&mut h).set_tab(Tab::Sensors);
     h.step();
     assert!(
         h.query_all_by_label("replay ended").count() >= 6,

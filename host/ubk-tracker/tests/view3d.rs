@@ -44,8 +44,8 @@ fn app(h: &H) -> &TrackerApp {
 
 fn body(h: &H) -> BoundingSphere {
     let a = app(h);
-    let model = a.model;
-    let g = ubk_tracker::scene::build_scene(&a.latest.unwrap(), &model, -0.9);
+    let model = *a.model();
+    let g = ubk_tracker::scene::build_scene(&a.latest().copied().unwrap(), &model, -0.9);
     bounding_sphere(g.vertices.iter().map(|v| v.pos_in_world_m)).unwrap()
 }
 
@@ -75,7 +75,7 @@ fn settle(h: &mut H, max: usize) -> Vec<f32> {
 #[test]
 fn wheel_notches_over_the_view_never_enter_the_body_and_then_go_quiet() {
     let mut h = harness();
-    let centre = app(&h).view_rect.unwrap().center();
+    let centre = app(&h).view_rect().unwrap().center();
     h.hover_at(centre);
     settle(&mut h, 10);
     let body = body(&h);

@@ -1,9 +1,12 @@
 //! Calibration panel: the body calibration wizard (poses, functional step) and the Boards
 //! step (each board's own sensor calibration).
 
-use crate::app::TrackerApp;
-use crate::session::{BoardRunPhase, BoardRunStatus, BoardStatus, GyroBiasOutcome, LinkState};
-use crate::wizard::{self, WizardPose, WizardStep};
+use super::{Action, PanelContext};
+use crate::session::{
+    BoardRunPhase, BoardRunStatus, BoardStatus, CalibrationState, GyroBiasOutcome, LinkState,
+};
+use crate::settings::Settings;
+use crate::wizard::{self, CalibWizard, WizardAction, WizardPose, WizardStep};
 use egui::{Color32, RichText};
 use ubk_core::model::Segment;
 
@@ -11,67 +14,106 @@ const AMBER: Color32 = Color32::from_rgb(230, 190, 80);
 const RED: Color32 = Color32::from_rgb(255, 110, 100);
 const GREEN: Color32 = Color32::from_rgb(110, 210, 110);
 
-pub(super) fn calib_ui(app: &mut TrackerApp, ui: &mut egui::Ui) {
-    let boards = app
-        .sessions
-        .session()
-        .map(|session| session.boards())
-        .unwrap_or_default();
-    let board_running = boards.iter().any(|b| {
-        b.sensor_calibration
-            .as_ref()
-            .is_some_and(|r| !matches!(r.phase, BoardRunPhase::Done(_) | BoardRunPhase::Failed(_)))
-    });
-    if app.wizard.is_running() || board_running {
-        // The countdown and the progress move on the clock, not only on data.
-        ui.ctx()
-            .request_repaint_after(std::time::Duration::from_millis(100));
-    }
-    body_ui(app, ui, &boards);
-    ui.separator();
-    boards_ui(app, ui, &boards);
+/// The Calibration tab. It owns the body calibration wizard (whose logic is
+/// [`crate::wizard`]'s: this panel draws it and takes its choices).
+#[derive(Debug, Default)]
+pub struct CalibrationPanel {
+    wizard: CalibWizard,
 }
 
-fn body_ui(app: &mut TrackerApp, ui: &mut egui::Ui, boards: &[BoardStatus]) {
+impl CalibrationPanel {
+    /// The wizard.
+    pub fn wizard(&self) -> &CalibWizard {
+        &self.wizard
+    }
+
+    /// Starts the wizard over (a new source: its calibration is not this one's).
+    pub fn reset(&mut self) {
+        self.wizard = CalibWizard::default();
+    }
+
+    /// Advances the wizard with the session's calibration state; what it returns is for
+    /// the session to run.
+    pub fn tick(&mut self, state: &CalibrationState) -> Option<WizardAction> {
+        self.wizard.tick(state)
+    }
+
+    /// The session refused the calibration the wizard asked for.
+    pub fn failed(&mut self, why: String) {
+        self.wizard.step = WizardStep::Failed(why);
+    }
+
+    /// Draws the wizard and the boards' own calibrations; `settings` holds the countdown and
+    /// hold times (edited here) and the source kind (a replay has no board to calibrate).
+    pub fn ui(
+        &mut self,
+        ui: &mut egui::Ui,
+        settings: &mut Settings,
+        cx: &PanelContext<'_>,
+    ) -> Vec<Action> {
+        let boards = cx.boards;
+        let board_running = boards.iter().any(|b| {
+            b.sensor_calibration.as_ref().is_some_and(|r| {
+                !matches!(r.phase, BoardRunPhase::Done(_) | BoardRunPhase::Failed(_))
+            })
+        });
+        if self.wizard.is_running() || board_running {
+            // The countdown and the progress move on the clock, not only on data.
+            ui.ctx()
+                .request_repaint_after(std::time::Duration::from_millis(100));
+        }
+        body_ui(&mut self.wizard, ui, settings, cx.running, boards);
+        ui.separator();
+        let replay = settings.source == crate::settings::SourceKind::Replay;
+        boards_ui(&self.wizard, ui, replay, boards)
+            .into_iter()
+            .collect()
+    }
+}
+
+fn body_ui(
+    wizard: &mut CalibWizard,
+    ui: &mut egui::Ui,
+    settings: &mut Settings,
+    running: bool,
+    boards: &[BoardStatus],
+) {
     ui.heading("Body");
-    match app.wizard.step.clone() {
+    match wizard.step.clone() {
         WizardStep::Idle | WizardStep::Done(_) | WizardStep::Failed(_) => {
             ui.horizontal(|ui| {
-                ui.selectable_value(&mut app.wizard.pose, WizardPose::NPose, "N-pose");
-                ui.selectable_value(&mut app.wizard.pose, WizardPose::NThenT, "N-pose + T-pose");
+                ui.selectable_value(&mut wizard.pose, WizardPose::NPose, "N-pose");
+                ui.selectable_value(&mut wizard.pose, WizardPose::NThenT, "N-pose + T-pose");
             });
             ui.checkbox(
-                &mut app.wizard.functional,
+                &mut wizard.functional,
                 "then bend and straighten the elbows (functional step, 10 s)",
             )
             .on_hover_text(
                 "Estimates each elbow's hinge axis (the carrying angle) from the motion",
             );
-            ui.label(app.wizard.pose.instructions());
+            ui.label(wizard.pose.instructions());
             ui.horizontal(|ui| {
                 ui.add(
-                    egui::DragValue::new(&mut app.settings.calib_countdown_secs)
+                    egui::DragValue::new(&mut settings.calib_countdown_secs)
                         .range(0.0..=10.0)
                         .prefix("countdown ")
                         .suffix(" s"),
                 );
                 ui.add(
-                    egui::DragValue::new(&mut app.settings.calib_hold_secs)
+                    egui::DragValue::new(&mut settings.calib_hold_secs)
                         .range(0.5..=10.0)
                         .prefix("hold ")
                         .suffix(" s"),
                 );
             });
-            let enabled = app.sessions.session().is_some();
             if ui
-                .add_enabled(enabled, egui::Button::new("Calibrate"))
+                .add_enabled(running, egui::Button::new("Calibrate"))
                 .clicked()
             {
-                let plan = app.wizard.plan(
-                    app.settings.calib_countdown_secs,
-                    app.settings.calib_hold_secs,
-                );
-                app.wizard.begin(plan);
+                // The wizard starts it at the app's next tick.
+                let plan = wizard.plan(settings.calib_countdown_secs, settings.calib_hold_secs);
+                wizard.begin(plan);
             }
         }
         WizardStep::Starting(_) => {
@@ -79,7 +121,7 @@ fn body_ui(app: &mut TrackerApp, ui: &mut egui::Ui, boards: &[BoardStatus]) {
         }
         WizardStep::Running { state, .. } => running_ui(ui, &state),
     }
-    match &app.wizard.step {
+    match &wizard.step {
         WizardStep::Failed(msg) => {
             ui.colored_label(RED, format!("Calibration failed: {msg}"));
         }
@@ -88,7 +130,7 @@ fn body_ui(app: &mut TrackerApp, ui: &mut egui::Ui, boards: &[BoardStatus]) {
         }
         _ => {}
     }
-    if let Some(r) = &app.wizard.last_report {
+    if let Some(r) = &wizard.last_report {
         ui.label(wizard::heading_text(r));
         ui.label(format!(
             "Stillness: largest drift {:.1}° · max {:.1}°/s",
@@ -154,15 +196,20 @@ fn running_ui(ui: &mut egui::Ui, state: &crate::session::CalibrationState) {
     }
 }
 
-fn boards_ui(app: &mut TrackerApp, ui: &mut egui::Ui, boards: &[BoardStatus]) {
+/// Each board's own sensor calibration; a board's button asks for its run.
+fn boards_ui(
+    wizard: &CalibWizard,
+    ui: &mut egui::Ui,
+    replay: bool,
+    boards: &[BoardStatus],
+) -> Option<Action> {
     ui.heading("Boards");
     ui.label(format!(
         "Each board's own sensor calibration (magnetometer iron, accelerometer): hold the board \
          away from metal and turn it slowly in every direction for {:.0} s, pausing with each \
          face up. The board keeps it.",
-        app.wizard.board_motion_secs
+        wizard.board_motion_secs
     ));
-    let replay = app.settings.source == crate::settings::SourceKind::Replay;
     let mut start = None;
     egui::Grid::new("boards_calibration")
         .num_columns(3)
@@ -180,7 +227,10 @@ fn boards_ui(app: &mut TrackerApp, ui: &mut egui::Ui, boards: &[BoardStatus]) {
                     .add_enabled(enabled, egui::Button::new("Calibrate sensors"))
                     .clicked()
                 {
-                    start = Some(i);
+                    start = Some(Action::CalibrateBoardSensors {
+                        board: i,
+                        motion_secs: wizard.board_motion_secs,
+                    });
                 }
                 match &b.sensor_calibration {
                     Some(run) => board_run_ui(ui, run),
@@ -191,13 +241,7 @@ fn boards_ui(app: &mut TrackerApp, ui: &mut egui::Ui, boards: &[BoardStatus]) {
                 ui.end_row();
             }
         });
-    if let (Some(i), Some(session)) = (start, app.sessions.session())
-        && let Err(e) = session.calibrate_board_sensors(i, app.wizard.board_motion_secs)
-    {
-        app.push_message(crate::session::Message::error(format!(
-            "Could not start the board's calibration: {e}"
-        )));
-    }
+    start
 }
 
 /// One board's run: its progress, its report or why it failed.
@@ -268,4 +312,90 @@ fn gyro_bias_label(ui: &mut egui::Ui, outcome: Option<GyroBiasOutcome>) {
     };
     ui.colored_label(colour, text)
         .on_hover_text("The board's own gyro-bias capture during the hold (CalibrateGyroBias)");
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::settings::SourceKind;
+    use crate::ui::testing;
+    use egui_kittest::kittest::Queryable;
+    use ubk_core::model::BodyModel;
+
+    /// The panel over `boards` of a running source of kind `source`.
+    fn harness(
+        source: SourceKind,
+        boards: Vec<BoardStatus>,
+    ) -> egui_kittest::Harness<'static, ((CalibrationPanel, Settings), Vec<Action>)> {
+        let settings = Settings {
+            source,
+            ..Settings::default()
+        };
+        testing::harness(
+            (CalibrationPanel::default(), settings),
+            move |ui, (panel, settings)| {
+                let model = BodyModel::default();
+                let cx = PanelContext {
+                    running: true,
+                    boards: &boards,
+                    ..PanelContext::idle(&model)
+                };
+                panel.ui(ui, settings, &cx)
+            },
+        )
+    }
+
+    #[test]
+    fn a_live_boards_button_asks_for_its_sensor_calibration() {
+        let boards = vec![
+            testing::board("/dev/ttyUSB0"),
+            testing::board("/dev/ttyUSB1"),
+        ];
+        let mut h = harness(SourceKind::Serial, boards);
+        h.get_all_by_label("Calibrate sensors")
+            .nth(1)
+            .unwrap()
+            .click();
+        h.run();
+        let motion_secs = CalibWizard::default().board_motion_secs;
+        assert_eq!(
+            h.state().1,
+            [Action::CalibrateBoardSensors {
+                board: 1,
+                motion_secs
+            }]
+        );
+    }
+
+    #[test]
+    fn a_replays_boards_and_a_lost_board_cannot_be_calibrated() {
+        let mut lost = testing::board("/dev/ttyUSB0");
+        lost.link = LinkState::Lost;
+        let mut h = harness(SourceKind::Serial, vec![lost]);
+        h.get_by_label("Calibrate sensors").click();
+        h.run();
+        assert!(h.state().1.is_empty(), "{:?}", h.state().1);
+
+        let replayed = testing::board("replay:0");
+        let mut h = harness(SourceKind::Replay, vec![replayed]);
+        h.get_by_label("Calibrate sensors").click();
+        h.run();
+        assert!(h.state().1.is_empty(), "{:?}", h.state().1);
+    }
+
+    #[test]
+    fn calibrate_starts_the_wizard_only_while_a_source_runs() {
+        let mut h = harness(SourceKind::Simulator, Vec::new());
+        h.get_by_label("Calibrate").click();
+        h.run();
+        assert!(
+            matches!(h.state().0.0.wizard().step, WizardStep::Starting(_)),
+            "{:?}",
+            h.state().0.0.wizard().step
+        );
+        assert!(
+            h.state().1.is_empty(),
+            "the wizard starts it at the app's tick"
+        );
+    }
 }

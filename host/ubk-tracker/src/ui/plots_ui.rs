@@ -1,9 +1,10 @@
 //! Plots: clinical joint angles, and the wrist positions x, y, z over time (the paper's
 //! Fig. 4 and 5). A rolling window, pause, and hover values.
 
-use crate::app::TrackerApp;
-use crate::history::CLINICAL_LABELS;
+use crate::history::{CLINICAL_LABELS, History, Sample};
 use crate::plot_style::{ANGLE_COLOURS, WRAP_JUMP_DEG, WRIST_COLOURS, split_at_jumps};
+use crate::session::BodyFrame;
+use crate::settings::Settings;
 use egui::TextStyle;
 use egui::containers::menu::{MenuButton, MenuConfig};
 use egui_plot::{Corner, HoverPosition, Legend, Line, LineStyle, Plot, PlotPoint};
@@ -79,21 +80,54 @@ fn confidence_dots(ui: &mut egui::Ui, quality: &ubk_host::confidence::FrameQuali
     }
 }
 
-pub(super) fn plots_ui(app: &mut TrackerApp, ui: &mut egui::Ui) {
-    app.settings
-        .plotted_angles
-        .resize(CLINICAL_LABELS.len(), true);
+/// The plots. They own their history (the app feeds it the settled frames).
+#[derive(Debug, Default)]
+pub struct PlotsPanel {
+    history: History,
+}
+
+impl PlotsPanel {
+    /// The plotted history.
+    pub fn history(&self) -> &History {
+        &self.history
+    }
+
+    /// Adds a sample to the history.
+    pub fn push(&mut self, sample: Sample) {
+        self.history.push(sample);
+    }
+
+    /// Empties the history (a new source).
+    pub fn clear(&mut self) {
+        self.history.clear();
+    }
+
+    /// Draws the toolbar (pause, window, angles, confidence of `latest`, wrists) and the two
+    /// plots; `settings` holds the window and the angles plotted.
+    pub fn ui(&mut self, ui: &mut egui::Ui, settings: &mut Settings, latest: Option<&BodyFrame>) {
+        let history = &mut self.history;
+        plots_ui(ui, history, settings, latest);
+    }
+}
+
+fn plots_ui(
+    ui: &mut egui::Ui,
+    history: &mut History,
+    settings: &mut Settings,
+    latest: Option<&BodyFrame>,
+) {
+    settings.plotted_angles.resize(CLINICAL_LABELS.len(), true);
     ui.horizontal(|ui| {
-        let label = if app.history.paused {
+        let label = if history.paused {
             "Resume plots"
         } else {
             "Pause plots"
         };
         if ui.button(label).clicked() {
-            app.history.paused = !app.history.paused;
+            history.paused = !history.paused;
         }
         ui.add(
-            egui::Slider::new(&mut app.settings.plot_window_secs, 2.0..=60.0)
+            egui::Slider::new(&mut settings.plot_window_secs, 2.0..=60.0)
                 .suffix(" s")
                 .text("window"),
         );
@@ -102,20 +136,20 @@ pub(super) fn plots_ui(app: &mut TrackerApp, ui: &mut egui::Ui) {
             .config(MenuConfig::new().close_behavior(egui::PopupCloseBehavior::CloseOnClickOutside))
             .ui(ui, |ui| {
                 for (i, name) in CLINICAL_LABELS.iter().enumerate() {
-                    ui.checkbox(&mut app.settings.plotted_angles[i], *name);
+                    ui.checkbox(&mut settings.plotted_angles[i], *name);
                 }
             });
-        if let Some(f) = &app.latest {
+        if let Some(f) = latest {
             confidence_dots(ui, &f.quality);
         }
-        if let Some(s) = app.history.latest() {
+        if let Some(s) = history.latest() {
             for (side, name) in [(0, "R"), (1, "L")] {
                 let [x, y, z] = s.wrist_cm[side];
                 ui.weak(format!("wrist {name}: x {x:.1}  y {y:.1}  z {z:.1} cm"));
             }
         }
     });
-    let window = app.settings.plot_window_secs;
+    let window = settings.plot_window_secs;
     let h = ui.available_height();
     let w = ui.available_width();
     let plot_w = w * 0.5 - 6.0;
@@ -123,7 +157,7 @@ pub(super) fn plots_ui(app: &mut TrackerApp, ui: &mut egui::Ui) {
         (plot_w * ui.ctx().pixels_per_point() * POINTS_PER_PIXEL).clamp(50.0, 2000.0) as usize;
     // Time is drawn as seconds before the newest sample (0 = now): small numbers whose
     // labels fit several to a window, where session times (t = 1234.5 s) fit one.
-    let newest = app.history.latest().map_or(0.0, |s| s.t_secs);
+    let newest = history.latest().map_or(0.0, |s| s.t_secs);
     let relative = |pts: Vec<[f64; 2]>| -> Vec<[f64; 2]> {
         pts.into_iter().map(|[t, v]| [t - newest, v]).collect()
     };
@@ -140,10 +174,10 @@ pub(super) fn plots_ui(app: &mut TrackerApp, ui: &mut egui::Ui) {
             .allow_scroll(false)
             .show(ui, |plot| {
                 for (i, name) in CLINICAL_LABELS.iter().enumerate() {
-                    if !app.settings.plotted_angles[i] {
+                    if !settings.plotted_angles[i] {
                         continue;
                     }
-                    let pts = relative(app.history.series(window, max_points, |s| s.angles_deg[i]));
+                    let pts = relative(history.series(window, max_points, |s| s.angles_deg[i]));
                     // Runs of a wrapping angle share the name, hence one legend entry.
                     for (k, run) in split_at_jumps(&pts, WRAP_JUMP_DEG).into_iter().enumerate() {
                         plot.line(Line::new(*name, run).id((*name, k)).color(ANGLE_COLOURS[i]));
@@ -167,8 +201,7 @@ pub(super) fn plots_ui(app: &mut TrackerApp, ui: &mut egui::Ui) {
                 ] {
                     for (axis, label) in ["x", "y", "z"].iter().enumerate() {
                         let pts = relative(
-                            app.history
-                                .series(window, max_points, |s| s.wrist_cm[side][axis]),
+                            history.series(window, max_points, |s| s.wrist_cm[side][axis]),
                         );
                         plot.line(
                             Line::new(format!("wrist {name} {label}"), pts)
@@ -179,4 +212,28 @@ pub(super) fn plots_ui(app: &mut TrackerApp, ui: &mut egui::Ui) {
                 }
             });
     });
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use egui_kittest::Harness;
+    use egui_kittest::kittest::Queryable;
+
+    #[test]
+    fn pause_plots_freezes_the_panels_history_and_resume_lets_it_run() {
+        let mut h = Harness::builder()
+            .with_size(egui::vec2(900.0, 300.0))
+            .build_ui_state(
+                |ui, (panel, settings): &mut (PlotsPanel, Settings)| panel.ui(ui, settings, None),
+                (PlotsPanel::default(), Settings::default()),
+            );
+        h.run();
+        h.get_by_label("Pause plots").click();
+        h.run();
+        assert!(h.state().0.history().paused);
+        h.get_by_label("Resume plots").click();
+        h.run();
+        assert!(!h.state().0.history().paused);
+    }
 }
