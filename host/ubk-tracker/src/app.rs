@@ -1,4 +1,5 @@
-//! The tracker's state and the logic the panels call. Drawing lives in [`crate::ui`].
+//! The tracker's session, the data its panels share, and the logic their actions run
+//! ([`TrackerApp::apply`]). The panels, each with its own state, live in [`crate::ui`].
 
 use crate::bench::Bench;
 use crate::export::ExportJob;
@@ -804,6 +805,58 @@ pub fn source_config(s: &Settings) -> Result<(SourceConfig, String), String> {
 mod tests {
     use super::*;
     use crate::settings::PortChoice;
+
+    /// A tracker with no source running (a replay of no file), its start-up message cleared.
+    fn idle_app() -> TrackerApp {
+        let settings = Settings {
+            source: SourceKind::Replay,
+            ..Settings::default()
+        };
+        let mut app =
+            TrackerApp::new(&egui::Context::default(), settings, RunOptions::default()).unwrap();
+        app.clear_messages();
+        app
+    }
+
+    #[test]
+    fn the_panels_actions_reach_what_they_name() {
+        let mut app = idle_app();
+        app.push_message(Message::error("first"));
+        app.push_message(Message::error("second"));
+        app.apply(Action::DismissMessage(0));
+        let texts: Vec<_> = app
+            .messages()
+            .lines()
+            .iter()
+            .map(|l| l.message.text.clone())
+            .collect();
+        assert_eq!(texts, ["second"]);
+        app.apply(Action::ClearMessages);
+        assert!(app.messages().is_empty());
+
+        app.apply(Action::ReplayRecording(PathBuf::from(
+            "/nonexistent/take.ubkrec",
+        )));
+        assert_eq!(app.settings.source, SourceKind::Replay);
+        assert_eq!(app.settings.replay_path, "/nonexistent/take.ubkrec");
+        app.stop_now();
+    }
+
+    #[test]
+    fn an_action_that_needs_a_session_does_nothing_without_one() {
+        let mut app = idle_app();
+        app.apply(Action::Replay(ReplayCommand::Seek(1.0)));
+        app.apply(Action::CalibrateBoardSensors {
+            board: 0,
+            motion_secs: 1.0,
+        });
+        app.apply(Action::AssignSegment {
+            board: 0,
+            segment: Segment::Torso,
+        });
+        assert!(app.messages().is_empty(), "{:?}", app.messages().lines());
+        assert!(app.sessions().session().is_none());
+    }
 
     #[test]
     fn the_default_source_is_the_simulator_and_bad_choices_are_errors() {
