@@ -209,11 +209,9 @@ impl TrackerApp {
     /// Draws the window's panels and applies what they asked for.
     pub fn draw(&mut self, ui: &mut egui::Ui) {
         let session = self.sessions.session();
-        // Only the Sensors and Calibration tabs show the boards (a list copied per call).
-        let boards = match self.tab {
-            Tab::Sensors | Tab::Calibration => session.map(|s| s.boards()).unwrap_or_default(),
-            _ => Vec::new(),
-        };
+        // Gathered whatever the tab: a click on a tab draws it in this same frame (and an
+        // idle window may draw no other). Six small records, copied under one lock.
+        let boards = session.map(|s| s.boards()).unwrap_or_default();
         let recording = session.and_then(|s| s.recording());
         let cx = PanelContext {
             running: session.is_some(),

@@ -220,3 +220,28 @@ fn each_joint_shows_its_confidence_and_live_smoothing_can_be_ticked() {
         a.frames_received() > before + 100
     });
 }
+
+/// A tab opened by a click shows its data in that same frame: an idle window (an ended
+/// replay, no input) may draw no other for a long time.
+#[test]
+fn the_sensors_tab_shows_its_boards_in_the_frame_it_is_opened() {
+    let mut h = harness(Settings {
+        tab: ubk_tracker::app::Tab::Source,
+        ..Settings::default()
+    });
+    step_until(&mut h, 60.0, "six boards", |a| {
+        a.sessions()
+            .session()
+            .is_some_and(|s| s.boards().len() == 6)
+    });
+    h.get_by_label("Sensors").click();
+    // One frame: the click is taken and the tab drawn in it.
+    h.step();
+    assert_eq!(h.state().tab(), ubk_tracker::app::Tab::Sensors);
+    assert!(
+        h.query_by_label("waiting for boards…").is_none(),
+        "the boards were missing in the tab's first frame"
+    );
+    assert!(h.query_by_label("Move this sensor:").is_some());
+    assert_eq!(h.query_all_by_label("segment").count(), 6);
+}

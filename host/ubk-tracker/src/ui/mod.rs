@@ -98,8 +98,7 @@ pub struct PanelContext<'a> {
     pub running: bool,
     /// The label of the source being started, while one is.
     pub starting: Option<&'a str>,
-    /// The session's boards, in port order. Gathered only for the tabs that show them
-    /// (Sensors, Calibration): empty otherwise.
+    /// The session's boards, in port order.
     pub boards: &'a [BoardStatus],
     /// The replay position, for a replay source.
     pub replay: Option<ReplayStatus>,
