@@ -84,6 +84,11 @@ pub const SETTLE_SECS: f64 = 0.5;
 /// The tracker application: the session, the data the panels share, and the one place
 /// their [`Action`]s are applied ([`TrackerApp::apply`]). Each panel's own state is the
 /// panel's ([`crate::ui::Panels`]).
+///
+/// Outside the crate only the settings are a field; the rest is read through accessors.
+/// The `pub(crate)` fields are for the rest of this type's own `impl`, which is split over
+/// `bench.rs` (the `--bench-frames` harness), `browse.rs` (the file dialogs) and `lib.rs`
+/// (eframe's hooks).
 pub struct TrackerApp {
     /// Persisted settings: the user's choices, edited by the panels and saved by eframe
     /// (public: they are what a caller sets up a tracker with and what a test checks).
@@ -93,13 +98,13 @@ pub struct TrackerApp {
     /// The newest solved frame.
     pub(crate) latest: Option<BodyFrame>,
     /// The body model of the running session (with calibrated mounts once calibrated).
-    pub(crate) model: BodyModel,
+    model: BodyModel,
     /// The last recording finished in this run (offered for replay and export).
     pub(crate) last_recording: Option<PathBuf>,
     /// Messages shown in the window.
     pub(crate) messages: MessageLog,
     /// Solved frames received since the session started.
-    pub(crate) frames_received: u64,
+    frames_received: u64,
     /// Options of this run.
     pub(crate) options: RunOptions,
     /// Benchmark state, for `--bench-frames`.
