@@ -261,6 +261,23 @@ fn path_edit(ui: &mut egui::Ui, text: &mut String, reserve: f32) -> egui::Respon
     ui.add(egui::TextEdit::singleline(text).desired_width(width))
 }
 
+/// A row with `label`, a path field over `text` and its "Browse…" button for `purpose`;
+/// the button's click asks for the dialog.
+fn path_row(
+    ui: &mut egui::Ui,
+    label: &str,
+    text: &mut String,
+    dialog_open: Option<DialogPurpose>,
+    purpose: DialogPurpose,
+) -> Option<Action> {
+    ui.horizontal(|ui| {
+        let label = ui.label(label);
+        path_edit(ui, text, BROWSE_WIDTH).labelled_by(label.id);
+        browse_button(ui, dialog_open, purpose, BROWSE)
+    })
+    .inner
+}
+
 /// `button` at [`BROWSE_WIDTH`] when it is the "Browse…" one beside a path field.
 fn browse_sized<'a>(button: egui::Button<'a>, label: &str) -> egui::Button<'a> {
     if label == BROWSE {

@@ -47,17 +47,13 @@ impl RecordPanel {
             ui.text_edit_singleline(&mut settings.record_dir)
                 .labelled_by(label.id);
         });
-        ui.horizontal(|ui| {
-            let label = ui.label("File");
-            super::path_edit(ui, &mut settings.record_name, super::BROWSE_WIDTH)
-                .labelled_by(label.id);
-            actions.extend(super::browse_button(
-                ui,
-                cx.dialog_open,
-                DialogPurpose::Recording,
-                super::BROWSE,
-            ));
-        });
+        actions.extend(super::path_row(
+            ui,
+            "File",
+            &mut settings.record_name,
+            cx.dialog_open,
+            DialogPurpose::Recording,
+        ));
         let recording = cx.recording;
         if recording.is_none() {
             let wanted = crate::files::absolute(&settings.record_path());
@@ -117,17 +113,13 @@ impl RecordPanel {
             });
         }
         ui.separator();
-        ui.horizontal(|ui| {
-            let label = ui.label("Export to");
-            super::path_edit(ui, &mut settings.export_path, super::BROWSE_WIDTH)
-                .labelled_by(label.id);
-            actions.extend(super::browse_button(
-                ui,
-                cx.dialog_open,
-                DialogPurpose::Export,
-                super::BROWSE,
-            ));
-        });
+        actions.extend(super::path_row(
+            ui,
+            "Export to",
+            &mut settings.export_path,
+            cx.dialog_open,
+            DialogPurpose::Export,
+        ));
         ui.weak(".csv, .mot or .sto (OpenSim) or .bvh, by the extension");
         if self.export.is_none()
             && let Some(dest) = crate::app::export_destination(&settings.export_path)

@@ -184,17 +184,15 @@ pub(super) fn segment_combo(
 
 /// The recording to replay and, while one plays, its transport controls.
 fn replay_ui(ui: &mut egui::Ui, settings: &mut Settings, cx: &PanelContext<'_>) -> Vec<Action> {
-    let mut actions = Vec::new();
-    ui.horizontal(|ui| {
-        let label = ui.label("File");
-        super::path_edit(ui, &mut settings.replay_path, super::BROWSE_WIDTH).labelled_by(label.id);
-        actions.extend(super::browse_button(
-            ui,
-            cx.dialog_open,
-            DialogPurpose::Replay,
-            super::BROWSE,
-        ));
-    });
+    let mut actions: Vec<Action> = super::path_row(
+        ui,
+        "File",
+        &mut settings.replay_path,
+        cx.dialog_open,
+        DialogPurpose::Replay,
+    )
+    .into_iter()
+    .collect();
     if let Some(last) = cx.last_recording
         && ui
             .button(format!("Use the last recording ({})", last.display()))
