@@ -192,10 +192,104 @@ export RUSTC_WORKSPACE_WRAPPER=$clippy_driver
 export CLIPPY_ARGS="-D__CLIPPY_HACKERY__warnings__CLIPPY_HACKERY__"
 
 step "clippy and the test build (host workspace, warnings are errors)"
-cargo test --workspace --all-targets --locked --no-run
+# The build's artifact list (JSON on stdout; warnings and errors still read as text) says
+# where every test executable is: the run below starts them itself.
+artifacts=$(mktemp)
+cargo test --workspace --all-targets --locked --no-run --message-format=json-render-diagnostics \
+  >"$artifacts"
 
-step "tests (host workspace): run"
-cargo test --workspace --locked
+# The test executables `cargo test --workspace` would run (the libraries', binaries' and
+# integration tests'; not the examples or benches), one per line: name, package folder,
+# executable. cargo runs each in its package's folder; so does this.
+test_executables() {
+  python3 - "$artifacts" <<'PY'
+import json, os, sys
+seen = set()
+for line in open(sys.argv[1]):
+    try:
+        m = json.loads(line)
+    except ValueError:
+        continue
+    if m.get("reason") != "compiler-artifact" or not m.get("executable"):
+        continue
+    if not m["profile"]["test"] or {"bench", "example"} & set(m["target"]["kind"]):
+        continue
+    if m["executable"] in seen:
+        continue
+    seen.add(m["executable"])
+    print(m["target"]["name"], os.path.dirname(m["manifest_path"]), m["executable"], sep="\t")
+PY
+}
+# The tests that run in real time on pseudo-terminals (virtual boards streaming at 200 Hz,
+# reboots, stalls, calibration countdowns): together 3 min of waiting for 18 s of CPU. They
+# run side by side after the others, never beside CPU-heavy work, which made them lose
+# frames and fail now and then.
+realtime_tests=" faults record_calibration calibrate_boards pipeline_e2e live_calibration calibration_wizard "
+# Runs one test executable in its package's folder; its time (ms) goes to the table when it
+# took 5 s or more.
+run_test_executable() {
+  local name=$1 dir=$2 exe=$3 start rc=0
+  start=$(now_ms)
+  (cd "$dir" && "$exe") || rc=$?
+  [ $(($(now_ms) - start)) -lt 5000 ] ||
+    substeps+=("$current"$'\t'"$name ($(basename "$dir"))"$'\t'$(($(now_ms) - start)))
+  return "$rc"
+}
+
+step "tests (host workspace): unit and integration tests, one executable after another"
+failed_tests=()
+while IFS=$'\t' read -r name dir exe; do
+  case $realtime_tests in *" $name "*) continue ;; esac
+  printf '\n--- %s (%s)\n' "$name" "$(basename "$dir")"
+  run_test_executable "$name" "$dir" "$exe" || failed_tests+=("$name ($(basename "$dir"))")
+done < <(test_executables)
+if [ ${#failed_tests[@]} -gt 0 ]; then
+  echo "test-all.sh: failed: ${failed_tests[*]}; their output is above" >&2
+  exit 1
+fi
+
+step "tests (host workspace): the real-time tests on ptys, side by side"
+rt_pids=()
+rt_names=()
+rt_logs=()
+rt_starts=()
+while IFS=$'\t' read -r name dir exe; do
+  case $realtime_tests in *" $name "*) ;; *) continue ;; esac
+  log=$(mktemp)
+  rt_names+=("$name ($(basename "$dir"))")
+  rt_logs+=("$log")
+  rt_starts+=("$(now_ms)")
+  # Each notes when it ended: they are waited for in turn, not in the order they end.
+  (
+    rc=0
+    (cd "$dir" && "$exe") || rc=$?
+    now_ms >"$log.end"
+    exit "$rc"
+  ) >"$log" 2>&1 &
+  rt_pids+=($!)
+done < <(test_executables)
+if [ ${#rt_pids[@]} -ne $(wc -w <<<"$realtime_tests") ]; then
+  echo "test-all.sh: expected the real-time tests$realtime_tests, found ${rt_names[*]:-none}" >&2
+  exit 1
+fi
+for i in "${!rt_pids[@]}"; do
+  rc=0
+  wait "${rt_pids[$i]}" || rc=$?
+  end=$(cat "${rt_logs[$i]}.end" 2>/dev/null || now_ms)
+  substeps+=("$current"$'\t'"${rt_names[$i]}"$'\t'$((end - rt_starts[i])))
+  printf '\n--- %s\n' "${rt_names[$i]}"
+  cat "${rt_logs[$i]}"
+  rm -f "${rt_logs[$i]}" "${rt_logs[$i]}.end"
+  [ "$rc" -eq 0 ] || failed_tests+=("${rt_names[$i]}")
+done
+if [ ${#failed_tests[@]} -gt 0 ]; then
+  echo "test-all.sh: failed: ${failed_tests[*]}; their output is above" >&2
+  exit 1
+fi
+
+step "tests (host workspace): doc tests"
+cargo test --workspace --locked --doc
+rm -f "$artifacts"
 
 # The test build above also built the tracker's binary (its integration tests need it):
 # the screenshot uses that one. `cargo build -p ubk-tracker` would resolve the dependencies'
