@@ -44,13 +44,71 @@ pub(super) fn push_fixed(buf: &mut Vec<u8>, value: f64, decimals: usize) {
                 if value.is_sign_negative() {
                     buf.push(b'-');
                 }
-                push_scaled(buf, whole + u64::from(fraction > 0.5), decimals);
+                let n = whole + u64::from(fraction > 0.5);
+                // The exports' own decimals get a split by a constant and eight digits at
+                // once ([`push_split`]); any other count the digit loop.
+                match decimals {
+                    3 => push_split::<3>(buf, n),
+                    4 => push_split::<4>(buf, n),
+                    5 => push_split::<5>(buf, n),
+                    6 => push_split::<6>(buf, n),
+                    8 => push_split::<8>(buf, n),
+                    _ => push_scaled(buf, n, decimals),
+                }
                 return;
             }
         }
     }
     // Writing to a `Vec` cannot fail.
     let _ = write!(buf, "{value:.decimals$}");
+}
+
+/// The eight decimal digits of `x` (below 10^8, leading zeros included), as ASCII bytes in
+/// the order they are written when the `u64` is stored little-endian: the digits are split
+/// in SIMD-within-a-register fashion, 4 + 4, then 2 + 2 per half, then 1 + 1 per pair, each
+/// split a multiply and shift exact over its range (`⌊y·5243 / 2^19⌋ = ⌊y / 100⌋` for
+/// `y < 10^4`, `⌊z·103 / 2^10⌋ = ⌊z / 10⌋` for `z < 100`), the lanes wide enough that no
+/// product reaches the next lane.
+fn eight_digits(x: u32) -> u64 {
+    let x = u64::from(x);
+    let halves = (x / 10_000) | ((x % 10_000) << 32);
+    let hundreds = ((halves * 5243) >> 19) & 0x0000_007F_0000_007F;
+    let pairs = hundreds | ((halves - 100 * hundreds) << 16);
+    let tens = ((pairs * 103) >> 10) & 0x000F_000F_000F_000F;
+    let digits = tens | ((pairs - 10 * tens) << 8);
+    digits | 0x3030_3030_3030_3030
+}
+
+/// Appends `n / 10^D` with `D` (1 to 8) digits after the point, as [`push_scaled`] does: the
+/// whole part and the fraction split by the constant `10^D`, the fraction's `D` digits
+/// written at once (one eight-byte store, cut back), a whole part below 1000 from the pair
+/// table.
+fn push_split<const D: u32>(buf: &mut Vec<u8>, n: u64) {
+    const { assert!(D >= 1 && D <= 8) };
+    let unit = 10u64.pow(D);
+    let whole = n / unit;
+    // Below 10^D ≤ 10^8.
+    let fraction = (n - whole * unit) as u32;
+    match whole {
+        0..=9 => buf.push(b'0' + whole as u8),
+        10..=99 => {
+            let i = 2 * whole as usize;
+            buf.extend_from_slice(&PAIRS[i..i + 2]);
+        }
+        100..=999 => {
+            buf.push(b'0' + (whole / 100) as u8);
+            let i = 2 * (whole % 100) as usize;
+            buf.extend_from_slice(&PAIRS[i..i + 2]);
+        }
+        _ => push_scaled(buf, whole, 0),
+    }
+    buf.push(b'.');
+    // The fraction's eight digits begin with 8 − D zeros: drop them, write eight bytes,
+    // keep the first D.
+    let digits = eight_digits(fraction) >> (8 * (8 - D));
+    let len = buf.len();
+    buf.extend_from_slice(&digits.to_le_bytes());
+    buf.truncate(len + D as usize);
 }
 
 /// The two-digit numbers `00` to `99`, back to back: digits are written two at a time.
@@ -270,6 +328,19 @@ mod tests {
             decimals in 0usize..=9,
         ) {
             prop_assert_eq!(fixed(v, decimals), format!("{v:.decimals$}"));
+        }
+    }
+
+    #[test]
+    fn eight_digits_are_the_numbers_digits() {
+        let digits = |x: u32| String::from_utf8(eight_digits(x).to_le_bytes().to_vec()).unwrap();
+        let mut x = 0u32;
+        while x < 100_000_000 {
+            assert_eq!(digits(x), format!("{x:08}"));
+            x += 9_973;
+        }
+        for x in [0, 1, 9, 10, 99, 100, 9_999, 10_000, 10_001, 99_999_999, 12_345_678] {
+            assert_eq!(digits(x), format!("{x:08}"));
         }
     }
 
