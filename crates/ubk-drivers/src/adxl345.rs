@@ -1,15 +1,18 @@
 //! ADXL345 three-axis accelerometer on I²C (Analog Devices datasheet, Rev. E).
 //!
-//! The board runs it in full resolution at ±16 g (DATA_FORMAT `FULL_RES`, range `11`): a
-//! constant 3.9 mg/LSB over the whole range, 13 bits at ±16 g. Readings are polled: the
-//! firmware's timer decides when to sample, and `INT_SOURCE.DATA_READY` tells whether a new
-//! conversion arrived since the last read. The FIFO stays in bypass mode (one fresh sample
-//! per timer tick is all the filter needs).
+//! The board runs it in full resolution at ±16 g ([`DataFormat::FULL_RES_16G`]): a constant
+//! 3.9 mg/LSB over the whole range, 13 bits at ±16 g. A reading ([`AccelCounts`]) carries
+//! the format it was read in, so its conversion to SI cannot use another scale. Readings are
+//! polled: the firmware's timer decides when to sample, and `INT_SOURCE.DATA_READY` tells
+//! whether a new conversion arrived since the last read. The FIFO stays in bypass mode (one
+//! fresh sample per timer tick is all the filter needs).
 
 use embedded_hal::delay::DelayNs;
 use embedded_hal::i2c::I2c;
+use ubk_proto::{RawScales, SiScales};
 
-use crate::{Error, STANDARD_GRAVITY_M_S2};
+use crate::Error;
+use crate::registers::Registers;
 
 /// Register addresses (datasheet Table 19).
 pub mod reg {
@@ -37,17 +40,106 @@ pub const DEVICE_ID: u8 = 0xE5;
 const POWER_CTL_MEASURE: u8 = 1 << 3;
 /// `INT_SOURCE.DATA_READY` (also the `INT_ENABLE` bit).
 const DATA_READY: u8 = 1 << 7;
-/// `DATA_FORMAT`: `FULL_RES` (bit 3) with range `11` (±16 g), right-justified.
-const DATA_FORMAT_FULL_RES_16G: u8 = (1 << 3) | 0b11;
+/// `DATA_FORMAT.FULL_RES`.
+const DATA_FORMAT_FULL_RES: u8 = 1 << 3;
 /// `DATA_FORMAT.SELF_TEST`.
 const DATA_FORMAT_SELF_TEST: u8 = 1 << 7;
 /// `FIFO_CTL` bypass mode.
 const FIFO_BYPASS: u8 = 0x00;
 
-/// Scale in full-resolution mode: 3.9 mg/LSB (datasheet Table 1, typical).
-pub const MG_PER_LSB: f32 = 3.9;
-/// Scale in full-resolution mode in SI: 3.9 mg/LSB × g.
-pub const M_S2_PER_LSB: f32 = MG_PER_LSB * 1e-3 * STANDARD_GRAVITY_M_S2;
+/// The scale at ±2 g, and at every range in full resolution: 3.9 mg/LSB = 3900 µg/LSB
+/// (datasheet Table 1, typical).
+const UG_PER_LSB_FINEST: u16 = 3900;
+
+/// Measurement range (`DATA_FORMAT` bits 1:0).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+#[repr(u8)]
+pub enum Range {
+    /// ±2 g.
+    G2 = 0b00,
+    /// ±4 g.
+    G4 = 0b01,
+    /// ±8 g.
+    G8 = 0b10,
+    /// ±16 g.
+    G16 = 0b11,
+}
+
+/// The output format (`DATA_FORMAT`'s resolution and range, right-justified): what a count
+/// means.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct DataFormat {
+    /// The measurement range.
+    pub range: Range,
+    /// `FULL_RES`: 3.9 mg/LSB at every range (more bits at wider ranges) instead of 10 bits
+    /// over the range.
+    pub full_resolution: bool,
+}
+
+impl DataFormat {
+    /// Full resolution at ±16 g, the board's format: 3.9 mg/LSB, 13 bits.
+    pub const FULL_RES_16G: DataFormat = DataFormat {
+        range: Range::G16,
+        full_resolution: true,
+    };
+
+    /// The scale in µg per count (datasheet Table 1, typical): 3900 in full resolution;
+    /// 10-bit output doubles it with each range step (3900, 7800, 15 600, 31 200).
+    pub const fn ug_per_lsb(self) -> u16 {
+        if self.full_resolution {
+            UG_PER_LSB_FINEST
+        } else {
+            UG_PER_LSB_FINEST << (self.range as u8)
+        }
+    }
+
+    /// The `DATA_FORMAT` register value (self-test off, right-justified).
+    const fn bits(self) -> u8 {
+        let full = if self.full_resolution {
+            DATA_FORMAT_FULL_RES
+        } else {
+            0
+        };
+        full | self.range as u8
+    }
+}
+
+/// One reading: the three axes' counts and the format they were read in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct AccelCounts {
+    counts: [i16; 3],
+    format: DataFormat,
+}
+
+impl AccelCounts {
+    /// Counts read in `format` (a recording's, say, whose format is known).
+    pub const fn new(counts: [i16; 3], format: DataFormat) -> Self {
+        Self { counts, format }
+    }
+
+    /// The raw counts, sensor axes, as the part gave them (what the raw stream carries).
+    pub const fn counts(&self) -> [i16; 3] {
+        self.counts
+    }
+
+    /// The format the counts were read in.
+    pub const fn format(&self) -> DataFormat {
+        self.format
+    }
+
+    /// Specific force in m/s², sensor axes, at the reading's own scale, converted exactly as
+    /// the firmware's fusion input and the host's re-fusion are ([`ubk_proto::si`]).
+    pub fn m_s2(&self) -> [f32; 3] {
+        let scales = RawScales {
+            accel_ug_per_lsb: self.format.ug_per_lsb(),
+            ..RawScales::default()
+        };
+        SiScales::new(&scales).accel_m_s2(self.counts)
+    }
+}
 
 /// The I²C address, chosen by the ALT ADDRESS pin.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -118,77 +210,94 @@ const POLL_INTERVAL_US: u32 = 100;
 /// An ADXL345 on an I²C bus.
 #[derive(Debug)]
 pub struct Adxl345<I2C> {
-    i2c: I2C,
-    address: u8,
+    regs: Registers<I2C>,
+    format: DataFormat,
 }
 
 impl<I2C: I2c> Adxl345<I2C> {
-    /// A driver for the part at `address`. Talks to nothing until [`init`](Self::init).
+    /// A driver for the part at `address`, in the board's format,
+    /// [`DataFormat::FULL_RES_16G`]. Talks to nothing until [`init`](Self::init).
     pub fn new(i2c: I2C, address: Address) -> Self {
         Self {
-            i2c,
-            address: address.addr(),
+            regs: Registers::new(i2c, address.addr()),
+            format: DataFormat::FULL_RES_16G,
         }
+    }
+
+    /// The same driver with `format` instead, which [`init`](Self::init) configures and
+    /// every [`read`](Self::read) is tagged with. A driver made for a part that another
+    /// instance initialised must be given the same format.
+    pub fn with_format(self, format: DataFormat) -> Self {
+        Self { format, ..self }
+    }
+
+    /// The format this driver configures and reads in.
+    pub fn format(&self) -> DataFormat {
+        self.format
     }
 
     /// Gives the bus back.
     pub fn release(self) -> I2C {
-        self.i2c
+        self.regs.release()
     }
 
-    /// Checks the device id, then configures full resolution ±16 g at `rate`, FIFO bypass,
-    /// and starts measuring. Safe to call again to re-initialise after a bus fault.
+    /// Checks the device id, then configures the driver's [`format`](Self::format) at
+    /// `rate`, FIFO bypass, and starts measuring. Safe to call again to re-initialise after
+    /// a bus fault.
     pub fn init(&mut self, rate: OutputRate) -> Result<(), Error<I2C::Error>> {
-        let id = self.read_reg(reg::DEVID)?;
+        let id = self.regs.read(reg::DEVID)?;
         if id != DEVICE_ID {
             return Err(Error::WrongDevice { id });
         }
         // Configure in standby (datasheet: change settings with MEASURE cleared).
-        self.write_reg(reg::POWER_CTL, 0)?;
-        self.write_reg(reg::BW_RATE, rate as u8)?;
-        self.write_reg(reg::DATA_FORMAT, DATA_FORMAT_FULL_RES_16G)?;
-        self.write_reg(reg::FIFO_CTL, FIFO_BYPASS)?;
-        self.write_reg(reg::INT_ENABLE, DATA_READY)?;
-        self.write_reg(reg::POWER_CTL, POWER_CTL_MEASURE)?;
+        self.regs.write(reg::POWER_CTL, 0)?;
+        self.regs.write(reg::BW_RATE, rate as u8)?;
+        self.regs.write(reg::DATA_FORMAT, self.format.bits())?;
+        self.regs.write(reg::FIFO_CTL, FIFO_BYPASS)?;
+        self.regs.write(reg::INT_ENABLE, DATA_READY)?;
+        self.regs.write(reg::POWER_CTL, POWER_CTL_MEASURE)?;
         Ok(())
     }
 
     /// Whether a conversion arrived since the data registers were last read.
     pub fn data_ready(&mut self) -> Result<bool, Error<I2C::Error>> {
-        Ok(self.read_reg(reg::INT_SOURCE)? & DATA_READY != 0)
+        Ok(self.regs.read(reg::INT_SOURCE)? & DATA_READY != 0)
     }
 
-    /// The three axes in LSB (3.9 mg each), in one six-byte burst so that the axes belong to
-    /// the same conversion (datasheet: "multiple-byte read … is recommended").
-    pub fn read_raw(&mut self) -> Result<[i16; 3], Error<I2C::Error>> {
+    /// The three axes, in one six-byte burst so that the axes belong to the same conversion
+    /// (datasheet: "multiple-byte read … is recommended"), tagged with the driver's format.
+    pub fn read(&mut self) -> Result<AccelCounts, Error<I2C::Error>> {
         let mut buf = [0u8; 6];
-        self.i2c
-            .write_read(self.address, &[reg::DATAX0], &mut buf)?;
-        Ok([
+        self.regs.read_burst(reg::DATAX0, &mut buf)?;
+        let counts = [
             i16::from_le_bytes([buf[0], buf[1]]),
             i16::from_le_bytes([buf[2], buf[3]]),
             i16::from_le_bytes([buf[4], buf[5]]),
-        ])
+        ];
+        Ok(AccelCounts::new(counts, self.format))
     }
 
     /// Runs the self-test: the average output with `SELF_TEST` set minus the average without
     /// must lie within [`SELF_TEST_LIMITS_LSB`]. Leaves the part measuring normally. Hold
     /// the board still while it runs (about 20 output periods). The datasheet's limits hold
     /// at output rates of 100–800 Hz and 3200 Hz only: [`init`](Self::init) with one of those
-    /// first (not [`OutputRate::Hz1600`]).
+    /// first (not [`OutputRate::Hz1600`]); and in [`DataFormat::FULL_RES_16G`] only (another
+    /// format is an [`Error::InvalidArgument`], before any bus traffic).
     pub fn self_test(&mut self, delay: &mut impl DelayNs) -> Result<[i16; 3], Error<I2C::Error>> {
+        if self.format != DataFormat::FULL_RES_16G {
+            return Err(Error::InvalidArgument);
+        }
+        let format = self.format.bits();
         let off = self.average(delay)?;
-        self.write_reg(
-            reg::DATA_FORMAT,
-            DATA_FORMAT_FULL_RES_16G | DATA_FORMAT_SELF_TEST,
-        )?;
+        self.regs
+            .write(reg::DATA_FORMAT, format | DATA_FORMAT_SELF_TEST)?;
         // Let the electrostatic force settle: discard one conversion.
         let settled = self
             .wait_ready(delay)
-            .and_then(|()| self.read_raw().map(|_| ()));
+            .and_then(|()| self.read().map(|_| ()));
         let on = settled.and_then(|()| self.average(delay));
         // Always leave self-test, even when a read failed.
-        self.write_reg(reg::DATA_FORMAT, DATA_FORMAT_FULL_RES_16G)?;
+        self.regs.write(reg::DATA_FORMAT, format)?;
         let on = on?;
         let mut delta = [0i16; 3];
         for axis in 0..3 {
@@ -207,9 +316,9 @@ impl<I2C: I2c> Adxl345<I2C> {
         let mut sum = [0i32; 3];
         for _ in 0..SELF_TEST_SAMPLES {
             self.wait_ready(delay)?;
-            let raw = self.read_raw()?;
+            let counts = self.read()?.counts();
             for axis in 0..3 {
-                sum[axis] += i32::from(raw[axis]);
+                sum[axis] += i32::from(counts[axis]);
             }
         }
         Ok(sum.map(|s| s / SELF_TEST_SAMPLES))
@@ -224,22 +333,6 @@ impl<I2C: I2c> Adxl345<I2C> {
         }
         Err(Error::Timeout)
     }
-
-    fn read_reg(&mut self, reg: u8) -> Result<u8, Error<I2C::Error>> {
-        let mut buf = [0u8; 1];
-        self.i2c.write_read(self.address, &[reg], &mut buf)?;
-        Ok(buf[0])
-    }
-
-    fn write_reg(&mut self, reg: u8, value: u8) -> Result<(), Error<I2C::Error>> {
-        self.i2c.write(self.address, &[reg, value])?;
-        Ok(())
-    }
-}
-
-/// Raw counts to specific force in m/s², in the sensor's own axes.
-pub fn to_m_s2(raw: [i16; 3]) -> [f32; 3] {
-    raw.map(|c| f32::from(c) * M_S2_PER_LSB)
 }
 
 #[cfg(test)]
@@ -298,14 +391,91 @@ mod tests {
             vec![0x00, 0x01, 0xFF, 0xFF, 0x18, 0xF0],
         )]);
         let mut dev = Adxl345::new(i2c.clone(), Address::AltLow);
-        assert_eq!(dev.read_raw(), Ok([256, -1, -4072]));
+        let reading = dev.read();
+        assert_eq!(reading.map(|r| r.counts()), Ok([256, -1, -4072]));
+        assert_eq!(reading.map(|r| r.format()), Ok(DataFormat::FULL_RES_16G));
         i2c.done();
     }
 
     #[test]
     fn one_g_is_256_lsb() {
-        let [x, _, _] = to_m_s2([256, 0, 0]);
+        let [x, _, _] = AccelCounts::new([256, 0, 0], DataFormat::FULL_RES_16G).m_s2();
         assert!((x - 9.789).abs() < 0.01, "{x}");
+    }
+
+    const TEN_BIT_8G: DataFormat = DataFormat {
+        range: Range::G8,
+        full_resolution: false,
+    };
+
+    #[test]
+    fn formats_configure_their_data_format_and_scale() {
+        assert_eq!(DataFormat::FULL_RES_16G.bits(), 0x0B);
+        assert_eq!(TEN_BIT_8G.bits(), 0x02);
+        let ten_bit = |range| DataFormat {
+            range,
+            full_resolution: false,
+        };
+        assert_eq!(
+            [Range::G2, Range::G4, Range::G8, Range::G16].map(|r| ten_bit(r).ug_per_lsb()),
+            [3900, 7800, 15_600, 31_200]
+        );
+        for range in [Range::G2, Range::G4, Range::G8, Range::G16] {
+            let full = DataFormat {
+                range,
+                full_resolution: true,
+            };
+            assert_eq!(full.ug_per_lsb(), 3900);
+        }
+    }
+
+    #[test]
+    fn a_reading_converts_at_its_own_format() {
+        // The same counts in two formats: each converts as ubk_proto::si does at that scale.
+        let counts = [256, -100, 7];
+        let si = |ug_per_lsb| {
+            SiScales::new(&RawScales {
+                accel_ug_per_lsb: ug_per_lsb,
+                ..RawScales::default()
+            })
+            .accel_m_s2(counts)
+        };
+        let full = AccelCounts::new(counts, DataFormat::FULL_RES_16G).m_s2();
+        let coarse = AccelCounts::new(counts, TEN_BIT_8G).m_s2();
+        assert_eq!(full.map(f32::to_bits), si(3900).map(f32::to_bits));
+        assert_eq!(coarse.map(f32::to_bits), si(15_600).map(f32::to_bits));
+        assert!(
+            (coarse[0] - 4.0 * full[0]).abs() < 1e-5,
+            "{coarse:?} {full:?}"
+        );
+        // The board's format converts with the scale it announces (ubk-node's board scales).
+        assert_eq!(
+            full.map(f32::to_bits),
+            SiScales::new(&RawScales::default())
+                .accel_m_s2(counts)
+                .map(f32::to_bits)
+        );
+    }
+
+    #[test]
+    fn a_driver_reads_in_the_format_it_configures() {
+        let mut script = init_transactions(0x0A).to_vec();
+        script[3] = T::write(A, vec![0x31, 0x02]);
+        script.push(T::write_read(A, vec![0x32], vec![0x40, 0, 0, 0, 0, 0]));
+        let mut i2c = Mock::new(&script);
+        let mut dev = Adxl345::new(i2c.clone(), Address::AltLow).with_format(TEN_BIT_8G);
+        assert_eq!(dev.format(), TEN_BIT_8G);
+        assert_eq!(dev.init(OutputRate::Hz100), Ok(()));
+        assert_eq!(dev.read().map(|r| r.format()), Ok(TEN_BIT_8G));
+        i2c.done();
+    }
+
+    #[test]
+    fn self_test_refuses_other_formats_before_touching_the_bus() {
+        let mut i2c = Mock::new(&[]);
+        let mut dev = Adxl345::new(i2c.clone(), Address::AltLow).with_format(TEN_BIT_8G);
+        assert_eq!(dev.self_test(&mut NoopDelay), Err(Error::InvalidArgument));
+        i2c.done();
     }
 
     #[test]

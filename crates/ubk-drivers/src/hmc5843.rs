@@ -3,11 +3,14 @@
 //! Continuous-measurement mode at one of its output rates (0.5–50 Hz), one of its eight gains.
 //! The data registers are big-endian two's complement in the order X, Y, Z (the later
 //! HMC5883L swapped Y and Z; this part did not). A channel that overflowed or underflowed
-//! reads −4096 ([`OVERFLOW`]) until the next valid measurement.
+//! reads −4096 ([`OVERFLOW`]) until the next valid measurement. A reading ([`MagCounts`])
+//! carries the gain it was read at, so its conversion to SI cannot use another.
 
 use embedded_hal::i2c::I2c;
+use ubk_proto::{RawScales, SiScales};
 
 use crate::Error;
+use crate::registers::Registers;
 
 /// The fixed 7-bit I²C address (0x3C write / 0x3D read in 8-bit form).
 pub const ADDRESS: u8 = 0x1E;
@@ -112,95 +115,132 @@ impl Gain {
             Gain::Ga6_5 => 280,
         }
     }
+}
 
-    /// Microtesla per count at this gain (1 Ga = 100 µT).
-    pub fn micro_tesla_per_count(self) -> f32 {
-        100.0 / f32::from(self.counts_per_gauss())
+/// One reading: the three axes' counts and the gain they were read at.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct MagCounts {
+    counts: [i16; 3],
+    gain: Gain,
+}
+
+impl MagCounts {
+    /// Counts read at `gain` (a recording's, say, whose gain is known).
+    pub const fn new(counts: [i16; 3], gain: Gain) -> Self {
+        Self { counts, gain }
+    }
+
+    /// The raw counts, sensor axes, as the part gave them, overflowed channels included
+    /// (what the raw stream carries).
+    pub const fn counts(&self) -> [i16; 3] {
+        self.counts
+    }
+
+    /// The gain the counts were read at.
+    pub const fn gain(&self) -> Gain {
+        self.gain
+    }
+
+    /// Whether a channel overflowed, which makes the whole reading unusable.
+    pub fn is_overflow(&self) -> bool {
+        is_overflow(&self.counts)
+    }
+
+    /// The field in µT, sensor axes, at the reading's own gain, converted exactly as the
+    /// firmware's fusion input and the host's re-fusion are ([`ubk_proto::si`]); `None`
+    /// when a channel overflowed.
+    pub fn micro_tesla(&self) -> Option<[f32; 3]> {
+        if self.is_overflow() {
+            return None;
+        }
+        let scales = RawScales {
+            mag_counts_per_gauss: self.gain.counts_per_gauss(),
+            ..RawScales::default()
+        };
+        Some(SiScales::new(&scales).mag_micro_tesla(self.counts))
     }
 }
 
 /// An HMC5843 on an I²C bus.
 #[derive(Debug)]
 pub struct Hmc5843<I2C> {
-    i2c: I2C,
+    regs: Registers<I2C>,
     gain: Gain,
 }
 
 impl<I2C: I2c> Hmc5843<I2C> {
-    /// A driver for the part. Talks to nothing until [`init`](Self::init).
+    /// A driver for the part at the power-on gain, [`Gain::Ga1_0`]. Talks to nothing until
+    /// [`init`](Self::init).
     pub fn new(i2c: I2C) -> Self {
         Self {
-            i2c,
+            regs: Registers::new(i2c, ADDRESS),
             gain: Gain::Ga1_0,
         }
     }
 
-    /// Gives the bus back.
-    pub fn release(self) -> I2C {
-        self.i2c
+    /// The same driver at `gain` instead, which [`init`](Self::init) configures and every
+    /// [`read`](Self::read) is tagged with. A driver made for a part that another instance
+    /// initialised must be given the same gain.
+    pub fn with_gain(self, gain: Gain) -> Self {
+        Self { gain, ..self }
     }
 
-    /// The gain set by the last successful [`init`](Self::init).
+    /// Gives the bus back.
+    pub fn release(self) -> I2C {
+        self.regs.release()
+    }
+
+    /// The gain this driver configures and reads at.
     pub fn gain(&self) -> Gain {
         self.gain
     }
 
     /// Checks the identification registers, then sets the rate (normal measurement
-    /// configuration, no bias), the gain and continuous mode. Safe to call again after a
-    /// bus fault. The first measurement is ready one output period later.
-    pub fn init(&mut self, rate: OutputRate, gain: Gain) -> Result<(), Error<I2C::Error>> {
+    /// configuration, no bias), the driver's [`gain`](Self::gain) and continuous mode. Safe
+    /// to call again after a bus fault. The first measurement is ready one output period
+    /// later.
+    pub fn init(&mut self, rate: OutputRate) -> Result<(), Error<I2C::Error>> {
         let mut id = [0u8; 3];
-        self.i2c.write_read(ADDRESS, &[reg::ID_A], &mut id)?;
+        self.regs.read_burst(reg::ID_A, &mut id)?;
         if id != IDENTIFICATION {
             return Err(Error::WrongDevice { id: id[0] });
         }
-        self.write_reg(reg::CONFIG_A, (rate as u8) << 2)?;
-        self.write_reg(reg::CONFIG_B, (gain as u8) << 5)?;
-        self.write_reg(reg::MODE, MODE_CONTINUOUS)?;
-        self.gain = gain;
+        self.regs.write(reg::CONFIG_A, (rate as u8) << 2)?;
+        self.regs.write(reg::CONFIG_B, (self.gain as u8) << 5)?;
+        self.regs.write(reg::MODE, MODE_CONTINUOUS)?;
         Ok(())
     }
 
     /// Stops measuring (idle mode) to save power.
     pub fn idle(&mut self) -> Result<(), Error<I2C::Error>> {
-        self.write_reg(reg::MODE, MODE_IDLE)
+        self.regs.write(reg::MODE, MODE_IDLE)
     }
 
     /// Whether a new measurement is in the data registers (`STATUS.RDY`).
     pub fn data_ready(&mut self) -> Result<bool, Error<I2C::Error>> {
-        let mut s = [0u8; 1];
-        self.i2c.write_read(ADDRESS, &[reg::STATUS], &mut s)?;
-        Ok(s[0] & STATUS_RDY != 0)
+        Ok(self.regs.read(reg::STATUS)? & STATUS_RDY != 0)
     }
 
-    /// The three axes in counts, in one six-byte burst (all six must be read for the part
-    /// to update them again). A channel at [`OVERFLOW`] is returned as is: see
-    /// [`is_overflow`].
-    pub fn read_raw(&mut self) -> Result<[i16; 3], Error<I2C::Error>> {
+    /// The three axes, in one six-byte burst (all six must be read for the part to update
+    /// them again), tagged with the driver's gain. A channel at [`OVERFLOW`] is returned as
+    /// is: see [`MagCounts::is_overflow`].
+    pub fn read(&mut self) -> Result<MagCounts, Error<I2C::Error>> {
         let mut buf = [0u8; 6];
-        self.i2c.write_read(ADDRESS, &[reg::DATA_X_MSB], &mut buf)?;
-        Ok([
+        self.regs.read_burst(reg::DATA_X_MSB, &mut buf)?;
+        let counts = [
             i16::from_be_bytes([buf[0], buf[1]]),
             i16::from_be_bytes([buf[2], buf[3]]),
             i16::from_be_bytes([buf[4], buf[5]]),
-        ])
-    }
-
-    fn write_reg(&mut self, reg: u8, value: u8) -> Result<(), Error<I2C::Error>> {
-        self.i2c.write(ADDRESS, &[reg, value])?;
-        Ok(())
+        ];
+        Ok(MagCounts::new(counts, self.gain))
     }
 }
 
-/// Whether any channel holds the overflow value, in which case the reading is unusable.
+/// Whether any channel holds the overflow value, in which case the reading is unusable
+/// (for raw counts off the wire; a driver's reading has [`MagCounts::is_overflow`]).
 pub fn is_overflow(raw: &[i16; 3]) -> bool {
     raw.contains(&OVERFLOW)
-}
-
-/// Raw counts to microtesla at `gain`, in the sensor's own axes.
-pub fn to_micro_tesla(raw: [i16; 3], gain: Gain) -> [f32; 3] {
-    let scale = gain.micro_tesla_per_count();
-    raw.map(|c| f32::from(c) * scale)
 }
 
 #[cfg(test)]
@@ -216,8 +256,8 @@ mod tests {
             T::write(0x1E, vec![0x01, 0xC0]), // ±4.5 Ga = 110 << 5
             T::write(0x1E, vec![0x02, 0x00]),
         ]);
-        let mut dev = Hmc5843::new(i2c.clone());
-        assert_eq!(dev.init(OutputRate::Hz50, Gain::Ga4_5), Ok(()));
+        let mut dev = Hmc5843::new(i2c.clone()).with_gain(Gain::Ga4_5);
+        assert_eq!(dev.init(OutputRate::Hz50), Ok(()));
         assert_eq!(dev.gain(), Gain::Ga4_5);
         i2c.done();
     }
@@ -228,7 +268,7 @@ mod tests {
         let mut i2c = Mock::new(&[T::write_read(0x1E, vec![0x0A], vec![0xFF; 3])]);
         let mut dev = Hmc5843::new(i2c.clone());
         assert_eq!(
-            dev.init(OutputRate::Hz10, Gain::Ga1_0),
+            dev.init(OutputRate::Hz10),
             Err(Error::WrongDevice { id: 0xFF })
         );
         i2c.done();
@@ -242,8 +282,10 @@ mod tests {
         ]);
         let mut dev = Hmc5843::new(i2c.clone());
         assert_eq!(dev.data_ready(), Ok(true));
-        let raw = dev.read_raw();
-        assert_eq!(raw, Ok([256, -200, -4096]));
+        let reading = dev.read();
+        assert_eq!(reading, Ok(MagCounts::new([256, -200, -4096], Gain::Ga1_0)));
+        assert_eq!(reading.map(|r| r.is_overflow()), Ok(true));
+        assert_eq!(reading.map(|r| r.micro_tesla()), Ok(None));
         assert!(is_overflow(&[256, -200, -4096]));
         assert!(!is_overflow(&[256, -200, 4095]));
         i2c.done();
@@ -258,9 +300,42 @@ mod tests {
     }
 
     #[test]
+    fn a_reading_converts_at_its_own_gain() {
+        // The same counts at two gains: each converts as ubk_proto::si does at that gain.
+        let counts = [390, -13, 2047];
+        let si = |counts_per_gauss| {
+            SiScales::new(&RawScales {
+                mag_counts_per_gauss: counts_per_gauss,
+                ..RawScales::default()
+            })
+            .mag_micro_tesla(counts)
+            .map(f32::to_bits)
+        };
+        let wide = MagCounts::new(counts, Gain::Ga4_5).micro_tesla();
+        let default = MagCounts::new(counts, Gain::Ga1_0).micro_tesla();
+        assert_eq!(wide.map(|m| m.map(f32::to_bits)), Some(si(390)));
+        assert_eq!(default.map(|m| m.map(f32::to_bits)), Some(si(1300)));
+        assert_ne!(wide, default);
+        assert!(wide.is_some_and(|[x, _, _]| (x - 100.0).abs() < 1e-4));
+    }
+
+    #[test]
+    fn a_driver_reads_at_the_gain_it_configures() {
+        let mut i2c = Mock::new(&[
+            T::write_read(0x1E, vec![0x0A], b"H43".to_vec()),
+            T::write(0x1E, vec![0x00, 0x10]), // 10 Hz = 100 << 2
+            T::write(0x1E, vec![0x01, 0x00]), // ±0.7 Ga = 000 << 5
+            T::write(0x1E, vec![0x02, 0x00]),
+            T::write_read(0x1E, vec![0x03], vec![0; 6]),
+        ]);
+        let mut dev = Hmc5843::new(i2c.clone()).with_gain(Gain::Ga0_7);
+        assert_eq!(dev.init(OutputRate::Hz10), Ok(()));
+        assert_eq!(dev.read().map(|r| r.gain()), Ok(Gain::Ga0_7));
+        i2c.done();
+    }
+
+    #[test]
     fn scale_follows_the_gain_table() {
-        let [x, _, _] = to_micro_tesla([390, 0, 0], Gain::Ga4_5);
-        assert!((x - 100.0).abs() < 1e-4);
         assert_eq!(Gain::Ga1_5.counts_per_gauss(), 970);
         assert_eq!(OutputRate::Hz0_5.millihertz(), 500);
     }

@@ -8,9 +8,16 @@
 //! | [`fb155bc`] | FB155BC Bluetooth SPP module (AT set-up, connection state) | UART (embedded-hal-nb serial) |
 //! | [`i2c_recovery`] | clocking a stuck I²C slave free | two GPIOs |
 //!
-//! Every driver returns raw counts (`*_raw`, `i16`) and offers a pure, `const`-scaled
-//! conversion to SI units. The conversions are plain `f32` multiplications, so the firmware
-//! and the host (re-fusing a raw recording) compute identical bits from identical counts.
+//! Every sensor driver's `read` returns a measurement that carries its raw counts together
+//! with the scale the part was configured for ([`adxl345::AccelCounts`] with its
+//! [`adxl345::DataFormat`], [`hmc5843::MagCounts`] with its [`hmc5843::Gain`],
+//! [`lpy5150al::GyroCounts`] with its zero-rate level and [`adc::AdcSpec`]), so that
+//! counts cannot be converted at another scale than they were read at. The counts stay
+//! available as read (the raw stream carries them); the conversions to SI go through
+//! [`ubk_proto::si`], so the firmware and the host (re-fusing a raw recording) compute
+//! identical bits from identical counts.
+//!
+//! The I²C drivers share one register-access helper (a crate-private `Registers`).
 //!
 //! No driver blocks forever: every wait is a bounded number of polls with a delay between
 //! them, and ends in [`Error::Timeout`].
@@ -29,8 +36,6 @@ pub mod i2c_recovery;
 pub mod lpy5150al;
 
 mod error;
+mod registers;
 
 pub use error::Error;
-
-/// Standard gravity in m/s², the factor between the ADXL345's mg and SI.
-pub const STANDARD_GRAVITY_M_S2: f32 = 9.806_65;

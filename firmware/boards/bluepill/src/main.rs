@@ -197,32 +197,43 @@ struct BluePill {
 }
 
 impl BluePill {
-    fn init_accel(&mut self, rate_hz: u16) -> bool {
+    /// The accelerometer's driver, in the format the hello announces. The two I²C parts
+    /// share the bus, so each call borrows it for one driver; making every driver here
+    /// keeps initialisation and reads at the same configuration.
+    fn accel(&mut self) -> Adxl345<&mut I2cBus> {
         Adxl345::new(&mut self.i2c, adxl345::Address::AltLow)
+            .with_format(ubk_node::convert::ACCEL_FORMAT)
+    }
+
+    /// The magnetometer's driver, at the gain the hello announces (see [`Self::accel`]).
+    fn mag(&mut self) -> Hmc5843<&mut I2cBus> {
+        Hmc5843::new(&mut self.i2c).with_gain(ubk_node::convert::MAG_GAIN)
+    }
+
+    fn init_accel(&mut self, rate_hz: u16) -> bool {
+        self.accel()
             .init(adxl345::OutputRate::for_sampling_hz(rate_hz))
             .is_ok()
     }
 
     fn init_mag(&mut self) -> bool {
-        Hmc5843::new(&mut self.i2c)
-            .init(hmc5843::OutputRate::Hz50, hmc5843::Gain::Ga1_0)
-            .is_ok()
+        self.mag().init(hmc5843::OutputRate::Hz50).is_ok()
     }
 }
 
 impl Hardware for BluePill {
     fn read_accel(&mut self) -> Result<[i16; 3], SensorFault> {
-        Adxl345::new(&mut self.i2c, adxl345::Address::AltLow)
-            .read_raw()
+        self.accel()
+            .read()
+            .map(|r| r.counts())
             .map_err(|_| SensorFault)
     }
 
     fn read_gyro(&mut self) -> Result<[u16; 3], SensorFault> {
-        let raw = self.gyro.read_raw().map_err(|_| SensorFault)?;
-        let zero = i32::from(self.gyro.zero_counts()[0]);
-        Ok(raw
-            .rate_raw
-            .map(|r| (i32::from(r) + zero).clamp(0, i32::from(u16::MAX)) as u16))
+        self.gyro
+            .read()
+            .map(|r| r.counts_4x())
+            .map_err(|_| SensorFault)
     }
 
     fn read_mag(&mut self) -> Result<Option<[i16; 3]>, SensorFault> {
@@ -231,9 +242,9 @@ impl Hardware for BluePill {
             return Ok(None);
         }
         self.mag_phase = 0;
-        Hmc5843::new(&mut self.i2c)
-            .read_raw()
-            .map(Some)
+        self.mag()
+            .read()
+            .map(|r| Some(r.counts()))
             .map_err(|_| SensorFault)
     }
 
