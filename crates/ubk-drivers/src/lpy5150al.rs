@@ -90,9 +90,10 @@ impl GyroCounts {
     }
 
     /// Angular rate in rad/s, sensor axes, at the reading's own ADC scale: the scale the
-    /// board announces ([`urad_s_per_count`]) in [`ubk_proto::si`]'s factor, times the rate
-    /// counts, so that it equals `si`'s conversion of [`counts_4x`](Self::counts_4x) bit for
-    /// bit wherever those did not saturate (and keeps the 1× range where they did).
+    /// board announces ([`urad_s_per_count`]) as [`ubk_proto::si`]'s factor, times the rate
+    /// counts. For axes read against one zero, that is `si`'s conversion of
+    /// [`counts_4x`](Self::counts_4x) at that zero, bit for bit, wherever those did not
+    /// saturate (and it keeps the 1× range where they did).
     pub fn rad_s(&self) -> [f32; 3] {
         let scales = RawScales {
             gyro_urad_s_per_lsb: urad_s_per_count(self.adc),
