@@ -31,15 +31,26 @@ pub(super) fn parse(cell: &str) -> Option<f64> {
 /// [`MAX_DIGITS`] digits, a mantissa of at most 2^53 and at most 22 decimals; `None` for
 /// anything else (which may still be a number: the caller asks `str::parse`).
 pub(super) fn fast(bytes: &[u8]) -> Option<f64> {
-    let (negative, rest) = match bytes.split_first() {
-        Some((b'-', rest)) => (true, rest),
-        _ => (false, bytes),
+    fast_prefix(bytes)
+        .filter(|&(_, used)| used == bytes.len())
+        .map(|(value, _)| value)
+}
+
+/// [`fast`] on the cell at the start of `bytes`, which ends at the first `,` or tab (or at
+/// the end): the number and the bytes it took. Any other byte that is not part of a plain
+/// decimal gives `None`, as in [`fast`]. A row is read in one pass this way, without
+/// cutting it into cells first.
+pub(super) fn fast_prefix(bytes: &[u8]) -> Option<(f64, usize)> {
+    let (negative, start) = match bytes.first() {
+        Some(b'-') => (true, 1),
+        _ => (false, 0),
     };
     let mut mantissa: u64 = 0;
     let mut digits = 0usize;
     let mut decimals = 0usize;
     let mut point = false;
-    for &b in rest {
+    let mut used = start;
+    for &b in &bytes[start..] {
         match b {
             b'0'..=b'9' => {
                 digits += 1;
@@ -52,14 +63,16 @@ pub(super) fn fast(bytes: &[u8]) -> Option<f64> {
                 }
             }
             b'.' if !point => point = true,
+            b',' | b'\t' => break,
             _ => return None,
         }
+        used += 1;
     }
     if digits == 0 || mantissa > MAX_EXACT {
         return None;
     }
     let magnitude = mantissa as f64 / *POW10.get(decimals)?;
-    Some(if negative { -magnitude } else { magnitude })
+    Some((if negative { -magnitude } else { magnitude }, used))
 }
 
 #[cfg(test)]

@@ -64,21 +64,38 @@ impl FastRows {
     }
 
     /// The time and every segment's quaternion (normalized, as in the file's frame) of
-    /// `line`, if the fast path reads it (see the module docs).
+    /// `line`, if the fast path reads it (see the module docs). One pass over the bytes:
+    /// each needed cell is parsed where it starts, every other one skipped to the next tab.
     pub(super) fn read(&self, line: &[u8]) -> Option<(f64, SegmentMap<Quat>)> {
         let mut t_secs = None;
         let mut parsed = [Quat::identity(); Segment::COUNT];
-        let mut fields = 0;
-        for field in line.split(|&b| b == b'\t') {
-            match self.roles.get(fields) {
-                Some(Role::Time) => t_secs = Some(decimal::fast(field)?),
-                Some(Role::Quat(slot)) => *parsed.get_mut(*slot)? = quat(field)?,
-                // A surplus field: the count below sends the row to the general path.
-                Some(Role::Skip) | None => {}
+        let mut at = 0;
+        for (field, role) in self.roles.iter().enumerate() {
+            if field > 0 {
+                // Fewer fields than the column line, or a cell that did not end at a tab.
+                if line.get(at) != Some(&b'\t') {
+                    return None;
+                }
+                at += 1;
             }
-            fields += 1;
+            let rest = line.get(at..)?;
+            at += match role {
+                Role::Time => {
+                    let (t, used) = decimal::fast_prefix(rest)?;
+                    t_secs = Some(t);
+                    used
+                }
+                Role::Quat(slot) => {
+                    let (q, used) = quat_prefix(rest)?;
+                    *parsed.get_mut(*slot)? = q;
+                    used
+                }
+                Role::Skip => rest.iter().position(|&b| b == b'\t').unwrap_or(rest.len()),
+            };
         }
-        if fields != self.roles.len() {
+        // A surplus field (or anything after the last cell) sends the row to the general
+        // path.
+        if at != line.len() {
             return None;
         }
         let t_secs = t_secs?;
@@ -90,18 +107,27 @@ impl FastRows {
     }
 }
 
-/// A cell `w,x,y,z` of four plain decimals of norm at least [`super::MIN_QUAT_NORM`],
-/// normalized.
-fn quat(cell: &[u8]) -> Option<Quat> {
+/// The cell `w,x,y,z` at the start of `bytes` (four plain decimals of norm at least
+/// [`super::MIN_QUAT_NORM`], ending at a tab or the end), normalized, and the bytes it took.
+fn quat_prefix(bytes: &[u8]) -> Option<(Quat, usize)> {
     let mut v = [0.0; 4];
-    let mut parts = cell.split(|&b| b == b',');
-    for x in &mut v {
-        *x = decimal::fast(parts.next()?)?;
+    let mut at = 0;
+    for (k, x) in v.iter_mut().enumerate() {
+        if k > 0 {
+            if bytes.get(at) != Some(&b',') {
+                return None;
+            }
+            at += 1;
+        }
+        let (value, used) = decimal::fast_prefix(bytes.get(at..)?)?;
+        *x = value;
+        at += used;
     }
-    if parts.next().is_some() {
+    // A fifth part is not a quaternion.
+    if bytes.get(at) == Some(&b',') {
         return None;
     }
-    quat_from_parts(v)
+    Some((quat_from_parts(v)?, at))
 }
 
 #[cfg(test)]
