@@ -21,8 +21,11 @@ use core::fmt;
 
 use crate::message::CalibrationParts;
 
-/// Bytes of a [`SensorCalibration`] on the wire (and in a board's stored record).
-pub const SENSOR_CALIBRATION_LEN: usize = 37;
+/// Bytes of a [`SensorCalibration`] on the wire (and in a board's stored record): the
+/// `parts` byte, then 18 `i16` fields (gyro zero, accel offset, accel scale and mag offset
+/// with 3 each, soft iron with 6). Derived from the fields, so the decoder's length check
+/// (`PROTOCOL.md` §3.7: 37) cannot drift from the encoder.
+pub const SENSOR_CALIBRATION_LEN: usize = size_of::<u8>() + (4 * 3 + 6) * size_of::<i16>();
 
 /// Fractional bits of the gyro zero rate (1/256 ADC count).
 pub const GYRO_ZERO_FRAC_BITS: u32 = 8;

@@ -6,6 +6,8 @@
 //! bytes on the wire.
 //!
 //! * Build messages from the types in [`message`] ([`Message`], [`Sample`], [`Command`], …).
+//! * Commands with typed replies: [`request`] ([`request::ReadCalibration`] yields a
+//!   [`SensorCalibration`], …), answers collected by a [`request::Exchange`].
 //! * Send: [`encode_frame`] writes a whole frame into a caller buffer of [`MAX_FRAME_LEN`].
 //! * Receive: [`Decoder`] takes bytes in any chunking and yields messages, counting damage
 //!   and sequence gaps in [`DecoderStats`]; [`FrameDecoder`] is the frame layer alone.
@@ -21,6 +23,7 @@ mod decoder;
 mod frame;
 pub mod message;
 mod quat;
+pub mod request;
 pub mod si;
 mod wire;
 
@@ -32,8 +35,8 @@ pub use frame::{
     encode_frame, encode_payload_frame, frame_len,
 };
 pub use message::{
-    Ack, Action, BoardId, CalibrationParts, Command, EncodeError, FirmwareVersion, Hello,
-    MAX_PAYLOAD_LEN, Message, MessageError, Nack, NackReason, Name, NameError, RawSample,
+    Ack, Action, BoardId, COMMAND_ID_LEN, CalibrationParts, Command, EncodeError, FirmwareVersion,
+    Hello, MAX_PAYLOAD_LEN, Message, MessageError, Nack, NackReason, Name, NameError, RawSample,
     RawScales, Sample, SampleFlags, Sensors, Status, Streams, msg_type,
 };
 pub use quat::{PACKED_QUATERNION_BITS, PackedQuaternion, Quaternion, QuaternionError};

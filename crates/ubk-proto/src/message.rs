@@ -4,15 +4,24 @@
 //! and unaligned. Board → host types are 0x01..=0x7F, host → board (commands) 0x81..=0xFF.
 //! Every command's body starts with the host-chosen command id that the board echoes in its
 //! [`Ack`] or [`Nack`]. Decoding demands the exact body length listed in `PROTOCOL.md`.
+//!
+//! Each message's body length is a constant beside its declaration ([`Hello::BODY_LEN`], …,
+//! [`Request::BODY_LEN`] for the commands), summed from its fields' encoded sizes;
+//! [`body_len`] maps a type code to it. A test encodes a value of every message and
+//! compares, and another checks `PROTOCOL.md`'s table against them.
 
 use core::fmt;
 
 use crate::calibration::{SENSOR_CALIBRATION_LEN, SensorCalibration};
 use crate::quat::PackedQuaternion;
+use crate::request::{self, Request};
 use crate::wire::{Cursor, Sink};
 
 /// Largest payload (type byte + body), before the CRC and COBS are added.
 pub const MAX_PAYLOAD_LEN: usize = 64;
+
+/// Bytes of the command id that starts every command's body.
+pub const COMMAND_ID_LEN: usize = size_of::<u8>();
 
 /// Message type codes (the first payload byte).
 pub mod msg_type {
@@ -336,10 +345,20 @@ pub struct FirmwareVersion {
     pub patch: u8,
 }
 
+impl FirmwareVersion {
+    /// Bytes on the wire: major, minor, patch.
+    pub const WIRE_LEN: usize = 3 * size_of::<u8>();
+}
+
 /// A board's unique id: the MCU's factory id (96 bits on an STM32F1), zero-padded.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, PartialOrd, Ord)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 pub struct BoardId(pub [u8; 12]);
+
+impl BoardId {
+    /// Bytes on the wire.
+    pub const WIRE_LEN: usize = size_of::<[u8; 12]>();
+}
 
 /// How to turn raw counts into physical units (sent in the [`Hello`]).
 ///
@@ -358,6 +377,11 @@ pub struct RawScales {
     pub gyro_zero_counts: u16,
     /// Magnetometer: counts per gauss at the configured gain (HMC5843 default: 1300).
     pub mag_counts_per_gauss: u16,
+}
+
+impl RawScales {
+    /// Bytes on the wire: accel (u16), gyro scale (u32), gyro zero (u16), mag (u16).
+    pub const WIRE_LEN: usize = 3 * size_of::<u16>() + size_of::<u32>();
 }
 
 impl Default for RawScales {
@@ -396,6 +420,25 @@ pub struct Hello {
     pub name: Name,
 }
 
+impl Hello {
+    /// Body bytes (`PROTOCOL.md` §3.1): version, firmware, board id, sensors, rate, max
+    /// rate, streams, scales, name.
+    pub const BODY_LEN: usize = size_of::<u16>()
+        + FirmwareVersion::WIRE_LEN
+        + BoardId::WIRE_LEN
+        + size_of::<u8>()
+        + 2 * size_of::<u16>()
+        + size_of::<u8>()
+        + RawScales::WIRE_LEN
+        + Name::MAX_LEN;
+}
+
+/// Bytes of a [`Sample`]'s packed field: the 44-bit quaternion and 4 flag bits.
+pub const PACKED_ORIENTATION_LEN: usize =
+    (crate::quat::PACKED_QUATERNION_BITS as usize + SAMPLE_FLAG_BITS).div_ceil(8);
+/// Flag bits of a [`Sample`] on the wire.
+const SAMPLE_FLAG_BITS: usize = 4;
+
 /// Board → host, type 0x02: one fused orientation. 16 bytes on the wire.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
@@ -408,6 +451,11 @@ pub struct Sample {
     pub world_from_sensor: PackedQuaternion,
     /// Filter state flags (4 bits on the wire; bit 3 is reserved and must be 0).
     pub flags: SampleFlags,
+}
+
+impl Sample {
+    /// Body bytes (`PROTOCOL.md` §3.2): seq, t_micros, packed orientation and flags.
+    pub const BODY_LEN: usize = size_of::<u8>() + size_of::<u32>() + PACKED_ORIENTATION_LEN;
 }
 
 /// Board → host, type 0x03: one raw sensor reading, the one that produced the [`Sample`]
@@ -425,6 +473,15 @@ pub struct RawSample {
     pub gyro: [u16; 3],
     /// Magnetometer counts, sensor axes x, y, z (scale: [`RawScales::mag_counts_per_gauss`]).
     pub mag: [i16; 3],
+}
+
+impl RawSample {
+    /// Body bytes (`PROTOCOL.md` §3.3): seq, t_micros, accel, gyro, mag.
+    pub const BODY_LEN: usize = size_of::<u8>()
+        + size_of::<u32>()
+        + size_of::<[i16; 3]>()
+        + size_of::<[u16; 3]>()
+        + size_of::<[i16; 3]>();
 }
 
 /// Board → host, type 0x04: health, once per second while [`Streams::STATUS`] is on.
@@ -447,6 +504,11 @@ pub struct Status {
     pub rx_errors: u16,
 }
 
+impl Status {
+    /// Body bytes (`PROTOCOL.md` §3.4): t_micros, then six 16-bit counters and readings.
+    pub const BODY_LEN: usize = size_of::<u32>() + 6 * size_of::<u16>();
+}
+
 /// Board → host, type 0x05: a command was accepted (and, for quick commands, done).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
@@ -457,6 +519,11 @@ pub struct Ack {
     pub command_type: u8,
     /// Board time when the command was handled, µs (for clock sync after [`Action::SetTime`]).
     pub t_micros: u32,
+}
+
+impl Ack {
+    /// Body bytes (`PROTOCOL.md` §3.5): command id, command type, t_micros.
+    pub const BODY_LEN: usize = COMMAND_ID_LEN + size_of::<u8>() + size_of::<u32>();
 }
 
 /// Board → host, type 0x06: a command was rejected.
@@ -472,6 +539,9 @@ pub struct Nack {
 }
 
 impl Nack {
+    /// Body bytes (`PROTOCOL.md` §3.5): command id, command type, reason.
+    pub const BODY_LEN: usize = COMMAND_ID_LEN + 2 * size_of::<u8>();
+
     /// The Nack a board sends for an intact frame whose payload did not decode: `payload`
     /// is [`crate::Decoder::last_payload`], `error` the decode error. `None` if the payload
     /// is not a command (board → host types are not answered).
@@ -682,27 +752,29 @@ pub enum Message {
     Command(Command),
 }
 
-/// Body lengths (after the type byte) of every type, `None` for unknown types.
+/// Body lengths (after the type byte) of every type, `None` for unknown types: each the
+/// constant declared with its message.
 pub const fn body_len(msg_type: u8) -> Option<usize> {
     Some(match msg_type {
-        msg_type::HELLO => 49,
-        msg_type::SAMPLE => 11,
-        msg_type::RAW_SAMPLE => 23,
-        msg_type::STATUS => 16,
-        msg_type::ACK => 6,
-        msg_type::NACK => 3,
+        msg_type::HELLO => Hello::BODY_LEN,
+        msg_type::SAMPLE => Sample::BODY_LEN,
+        msg_type::RAW_SAMPLE => RawSample::BODY_LEN,
+        msg_type::STATUS => Status::BODY_LEN,
+        msg_type::ACK => Ack::BODY_LEN,
+        msg_type::NACK => Nack::BODY_LEN,
         msg_type::CALIBRATION => SENSOR_CALIBRATION_LEN,
-        msg_type::START_STREAMING => 4,
-        msg_type::STOP_STREAMING => 1,
-        msg_type::IDENTIFY => 3,
-        msg_type::SET_NAME => 17,
-        msg_type::CALIBRATE_GYRO_BIAS => 3,
-        msg_type::SET_TIME => 5,
-        msg_type::GET_INFO => 1,
-        msg_type::REBOOT => 1,
-        msg_type::READ_CALIBRATION | msg_type::CLEAR_CALIBRATION => 1,
-        msg_type::WRITE_CALIBRATION => 1 + SENSOR_CALIBRATION_LEN,
-        msg_type::START_CALIBRATION_MOTION => 3,
+        request::StartStreaming::MSG_TYPE => request::StartStreaming::BODY_LEN,
+        request::StopStreaming::MSG_TYPE => request::StopStreaming::BODY_LEN,
+        request::Identify::MSG_TYPE => request::Identify::BODY_LEN,
+        request::SetName::MSG_TYPE => request::SetName::BODY_LEN,
+        request::CalibrateGyroBias::MSG_TYPE => request::CalibrateGyroBias::BODY_LEN,
+        request::SetTime::MSG_TYPE => request::SetTime::BODY_LEN,
+        request::GetInfo::MSG_TYPE => request::GetInfo::BODY_LEN,
+        request::Reboot::MSG_TYPE => request::Reboot::BODY_LEN,
+        request::ReadCalibration::MSG_TYPE => request::ReadCalibration::BODY_LEN,
+        request::WriteCalibration::MSG_TYPE => request::WriteCalibration::BODY_LEN,
+        request::ClearCalibration::MSG_TYPE => request::ClearCalibration::BODY_LEN,
+        request::StartCalibrationMotion::MSG_TYPE => request::StartCalibrationMotion::BODY_LEN,
         _ => return None,
     })
 }
@@ -736,6 +808,22 @@ impl Message {
         let out = out.get_mut(..len).ok_or(EncodeError::BufferTooSmall)?;
         let mut w = Sink::new(out);
         w.u8(self.msg_type());
+        self.write_body(&mut w);
+        debug_assert_eq!(w.written(), len);
+        Ok(len)
+    }
+
+    /// The bytes the encoder writes for this message's body, counted by running it into a
+    /// sink with no room (which drops every byte and counts it): the length constants are
+    /// tested against this, not against themselves.
+    #[cfg(test)]
+    pub(crate) fn written_body_len(&self) -> usize {
+        let mut w = Sink::new(&mut []);
+        self.write_body(&mut w);
+        w.written()
+    }
+
+    fn write_body(&self, w: &mut Sink<'_>) {
         match self {
             Self::Hello(h) => {
                 w.u16(h.protocol_version);
@@ -809,8 +897,6 @@ impl Message {
                 }
             }
         }
-        debug_assert_eq!(w.written(), len);
-        Ok(len)
     }
 
     /// Decodes a payload (type byte + body, CRC already checked and removed).
@@ -921,5 +1007,145 @@ impl Message {
             }
         };
         Ok(message)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::request::{self, Request};
+
+    /// One value of every message type, every command included.
+    fn one_of_each() -> [Message; 19] {
+        let command = |action| Message::Command(Command { id: 3, action });
+        let name = Name::new("hand-R").unwrap_or_default();
+        let calibration = SensorCalibration {
+            parts: CalibrationParts::ALL,
+            gyro_zero_q8: [128, -64, 0],
+            mag_soft_iron_q14: [1638, -819, 0, 82, -41, 0],
+            ..SensorCalibration::NONE
+        };
+        [
+            Message::Hello(Hello {
+                protocol_version: crate::PROTOCOL_VERSION,
+                firmware: FirmwareVersion::default(),
+                board_id: BoardId([7; 12]),
+                sensors: Sensors::PRESENT,
+                rate_hz: 200,
+                max_rate_hz: 400,
+                streams: Streams::ORIENTATION,
+                scales: RawScales::default(),
+                name,
+            }),
+            Message::Sample(Sample {
+                seq: 1,
+                t_micros: 2,
+                world_from_sensor: PackedQuaternion::IDENTITY,
+                flags: SampleFlags::REST,
+            }),
+            Message::RawSample(RawSample {
+                seq: 1,
+                t_micros: 2,
+                accel: [1, -2, 3],
+                gyro: [1526; 3],
+                mag: [-4, 5, -6],
+            }),
+            Message::Status(Status::default()),
+            Message::Ack(Ack {
+                command_id: 1,
+                command_type: msg_type::SET_TIME,
+                t_micros: 9,
+            }),
+            Message::Nack(Nack {
+                command_id: 1,
+                command_type: msg_type::SET_TIME,
+                reason: NackReason::Busy,
+            }),
+            Message::Calibration(calibration),
+            command(Action::StartStreaming {
+                rate_hz: 200,
+                streams: Streams::RAW,
+            }),
+            command(Action::StopStreaming),
+            command(Action::Identify { duration_ms: 5 }),
+            command(Action::SetName(name)),
+            command(Action::CalibrateGyroBias { duration_ms: 5 }),
+            command(Action::SetTime { t_micros: 5 }),
+            command(Action::GetInfo),
+            command(Action::Reboot),
+            command(Action::ReadCalibration),
+            command(Action::WriteCalibration(calibration)),
+            command(Action::ClearCalibration),
+            command(Action::StartCalibrationMotion { duration_ms: 5 }),
+        ]
+    }
+
+    /// The constant declared with the message's type (not via [`body_len`]).
+    fn declared_len(message: &Message) -> usize {
+        match message {
+            Message::Hello(_) => Hello::BODY_LEN,
+            Message::Sample(_) => Sample::BODY_LEN,
+            Message::RawSample(_) => RawSample::BODY_LEN,
+            Message::Status(_) => Status::BODY_LEN,
+            Message::Ack(_) => Ack::BODY_LEN,
+            Message::Nack(_) => Nack::BODY_LEN,
+            Message::Calibration(_) => SENSOR_CALIBRATION_LEN,
+            Message::Command(c) => match c.action {
+                Action::StartStreaming { .. } => request::StartStreaming::BODY_LEN,
+                Action::StopStreaming => request::StopStreaming::BODY_LEN,
+                Action::Identify { .. } => request::Identify::BODY_LEN,
+                Action::SetName(_) => request::SetName::BODY_LEN,
+                Action::CalibrateGyroBias { .. } => request::CalibrateGyroBias::BODY_LEN,
+                Action::SetTime { .. } => request::SetTime::BODY_LEN,
+                Action::GetInfo => request::GetInfo::BODY_LEN,
+                Action::Reboot => request::Reboot::BODY_LEN,
+                Action::ReadCalibration => request::ReadCalibration::BODY_LEN,
+                Action::WriteCalibration(_) => request::WriteCalibration::BODY_LEN,
+                Action::ClearCalibration => request::ClearCalibration::BODY_LEN,
+                Action::StartCalibrationMotion { .. } => request::StartCalibrationMotion::BODY_LEN,
+            },
+        }
+    }
+
+    #[test]
+    fn declared_lengths_are_what_the_encoder_writes() {
+        for message in one_of_each() {
+            let written = message.written_body_len();
+            assert_eq!(declared_len(&message), written, "{message:?}");
+            assert_eq!(body_len(message.msg_type()), Some(written), "{message:?}");
+            // And the encoded payload decodes back with that length checked.
+            let mut payload = [0u8; MAX_PAYLOAD_LEN];
+            let n = message.encode_payload(&mut payload).unwrap_or(0);
+            assert_eq!(n, 1 + written);
+            assert_eq!(Message::decode_payload(&payload[..n]), Ok(message));
+        }
+    }
+
+    #[test]
+    fn every_known_type_has_a_value_in_the_length_test() {
+        let tested: [u8; 19] = one_of_each().map(|m| m.msg_type());
+        for ty in 0..=u8::MAX {
+            assert_eq!(
+                body_len(ty).is_some(),
+                tested.contains(&ty),
+                "type 0x{ty:02x}: a length without a tested value, or a value of an unknown type"
+            );
+        }
+    }
+
+    #[test]
+    fn a_body_one_byte_off_its_declared_length_is_refused() {
+        let mut payload = [0u8; MAX_PAYLOAD_LEN];
+        let hello = one_of_each()[0];
+        let n = hello.encode_payload(&mut payload).unwrap_or(0);
+        for len in [n - 1, n + 1] {
+            assert_eq!(
+                Message::decode_payload(&payload[..len]),
+                Err(MessageError::BadLength {
+                    msg_type: msg_type::HELLO,
+                    len: (len - 1) as u8
+                })
+            );
+        }
     }
 }

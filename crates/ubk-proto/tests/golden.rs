@@ -291,3 +291,87 @@ fn second_implementation_agrees() {
         assert_eq!(hex, our_hex, "{label}");
     }
 }
+
+/// The message of the golden vector `label`, decoded from its bytes (not from the value the
+/// vector was encoded from).
+fn golden_message(label: &str) -> Message {
+    let (_, _, frame) = vectors().into_iter().find(|v| v.0 == label).unwrap();
+    let bytes: Vec<u8> = frame
+        .split(' ')
+        .map(|b| u8::from_str_radix(b, 16).unwrap())
+        .collect();
+    let mut input = bytes.as_slice();
+    Decoder::new().feed(&mut input).unwrap().unwrap()
+}
+
+/// An ack for command `id` of type `R`, for the replies whose golden vector is not an ack.
+fn ack_for<R: request::Request>(id: u8) -> Message {
+    Message::Ack(Ack {
+        command_id: id,
+        command_type: R::MSG_TYPE,
+        t_micros: 5,
+    })
+}
+
+#[test]
+fn typed_replies_decode_from_the_golden_frames() {
+    use request::{BoardTime, CalibrateGyroBias, Exchange, GetInfo, ReadCalibration, SetTime};
+
+    // The golden ack answers SetTime id 42: its reply is the board's clock.
+    let mut set_time = Exchange::<SetTime>::new(42);
+    assert_eq!(
+        set_time.on_message(&golden_message("ack")),
+        Some(Ok(BoardTime { t_micros: 123_456 }))
+    );
+
+    // ReadCalibration: the ack, then the golden Calibration frame.
+    let mut read = Exchange::<ReadCalibration>::new(8);
+    assert_eq!(read.on_message(&ack_for::<ReadCalibration>(8)), None);
+    assert_eq!(
+        read.on_message(&golden_message("calibration")),
+        Some(Ok(calibration()))
+    );
+
+    // GetInfo: the golden Hello, before the ack as ubk-node sends it, or after it.
+    let Message::Hello(hello) = golden_message("hello") else {
+        panic!("the hello vector is not a hello");
+    };
+    let mut before = Exchange::<GetInfo>::new(3);
+    assert_eq!(before.on_message(&golden_message("hello")), None);
+    assert_eq!(before.on_message(&ack_for::<GetInfo>(3)), Some(Ok(hello)));
+    let mut after = Exchange::<GetInfo>::new(3);
+    assert_eq!(after.on_message(&ack_for::<GetInfo>(3)), None);
+    assert_eq!(after.on_message(&golden_message("hello")), Some(Ok(hello)));
+
+    // CalibrateGyroBias id 43 is nacked (not at rest) in the golden Nack.
+    let mut bias = Exchange::<CalibrateGyroBias>::new(43);
+    assert_eq!(
+        bias.on_message(&golden_message("nack")),
+        Some(Err(request::ReplyError::Nacked(NackReason::NotAtRest)))
+    );
+    assert!(bias.is_settled());
+}
+
+#[test]
+fn an_answer_to_another_command_type_is_the_typed_error() {
+    use request::{Exchange, ReadCalibration, ReplyError, Request, SetTime};
+
+    // The golden ack (id 42, SetTime) taken by a ReadCalibration that was sent with id 42.
+    let mut read = Exchange::<ReadCalibration>::new(42);
+    assert_eq!(
+        read.on_message(&golden_message("ack")),
+        Some(Err(ReplyError::WrongCommand {
+            expected: ReadCalibration::MSG_TYPE,
+            answered: SetTime::MSG_TYPE,
+        }))
+    );
+    // Settled: the Calibration that may follow is not taken for its reply.
+    assert_eq!(read.on_message(&golden_message("calibration")), None);
+
+    // The golden nack (id 43, CalibrateGyroBias) taken by a SetTime with id 43.
+    let mut set_time = Exchange::<SetTime>::new(43);
+    assert!(matches!(
+        set_time.on_message(&golden_message("nack")),
+        Some(Err(ReplyError::WrongCommand { .. }))
+    ));
+}
