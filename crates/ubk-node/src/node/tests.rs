@@ -440,3 +440,75 @@ fn a_full_tx_queue_drops_samples_and_counts_them() {
 }
 
 mod calibration;
+
+/// Sends `request` with `id`, runs `ticks` sample periods, and feeds what the node sent to the
+/// request's typed exchange.
+fn ask<R: ubk_proto::request::Request>(
+    node: &mut Node,
+    board: &mut FakeBoard,
+    id: u8,
+    request: R,
+    ticks: u32,
+) -> Option<Result<R::Reply, ubk_proto::request::ReplyError>> {
+    send(node, board, id, request.action());
+    for _ in 0..ticks {
+        node.tick(board);
+    }
+    let mut exchange = ubk_proto::request::Exchange::<R>::new(id);
+    drain(node).iter().find_map(|m| exchange.on_message(m))
+}
+
+#[test]
+fn the_node_answers_give_each_request_its_typed_reply() {
+    use ubk_proto::request::{
+        BoardTime, CalibrateGyroBias, GetInfo, ReadCalibration, ReplyError, SetTime,
+        StartStreaming, StopStreaming,
+    };
+    let mut node = Node::new(config()).unwrap();
+    let mut board = FakeBoard::still();
+    drain(&mut node);
+    // The node sends GetInfo's hello before its ack: the exchange takes either order.
+    let hello = ask(&mut node, &mut board, 20, GetInfo, 0);
+    assert_eq!(hello, Some(Ok(node.hello())));
+    let streams = Streams::RAW;
+    let started = StartStreaming {
+        rate_hz: 200,
+        streams,
+    };
+    assert_eq!(ask(&mut node, &mut board, 21, started, 0), Some(Ok(())));
+    let Some(Ok(BoardTime { t_micros })) =
+        ask(&mut node, &mut board, 22, SetTime { t_micros: 1_000 }, 0)
+    else {
+        panic!("no board time");
+    };
+    assert!((1_000..1_000 + 20_000).contains(&t_micros), "{t_micros}");
+    board.gyro = [1530, 1520, 1526];
+    let bias = ask(
+        &mut node,
+        &mut board,
+        23,
+        CalibrateGyroBias { duration_ms: 100 },
+        25,
+    );
+    let Some(Ok(calibration)) = bias else {
+        panic!("no bias: {bias:?}");
+    };
+    assert_eq!(calibration.gyro_zero_q8, [4 * 256, -6 * 256, 0]);
+    assert_eq!(
+        ask(&mut node, &mut board, 24, ReadCalibration, 0),
+        Some(Ok(calibration))
+    );
+    assert_eq!(
+        ask(&mut node, &mut board, 25, StopStreaming, 0),
+        Some(Ok(()))
+    );
+    // A rate the board refuses: the nack is the typed error.
+    let too_fast = StartStreaming {
+        rate_hz: 5000,
+        streams,
+    };
+    assert_eq!(
+        ask(&mut node, &mut board, 26, too_fast, 0),
+        Some(Err(ReplyError::Nacked(NackReason::InvalidArgument)))
+    );
+}
