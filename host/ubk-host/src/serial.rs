@@ -23,6 +23,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::{Receiver, SyncSender};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
+use ubk_proto::request::Request;
 use ubk_proto::{Action, Command, MAX_FRAME_LEN, Message, Streams, encode_frame};
 
 /// How often a lost port is retried.
@@ -112,6 +113,13 @@ pub fn command_frame(id: u8, action: Action) -> Vec<u8> {
         Ok(n) => buf[..n].to_vec(),
         Err(_) => Vec::new(),
     }
+}
+
+/// A typed command ([`Request`]) as a frame ready for the wire: the same bytes as
+/// [`command_frame`] of its action. Its answer is collected by a
+/// [`ubk_proto::request::Exchange`] of the same id.
+pub fn request_frame<R: Request>(id: u8, request: R) -> Vec<u8> {
+    command_frame(id, request.action())
 }
 
 /// Spawns the reader of port `port` at `path` (it sends only the [`start_commands`], asking

@@ -7,6 +7,10 @@
 //! A fit that is refused, a board that refuses the write, or a read-back that differs ends
 //! the run as failed with the reason, and the board keeps the calibration it had.
 //!
+//! Each command's answer is collected by a typed [`Exchange`] (`ubk_proto::request`): the
+//! hello, the calibrations read, the acks of the motion and the write, matched by id and
+//! type; a nack, or an answer to another command type with the same id, fails the run.
+//!
 //! The caller feeds every decoded [`Message`] to [`TumbleRun::on_message`], calls
 //! [`TumbleRun::poll`] regularly (it returns the frames to write: commands, and the same
 //! command again when its answer is late) and reads [`TumbleRun::phase`]. Times are seconds
@@ -14,8 +18,12 @@
 
 use super::from_raw::{BoardFit, fit_tumble};
 use crate::command_id::CommandIds;
-use crate::serial::command_frame;
+use crate::serial::{command_frame, request_frame};
 use ubk_proto::calibration::{CalibrationValues, SensorCalibration};
+use ubk_proto::request::{
+    Exchange, GetInfo, ReadCalibration, ReplyError, Request, StartCalibrationMotion,
+    WriteCalibration,
+};
 use ubk_proto::{Action, Hello, Message, RawSample, Sensors, Streams};
 
 /// How long the person turns the board, seconds, unless told otherwise.
@@ -68,10 +76,44 @@ pub struct TumbleReport {
     pub volatile: bool,
 }
 
-#[derive(Debug, Clone, Copy)]
+/// The command whose answer the run waits for, with its typed exchange.
+#[derive(Debug, Clone)]
+enum Awaiting {
+    Hello(Exchange<GetInfo>),
+    Before(Exchange<ReadCalibration>),
+    Motion(Exchange<StartCalibrationMotion>),
+    Write(Exchange<WriteCalibration>),
+    ReadBack(Exchange<ReadCalibration>),
+}
+
+/// What an [`Awaiting`] yielded.
+enum Answer {
+    Hello(Hello),
+    Before(SensorCalibration),
+    MotionStarted,
+    Written,
+    ReadBack(SensorCalibration),
+}
+
+impl Awaiting {
+    fn on_message(&mut self, message: &Message) -> Option<Result<Answer, ReplyError>> {
+        Some(match self {
+            Self::Hello(x) => x.on_message(message)?.map(Answer::Hello),
+            Self::Before(x) => x.on_message(message)?.map(Answer::Before),
+            Self::Motion(x) => x.on_message(message)?.map(|()| Answer::MotionStarted),
+            Self::Write(x) => x.on_message(message)?.map(|()| Answer::Written),
+            Self::ReadBack(x) => x.on_message(message)?.map(Answer::ReadBack),
+        })
+    }
+}
+
+#[derive(Debug, Clone)]
 struct Pending {
-    id: u8,
-    action: Action,
+    awaiting: Awaiting,
+    /// The command's name, for the messages.
+    name: &'static str,
+    /// The command's frame, sent again with the same id when the answer is late.
+    frame: Vec<u8>,
     sent_at_secs: f64,
     sends: u32,
 }
@@ -156,7 +198,7 @@ impl TumbleRun {
     /// late. Moves on to the fit when the motion's time is up.
     pub fn poll(&mut self, now_secs: f64) -> Vec<Vec<u8>> {
         if self.phase == Phase::Identify && self.pending.is_none() {
-            self.send(Action::GetInfo, now_secs);
+            self.send(GetInfo, Awaiting::Hello, now_secs);
         }
         if let Phase::Collecting { until_secs } = self.phase
             && now_secs >= until_secs
@@ -167,7 +209,7 @@ impl TumbleRun {
             && now_secs - p.sent_at_secs >= ANSWER_TIMEOUT_SECS
         {
             if p.sends >= MAX_SENDS {
-                let what = action_name(&p.action);
+                let what = p.name;
                 self.pending = None;
                 self.phase = Phase::Failed(format!(
                     "no answer to {what} after {MAX_SENDS} tries: is the board connected and powered?"
@@ -175,7 +217,7 @@ impl TumbleRun {
             } else {
                 p.sends += 1;
                 p.sent_at_secs = now_secs;
-                self.outbox.push(command_frame(p.id, p.action));
+                self.outbox.push(p.frame.clone());
             }
         }
         std::mem::take(&mut self.outbox)
@@ -183,38 +225,31 @@ impl TumbleRun {
 
     /// Takes one message from the board.
     pub fn on_message(&mut self, message: &Message, now_secs: f64) {
-        match (&self.phase, message) {
-            (Phase::Identify, Message::Hello(hello)) => {
-                if hello.protocol_version < MIN_PROTOCOL_VERSION {
-                    self.phase = Phase::Failed(format!(
-                        "the board speaks protocol {} and cannot keep a calibration: flash firmware of protocol {MIN_PROTOCOL_VERSION} or later (see firmware/README.md)",
-                        hello.protocol_version
-                    ));
-                    return;
-                }
-                if !hello.sensors.contains(Sensors::MAG) || !hello.sensors.contains(Sensors::ACCEL)
-                {
-                    self.phase = Phase::Failed(
-                        "the board's magnetometer or accelerometer did not answer at start-up: power-cycle it and check its hello (`ubk record` shows the sensors)".into(),
-                    );
-                    return;
-                }
-                self.hello = Some(*hello);
-                self.phase = Phase::ReadBefore;
-                self.send(Action::ReadCalibration, now_secs);
-            }
-            (Phase::ReadBefore, Message::Calibration(cal)) => {
-                self.before = Some(*cal);
+        if let (Phase::Collecting { .. }, Message::RawSample(s)) = (&self.phase, message) {
+            self.samples.push(*s);
+            return;
+        }
+        let Some(pending) = &mut self.pending else {
+            return;
+        };
+        let what = pending.name;
+        let Some(answer) = pending.awaiting.on_message(message) else {
+            return;
+        };
+        self.pending = None;
+        match answer {
+            Ok(Answer::Hello(hello)) => self.on_hello(hello, now_secs),
+            Ok(Answer::Before(cal)) => {
+                self.before = Some(cal);
                 self.phase = Phase::StartMotion;
+                let duration_ms = (self.motion_secs * 1000.0).round() as u16;
                 self.send(
-                    Action::StartCalibrationMotion {
-                        duration_ms: (self.motion_secs * 1000.0).round() as u16,
-                    },
+                    StartCalibrationMotion { duration_ms },
+                    Awaiting::Motion,
                     now_secs,
                 );
             }
-            (Phase::StartMotion, Message::Ack(ack)) if self.answers(ack.command_id) => {
-                self.pending = None;
+            Ok(Answer::MotionStarted) => {
                 self.samples.clear();
                 self.queue_untracked(Action::StartStreaming {
                     rate_hz: TUMBLE_RATE_HZ,
@@ -224,41 +259,60 @@ impl TumbleRun {
                     until_secs: now_secs + self.motion_secs,
                 };
             }
-            (Phase::Collecting { .. }, Message::RawSample(s)) => self.samples.push(*s),
-            (Phase::Writing, Message::Ack(ack)) if self.answers(ack.command_id) => {
+            Ok(Answer::Written) => {
                 self.phase = Phase::Verifying;
-                self.send(Action::ReadCalibration, now_secs);
+                self.send(ReadCalibration, Awaiting::ReadBack, now_secs);
             }
-            (Phase::Verifying, Message::Calibration(cal)) => self.verify(cal),
-            (_, Message::Nack(nack)) if self.answers(nack.command_id) => {
-                let what = self
-                    .pending
-                    .map(|p| action_name(&p.action))
-                    .unwrap_or("a command");
-                self.pending = None;
+            Ok(Answer::ReadBack(cal)) => self.verify(&cal),
+            Err(ReplyError::Nacked(reason)) => {
                 self.phase = Phase::Failed(format!(
-                    "the board refused {what}: {}; its calibration is unchanged",
-                    nack.reason
+                    "the board refused {what}: {reason}; its calibration is unchanged"
                 ));
             }
-            // Answers to the reads arrive as Ack then Calibration: the Calibration settles it.
-            _ => {}
+            Err(e) => {
+                self.phase = Phase::Failed(format!(
+                    "{what}: {e}; run again (the board's calibration is unchanged)"
+                ));
+            }
         }
     }
 
-    fn answers(&self, id: u8) -> bool {
-        self.pending.is_some_and(|p| p.id == id)
+    fn on_hello(&mut self, hello: Hello, now_secs: f64) {
+        if hello.protocol_version < MIN_PROTOCOL_VERSION {
+            self.phase = Phase::Failed(format!(
+                "the board speaks protocol {} and cannot keep a calibration: flash firmware of protocol {MIN_PROTOCOL_VERSION} or later (see firmware/README.md)",
+                hello.protocol_version
+            ));
+            return;
+        }
+        if !hello.sensors.contains(Sensors::MAG) || !hello.sensors.contains(Sensors::ACCEL) {
+            self.phase = Phase::Failed(
+                "the board's magnetometer or accelerometer did not answer at start-up: power-cycle it and check its hello (`ubk record` shows the sensors)".into(),
+            );
+            return;
+        }
+        self.hello = Some(hello);
+        self.phase = Phase::ReadBefore;
+        self.send(ReadCalibration, Awaiting::Before, now_secs);
     }
 
-    fn send(&mut self, action: Action, now_secs: f64) {
+    /// Sends `request` with a new id and waits for its answer in `awaiting`.
+    fn send<R: Request>(
+        &mut self,
+        request: R,
+        awaiting: fn(Exchange<R>) -> Awaiting,
+        now_secs: f64,
+    ) {
         let id = self.ids.take();
+        let frame = request_frame(id, request);
+        self.outbox.push(frame.clone());
         self.pending = Some(Pending {
-            id,
-            action,
+            awaiting: awaiting(Exchange::new(id)),
+            name: action_name(&request.action()),
+            frame,
             sent_at_secs: now_secs,
             sends: 1,
         });
-        self.outbox.push(command_frame(id, action));
     }
 
     /// A command whose answer nothing waits for (a lost one is harmless or resent by the
@@ -302,7 +356,7 @@ impl TumbleRun {
                 self.fit = Some(fit);
                 self.written = Some(cal);
                 self.phase = Phase::Writing;
-                self.send(Action::WriteCalibration(cal), now_secs);
+                self.send(WriteCalibration(cal), Awaiting::Write, now_secs);
             }
             Err(e) => {
                 self.phase = Phase::Failed(format!(
@@ -313,7 +367,6 @@ impl TumbleRun {
     }
 
     fn verify(&mut self, read_back: &SensorCalibration) {
-        self.pending = None;
         let (Some(hello), Some(fit), Some(written)) = (self.hello, self.fit, self.written) else {
             self.phase = Phase::Failed("internal: verify without a write".into());
             return;
@@ -342,5 +395,139 @@ fn action_name(action: &Action) -> &'static str {
         Action::WriteCalibration(_) => "WriteCalibration",
         Action::StartCalibrationMotion { .. } => "StartCalibrationMotion",
         _ => "a command",
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ubk_proto::{Ack, BoardId, Command, Decoder, FirmwareVersion, Nack, NackReason, Name};
+    use ubk_proto::{RawScales, msg_type};
+
+    /// The commands in `frames`.
+    fn commands(frames: &[Vec<u8>]) -> Vec<Command> {
+        let mut decoder = Decoder::new();
+        let mut out = Vec::new();
+        for frame in frames {
+            let mut input = frame.as_slice();
+            while let Some(result) = decoder.feed(&mut input) {
+                if let Ok(Message::Command(c)) = result {
+                    out.push(c);
+                }
+            }
+        }
+        out
+    }
+
+    fn hello() -> Hello {
+        Hello {
+            protocol_version: ubk_proto::PROTOCOL_VERSION,
+            firmware: FirmwareVersion::default(),
+            board_id: BoardId([1; 12]),
+            sensors: Sensors::PRESENT,
+            rate_hz: 0,
+            max_rate_hz: 400,
+            streams: Streams::EMPTY,
+            scales: RawScales::default(),
+            name: Name::default(),
+        }
+    }
+
+    fn ack(command: &Command) -> Message {
+        Message::Ack(Ack {
+            command_id: command.id,
+            command_type: command.action.msg_type(),
+            t_micros: 0,
+        })
+    }
+
+    fn gyro(zero: i16) -> SensorCalibration {
+        SensorCalibration {
+            parts: ubk_proto::CalibrationParts::GYRO,
+            gyro_zero_q8: [zero; 3],
+            ..SensorCalibration::NONE
+        }
+    }
+
+    /// A run that got the board's hello and asked for its calibration; the read command.
+    fn reading() -> (TumbleRun, Command) {
+        let mut run = TumbleRun::new(20.0);
+        let [get_info] = commands(&run.poll(0.0))[..] else {
+            panic!("not one GetInfo");
+        };
+        assert_eq!(get_info.action, Action::GetInfo);
+        // As the node sends them: the hello, then the ack.
+        run.on_message(&Message::Hello(hello()), 0.1);
+        assert_eq!(
+            *run.phase(),
+            Phase::Identify,
+            "a hello alone is not GetInfo's answer"
+        );
+        run.on_message(&ack(&get_info), 0.1);
+        assert_eq!(*run.phase(), Phase::ReadBefore);
+        let [read] = commands(&run.poll(0.2))[..] else {
+            panic!("not one ReadCalibration");
+        };
+        assert_eq!(read.action, Action::ReadCalibration);
+        (run, read)
+    }
+
+    #[test]
+    fn the_calibration_read_is_the_one_after_the_reads_ack() {
+        let (mut run, read) = reading();
+        // A Calibration that arrives before the read is acked answers an earlier command
+        // (the recorder's read, a gyro bias): not the one the board applies now.
+        run.on_message(&Message::Calibration(gyro(-5)), 0.3);
+        assert_eq!(*run.phase(), Phase::ReadBefore);
+        run.on_message(&ack(&read), 0.3);
+        run.on_message(&Message::Calibration(gyro(300)), 0.3);
+        assert_eq!(*run.phase(), Phase::StartMotion);
+        assert_eq!(run.before, Some(gyro(300)));
+        let [motion] = commands(&run.poll(0.4))[..] else {
+            panic!("not one StartCalibrationMotion");
+        };
+        assert_eq!(
+            motion.action,
+            Action::StartCalibrationMotion {
+                duration_ms: 20_000
+            }
+        );
+        // Refused: the run fails with the board's reason.
+        run.on_message(
+            &Message::Nack(Nack {
+                command_id: motion.id,
+                command_type: msg_type::START_CALIBRATION_MOTION,
+                reason: NackReason::Busy,
+            }),
+            0.5,
+        );
+        assert_eq!(
+            *run.phase(),
+            Phase::Failed(
+                "the board refused StartCalibrationMotion: busy with another command; its calibration is unchanged".into()
+            )
+        );
+    }
+
+    #[test]
+    fn an_answer_with_the_reads_id_to_another_command_fails_the_run() {
+        let (mut run, read) = reading();
+        run.on_message(
+            &Message::Ack(Ack {
+                command_id: read.id,
+                command_type: msg_type::SET_TIME,
+                t_micros: 0,
+            }),
+            0.3,
+        );
+        let Phase::Failed(reason) = run.phase() else {
+            panic!("not failed: {:?}", run.phase());
+        };
+        assert!(
+            reason.starts_with(
+                "ReadCalibration: the answer with this command's id is for command type 0x86"
+            ),
+            "{reason}"
+        );
     }
 }
