@@ -19,7 +19,7 @@ use crate::timeline::{TimedOrientation, Timeline, TimelineConfig};
 use ubk_core::calib::StaticPose;
 use ubk_core::model::{BodyModel, Segment, SegmentMap};
 use ubk_core::types::Quat;
-use ubk_proto::{Ack, Decoder, DecoderStats, Hello, Message, Nack, SampleFlags, Status};
+use ubk_proto::{Decoder, DecoderStats, Hello, Message, SampleFlags, Status};
 
 /// Tuning of [`Ingest`].
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -77,31 +77,16 @@ pub enum IngestNotice {
     },
 }
 
-/// A board's answer to a command: an ack or a nack, from one port.
+/// A board's answer to a command, from one port: an [`Ack`](ubk_proto::Ack), a
+/// [`Nack`](ubk_proto::Nack), or a [`Message::Calibration`] (the data that follows the ack of
+/// a calibration read or a gyro-bias capture). Whoever sent the command matches it with the
+/// command's typed [`ubk_proto::request::Exchange`], which combines ack and data.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct CommandAnswer {
     /// The port it came from.
     pub port: usize,
-    /// `Ok` for an ack, `Err` for a nack.
-    pub answer: Result<Ack, Nack>,
-}
-
-impl CommandAnswer {
-    /// The answered command's id.
-    pub fn command_id(&self) -> u8 {
-        match self.answer {
-            Ok(a) => a.command_id,
-            Err(n) => n.command_id,
-        }
-    }
-
-    /// The answered command's type byte.
-    pub fn command_type(&self) -> u8 {
-        match self.answer {
-            Ok(a) => a.command_type,
-            Err(n) => n.command_type,
-        }
-    }
+    /// The message.
+    pub message: Message,
 }
 
 /// What the pipeline knows about one port.
@@ -406,21 +391,22 @@ impl Ingest {
                 Message::Hello(h) => self.on_hello(port, h),
                 Message::Status(s) => self.ports[port].status = Some(s),
                 Message::Sample(s) => self.on_sample(port, arrival_secs, &s),
-                Message::Ack(a) => self.on_answer(port, Ok(a)),
-                Message::Nack(n) => self.on_answer(port, Err(n)),
+                Message::Ack(_) | Message::Nack(_) | Message::Calibration(_) => {
+                    self.on_answer(port, message);
+                }
                 _ => {}
             }
         }
     }
 
-    fn on_answer(&mut self, port: usize, answer: Result<Ack, Nack>) {
+    fn on_answer(&mut self, port: usize, message: Message) {
         if self.answers.len() >= ANSWER_QUEUE_CAP {
             self.answers.pop_front();
         }
-        self.answers.push_back(CommandAnswer { port, answer });
+        self.answers.push_back(CommandAnswer { port, message });
     }
 
-    /// The acks and nacks decoded since the last call, oldest first.
+    /// The acks, nacks and calibrations decoded since the last call, oldest first.
     pub fn take_answers(&mut self) -> Vec<CommandAnswer> {
         self.answers.drain(..).collect()
     }
@@ -621,7 +607,7 @@ impl Ingest {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use ubk_proto::{MAX_FRAME_LEN, NackReason, encode_frame};
+    use ubk_proto::{Ack, MAX_FRAME_LEN, Nack, NackReason, SensorCalibration, encode_frame};
 
     fn frame(message: &Message) -> Vec<u8> {
         let mut buf = [0u8; MAX_FRAME_LEN];
@@ -630,7 +616,7 @@ mod tests {
     }
 
     #[test]
-    fn acks_and_nacks_are_handed_out_once_and_the_queue_is_bounded() {
+    fn answers_are_handed_out_once_and_the_queue_is_bounded() {
         let model = BodyModel::from_height(1.75).unwrap();
         let mut ingest = Ingest::new(
             vec![("a".into(), None), ("b".into(), None)],
@@ -647,7 +633,9 @@ mod tests {
             command_type: 0x85,
             reason: NackReason::NotAtRest,
         };
+        let calibration = Message::Calibration(SensorCalibration::NONE);
         ingest.push_bytes(0, 0.0, &frame(&Message::Ack(ack)));
+        ingest.push_bytes(0, 0.0, &frame(&calibration));
         ingest.push_bytes(1, 0.0, &frame(&Message::Nack(nack)));
         let answers = ingest.take_answers();
         assert_eq!(
@@ -655,17 +643,18 @@ mod tests {
             vec![
                 CommandAnswer {
                     port: 0,
-                    answer: Ok(ack)
+                    message: Message::Ack(ack)
+                },
+                // The gyro bias's data, which its typed exchange combines with the ack.
+                CommandAnswer {
+                    port: 0,
+                    message: calibration
                 },
                 CommandAnswer {
                     port: 1,
-                    answer: Err(nack)
+                    message: Message::Nack(nack)
                 },
             ]
-        );
-        assert_eq!(
-            (answers[1].command_id(), answers[1].command_type()),
-            (17, 0x85)
         );
         assert!(ingest.take_answers().is_empty());
         for _ in 0..3 * ANSWER_QUEUE_CAP {

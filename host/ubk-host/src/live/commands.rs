@@ -6,10 +6,13 @@
 use crate::command_id::CommandIds;
 use crate::gyro_bias::{GyroBiasOutcome, GyroBiasRound};
 use crate::ingest::{CommandAnswer, Ingest};
-use crate::serial::{STREAM_RATE_HZ, command_frame};
+use crate::serial::{STREAM_RATE_HZ, request_frame};
 use std::sync::mpsc::SyncSender;
 use std::time::{Duration, Instant};
-use ubk_proto::{Action, Streams};
+use ubk_proto::Streams;
+use ubk_proto::request::{
+    Exchange, GetInfo, ReadCalibration, Request, StartStreaming, StopStreaming,
+};
 
 /// An open port whose board has not said who it is is asked again this often.
 const HELLO_RETRY: Duration = Duration::from_millis(500);
@@ -78,21 +81,26 @@ impl BoardCommands {
         }
     }
 
-    /// Queues `action` for `port`'s board (never blocks: a full queue drops it, and what is
-    /// asked again is asked again later). Returns the command id, if queued.
-    pub(super) fn send(&mut self, port: usize, action: Action) -> Option<u8> {
+    /// Queues `request` for `port`'s board (never blocks: a full queue drops it, and what
+    /// is asked again is asked again later). Returns the exchange that collects its typed
+    /// reply from the port's [`CommandAnswer`]s, if queued; a caller that waits for no
+    /// answer drops it.
+    pub(super) fn send<R: Request>(&mut self, port: usize, request: R) -> Option<Exchange<R>> {
         if self.is_busy(port) {
             return None;
         }
         let queue = self.queues.get(port)?;
         let id = self.ids.take();
-        queue.try_send(command_frame(id, action)).ok().map(|()| id)
+        queue
+            .try_send(request_frame(id, request))
+            .ok()
+            .map(|()| Exchange::new(id))
     }
 
     /// Asks every board to stop streaming (the session ends).
     pub(super) fn stop_streaming(&mut self) {
         for port in 0..self.queues.len() {
-            self.send(port, Action::StopStreaming);
+            self.send(port, StopStreaming);
         }
     }
 
@@ -104,8 +112,8 @@ impl BoardCommands {
             if ingest.ports().get(port).is_some_and(|p| p.open) {
                 // A full queue only costs this hello or calibration: re-fusion then assumes
                 // the default scales, or says that the calibration is missing.
-                self.send(port, Action::GetInfo);
-                self.send(port, Action::ReadCalibration);
+                self.send(port, GetInfo);
+                self.send(port, ReadCalibration);
             }
         }
     }
@@ -118,7 +126,7 @@ impl BoardCommands {
         }
         self.last_retry = Instant::now();
         for port in ingest.unidentified_ports() {
-            self.send(port, Action::GetInfo);
+            self.send(port, GetInfo);
         }
         let calibrating = self.gyro_bias.as_ref().is_some_and(|r| !r.is_finished());
         for port in 0..self.queues.len() {
@@ -136,7 +144,7 @@ impl BoardCommands {
                 let streams = self.streams;
                 self.send(
                     port,
-                    Action::StartStreaming {
+                    StartStreaming {
                         rate_hz: STREAM_RATE_HZ,
                         streams,
                     },
@@ -156,19 +164,19 @@ impl BoardCommands {
             return;
         }
         let mut round = GyroBiasRound::new(self.queues.len(), hold_secs, now_secs);
-        let action = round.action();
+        let request = round.request();
         for port in 0..self.queues.len() {
             let open = ingest.ports().get(port).is_some_and(|p| p.open);
-            match open.then(|| self.send(port, action)).flatten() {
-                Some(id) => round.requested(port, id),
+            match open.then(|| self.send(port, request)).flatten() {
+                Some(exchange) => round.requested(port, exchange),
                 None => round.not_connected(port),
             }
         }
         self.gyro_bias = Some(round);
     }
 
-    /// Feeds the boards' acks and nacks to the gyro-bias round and times out the silent
-    /// ones; returns the boards whose answer became final now.
+    /// Feeds the boards' answers to the gyro-bias round (its typed exchanges) and times out
+    /// the silent ones; returns the boards whose answer became final now.
     pub(super) fn follow_gyro_bias(
         &mut self,
         answers: Vec<CommandAnswer>,
@@ -183,12 +191,7 @@ impl BoardCommands {
         }
         let before: Vec<_> = (0..ports).map(|i| round.outcome(i)).collect();
         for a in answers {
-            round.on_answer(
-                a.port,
-                a.command_id(),
-                a.command_type(),
-                a.answer.map(|_| ()).map_err(|n| n.reason),
-            );
+            round.on_message(a.port, &a.message);
         }
         round.poll(now_secs);
         before
@@ -204,5 +207,63 @@ impl BoardCommands {
     /// A board's answer in the last gyro-bias round.
     pub(super) fn gyro_bias_outcome(&self, port: usize) -> Option<GyroBiasOutcome> {
         self.gyro_bias.as_ref().and_then(|r| r.outcome(port))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::ingest::IngestConfig;
+    use std::sync::mpsc::sync_channel;
+    use ubk_core::model::BodyModel;
+    use ubk_proto::{
+        Ack, Action, CalibrationParts, Decoder, MAX_FRAME_LEN, Message, SensorCalibration,
+        encode_frame,
+    };
+
+    fn frame(message: &Message) -> Vec<u8> {
+        let mut buf = [0u8; MAX_FRAME_LEN];
+        let n = encode_frame(message, &mut buf).unwrap_or(0);
+        buf[..n].to_vec()
+    }
+
+    #[test]
+    fn a_gyro_bias_is_acked_with_the_calibration_that_follows_its_ack() {
+        let model = BodyModel::from_height(1.75).unwrap();
+        let mut ingest = Ingest::new(vec![("a".into(), None)], model, IngestConfig::default());
+        ingest.port_opened(0);
+        let (tx, rx) = sync_channel(8);
+        let mut commands = BoardCommands::new(vec![tx], Streams::ORIENTATION);
+        commands.start_gyro_bias(&ingest, 2.0, 0.0);
+        let sent = rx.try_recv().unwrap();
+        let mut input = sent.as_slice();
+        let Some(Ok(Message::Command(command))) = Decoder::new().feed(&mut input) else {
+            panic!("no command");
+        };
+        assert_eq!(
+            command.action,
+            Action::CalibrateGyroBias { duration_ms: 2000 }
+        );
+        // The board's answer as ubk-node sends it: the ack, then its new calibration.
+        let calibration = SensorCalibration {
+            parts: CalibrationParts::GYRO,
+            gyro_zero_q8: [300, -20, 7],
+            ..SensorCalibration::NONE
+        };
+        let ack = Message::Ack(Ack {
+            command_id: command.id,
+            command_type: command.action.msg_type(),
+            t_micros: 0,
+        });
+        ingest.push_bytes(0, 1.0, &frame(&ack));
+        let acked = commands.follow_gyro_bias(ingest.take_answers(), 1.0);
+        assert!(acked.is_empty(), "acked before its calibration: {acked:?}");
+        ingest.push_bytes(0, 1.0, &frame(&Message::Calibration(calibration)));
+        let acked = commands.follow_gyro_bias(ingest.take_answers(), 1.0);
+        assert_eq!(acked, [(0, GyroBiasOutcome::Acked)]);
+        assert_eq!(
+            commands.gyro_bias.as_ref().and_then(|r| r.calibration(0)),
+            Some(calibration)
+        );
     }
 }
