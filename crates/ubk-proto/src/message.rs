@@ -687,7 +687,7 @@ pub enum Action {
         /// New board time, µs.
         t_micros: u32,
     },
-    /// 0x87: send a [`Hello`] (after the [`Ack`]).
+    /// 0x87: send a [`Hello`] (the board sends it just before the [`Ack`]).
     GetInfo,
     /// 0x88: stop streaming, ack, then reset into the idle (not streaming) state.
     Reboot,

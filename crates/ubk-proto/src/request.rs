@@ -57,9 +57,10 @@ pub trait Request: Copy {
 pub enum Follow {
     /// The ack alone.
     Nothing,
-    /// A [`Hello`]. The board of this crate's `ubk-node` sends it just before the ack, the
-    /// spec (`PROTOCOL.md` §3.6) just after: a Hello from either side of the ack counts
-    /// (one arriving after the command went out describes the board as it is now).
+    /// A [`Hello`]. The board sends it just before the ack (`PROTOCOL.md` §3.6); a Hello
+    /// from either side of the ack counts (one arriving after the command went out
+    /// describes the board as it is now), so a board that sends them the other way round
+    /// is understood too.
     Hello,
     /// A [`Message::Calibration`], the first after the ack (the board sends the two
     /// together; one before the ack answers an earlier command).

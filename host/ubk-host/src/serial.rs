@@ -23,7 +23,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::{Receiver, SyncSender};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
-use ubk_proto::request::Request;
+use ubk_proto::request::{GetInfo, Request, StartStreaming};
 use ubk_proto::{Action, Command, MAX_FRAME_LEN, Message, Streams, encode_frame};
 
 /// How often a lost port is retried.
@@ -89,19 +89,13 @@ pub const DEFAULT_STREAMS: Streams = Streams::ORIENTATION.with(Streams::STATUS, 
 /// The commands sent when a port opens: identify yourself, then send `streams` at
 /// `rate_hz`.
 pub fn start_commands(rate_hz: u16, streams: Streams) -> Vec<u8> {
-    let mut out = Vec::new();
-    let mut buf = [0u8; MAX_FRAME_LEN];
-    for (id, action) in [
-        (OPENING_GET_INFO, Action::GetInfo),
-        (
-            OPENING_START_STREAMING,
-            Action::StartStreaming { rate_hz, streams },
-        ),
-    ] {
-        if let Ok(n) = encode_frame(&Message::Command(Command { id, action }), &mut buf) {
-            out.extend_from_slice(&buf[..n]);
-        }
-    }
+    // Nothing waits for their answers: the hello reaches the session through the ingest,
+    // and a board that does not stream is asked again (`live::commands`).
+    let mut out = request_frame(OPENING_GET_INFO, GetInfo);
+    out.extend(request_frame(
+        OPENING_START_STREAMING,
+        StartStreaming { rate_hz, streams },
+    ));
     out
 }
 
@@ -263,4 +257,29 @@ pub fn available_ports() -> Vec<String> {
     serialport::available_ports()
         .map(|ports| ports.into_iter().map(|p| p.port_name).collect())
         .unwrap_or_default()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_typed_opening_commands_are_the_bytes_of_their_actions() {
+        let frame = |id, action| {
+            let mut buf = [0u8; MAX_FRAME_LEN];
+            let n = encode_frame(&Message::Command(Command { id, action }), &mut buf).unwrap();
+            buf[..n].to_vec()
+        };
+        let mut expected = frame(OPENING_GET_INFO, Action::GetInfo);
+        expected.extend(frame(
+            OPENING_START_STREAMING,
+            Action::StartStreaming {
+                rate_hz: 200,
+                streams: DEFAULT_STREAMS,
+            },
+        ));
+        assert_eq!(start_commands(200, DEFAULT_STREAMS), expected);
+        // GetInfo id 1, as PROTOCOL.md frames it: 05 87 01 crc crc 00.
+        assert_eq!(&expected[..2], &[0x05, 0x87]);
+    }
 }
