@@ -83,8 +83,13 @@ pub fn encode_frame(message: &Message, out: &mut [u8]) -> Result<usize, EncodeEr
 
 /// The length of `message`'s frame on the wire, delimiter included.
 pub fn frame_len(message: &Message) -> usize {
-    let raw = message.payload_len() + 2;
-    cobs::max_encoded_len(raw) + 1
+    frame_len_of_body(message.payload_len() - 1)
+}
+
+/// The frame length of a message with a body of `body_len` bytes: type byte, body and CRC,
+/// COBS-encoded, then the delimiter.
+pub(crate) const fn frame_len_of_body(body_len: usize) -> usize {
+    cobs::max_encoded_len(1 + body_len + 2) + 1
 }
 
 /// A completed, CRC-checked frame, borrowed from the [`FrameDecoder`].

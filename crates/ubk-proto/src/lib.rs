@@ -48,7 +48,7 @@ pub use si::{Converter, SiScales};
 /// code, framing). A host must not interpret samples from a board with another version.
 pub const PROTOCOL_VERSION: u16 = 2;
 
-/// Bytes of an orientation sample frame on the wire, framing included.
-pub const SAMPLE_FRAME_LEN: usize = 16;
-/// Bytes of a raw sample frame on the wire, framing included.
-pub const RAW_SAMPLE_FRAME_LEN: usize = 28;
+/// Bytes of an orientation sample frame on the wire, framing included (16).
+pub const SAMPLE_FRAME_LEN: usize = frame::frame_len_of_body(Sample::BODY_LEN);
+/// Bytes of a raw sample frame on the wire, framing included (28).
+pub const RAW_SAMPLE_FRAME_LEN: usize = frame::frame_len_of_body(RawSample::BODY_LEN);

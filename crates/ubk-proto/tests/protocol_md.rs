@@ -121,3 +121,17 @@ fn a_changed_number_in_the_table_is_caught() {
         );
     }
 }
+
+#[test]
+fn the_link_budget_uses_the_declared_frame_lengths() {
+    let text = std::fs::read_to_string(SPEC).unwrap_or_else(|e| panic!("{SPEC}: {e}"));
+    let status = cobs::max_encoded_len(1 + ubk_proto::Status::BODY_LEN + 2) + 1;
+    for (stream, frame) in [
+        ("orientation Sample", ubk_proto::SAMPLE_FRAME_LEN),
+        ("RawSample", ubk_proto::RAW_SAMPLE_FRAME_LEN),
+        ("Status (1 Hz)", status),
+    ] {
+        let row = format!("| {stream} | {frame} |");
+        assert!(text.contains(&row), "{SPEC} §5: no row starting {row:?}");
+    }
+}
