@@ -471,13 +471,18 @@ mod tests {
             .collect()
     }
 
+    /// Each side up in turn, tilted by a random jitter of `jitter_rad` rms per axis, cut at
+    /// 1.5 times that: a normal draw's tail could tilt two faces within the fit's 20° of
+    /// each other, and the fit would then rightly see five orientations, not six.
     fn six_faces(rng: &mut SimRng, jitter_rad: f64) -> Vec<Vector3<f64>> {
         let mut ups = Vec::new();
+        let cut = 1.5 * jitter_rad;
         for axis in 0..3 {
             for sign in [1.0, -1.0] {
                 let mut u = Vector3::zeros();
                 u[axis] = sign;
-                ups.push((u + rng.normal3(jitter_rad)).normalize());
+                let jitter = rng.normal3(jitter_rad).map(|x| x.clamp(-cut, cut));
+                ups.push((u + jitter).normalize());
             }
         }
         ups
