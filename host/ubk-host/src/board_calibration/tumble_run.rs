@@ -145,7 +145,7 @@ impl TumbleRun {
         Self {
             phase: Phase::Identify,
             motion_secs,
-            ids: CommandIds::default(),
+            ids: CommandIds::board_calibration(),
             pending: None,
             outbox: Vec::new(),
             hello: None,
