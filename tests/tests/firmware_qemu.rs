@@ -105,7 +105,7 @@ fn input_samples(test: &str) -> (Vec<SiSample>, String) {
     let n = SECONDS * usize::from(RATE_HZ);
     let trial = std::env::var("UBK_FIRMWARE_TRIAL")
         .unwrap_or_else(|_| "21_undisturbed_fast_combined".to_owned());
-    let shared = ubk_host::shared_dir(&repo_root());
+    let shared = ubk_eval::shared_dir(&repo_root());
     if !shared.is_dir() {
         let missing = format!(
             "firmware_qemu::{test}: no shared folder at {} (BROAD trial {trial} is read from \

@@ -1,6 +1,7 @@
 //! `ubk`: the headless command line over ubk-host.
 //!
-//! Every subcommand lives in its own module under `cmd/`, with its own `Args` and `run`.
+//! Every subcommand lives in its own module under `cmd/`, with its own `Args` and `run`; the
+//! `bench` and `eval` ones in ubk-eval's modules of the same names.
 
 mod cmd;
 
@@ -44,26 +45,26 @@ enum Command {
 #[derive(Subcommand)]
 enum BenchCommand {
     /// The paper's IK: full-body frames along a smooth trajectory.
-    Ik(cmd::bench_ik::Args),
+    Ik(ubk_eval::bench_ik::Args),
     /// The wire protocol: decoder throughput and frame sizes.
-    Proto(cmd::bench_proto::Args),
+    Proto(ubk_eval::bench_proto::Args),
     /// The orientation filter: nanoseconds per 9D update on this machine.
-    Fusion(cmd::bench_fusion::Args),
+    Fusion(ubk_eval::bench_fusion::Args),
     /// Six virtual boards through ptys into solved frames: latency, loss, offline rate.
-    Pipeline(cmd::bench_pipeline::Args),
+    Pipeline(ubk_eval::bench_pipeline::Args),
     /// The firmware under QEMU: Cortex-M3 instructions per fusion update, flash and RAM.
-    Firmware(cmd::bench_firmware::Args),
+    Firmware(ubk_eval::bench_firmware::Args),
     /// Offline solves: cost per frame (`.sto`, recording, smoother) and per-frame against
     /// smoothed accuracy on synthetic takes.
-    Solve(cmd::bench_solve::Args),
+    Solve(ubk_eval::bench_solve::Args),
 }
 
 #[derive(Subcommand)]
 enum EvalCommand {
     /// The orientation filter on BROAD trials, scored with BROAD's metric.
-    Fusion(cmd::eval_fusion::Args),
+    Fusion(ubk_eval::eval_fusion::Args),
     /// The paper's five experiments on the simulator, against ground truth.
-    Paper(cmd::eval_paper::Args),
+    Paper(ubk_eval::eval_paper::Args),
 }
 
 /// Runs the command; any error is printed as one line, `ubk: <message>`, with exit code 1
@@ -162,16 +163,16 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Fuse(args) => cmd::fuse::run(args),
         Command::Hinge(args) => cmd::hinge::run(args),
         Command::Bench(bench) => match bench {
-            BenchCommand::Ik(args) => cmd::bench_ik::run(args),
-            BenchCommand::Proto(args) => cmd::bench_proto::run(args),
-            BenchCommand::Fusion(args) => cmd::bench_fusion::run(args),
-            BenchCommand::Pipeline(args) => cmd::bench_pipeline::run(args),
-            BenchCommand::Firmware(args) => cmd::bench_firmware::run(args),
-            BenchCommand::Solve(args) => cmd::bench_solve::run(args),
+            BenchCommand::Ik(args) => ubk_eval::bench_ik::run(args),
+            BenchCommand::Proto(args) => ubk_eval::bench_proto::run(args),
+            BenchCommand::Fusion(args) => ubk_eval::bench_fusion::run(args),
+            BenchCommand::Pipeline(args) => ubk_eval::bench_pipeline::run(args),
+            BenchCommand::Firmware(args) => ubk_eval::bench_firmware::run(args),
+            BenchCommand::Solve(args) => ubk_eval::bench_solve::run(args),
         },
         Command::Eval(eval) => match eval {
-            EvalCommand::Fusion(args) => cmd::eval_fusion::run(args),
-            EvalCommand::Paper(args) => cmd::eval_paper::run(args),
+            EvalCommand::Fusion(args) => ubk_eval::eval_fusion::run(args),
+            EvalCommand::Paper(args) => ubk_eval::eval_paper::run(args),
         },
     }
 }

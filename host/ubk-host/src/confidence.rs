@@ -48,7 +48,7 @@ pub const MAG_DISTURBED_FACTOR: f64 = 3.0;
 /// A board at rest: its σ is this many times the one in motion. Measured, not tuned: over
 /// the 24 BROAD trials (after each trial's first 10 s), ubk's 9D filter reads 1.49° RMS
 /// total error on the samples it flags at rest and 2.65° on the others, a ratio of 0.56
-/// (`cargo run --release -p ubk-host --example rest_accuracy`). Rest and a disturbed
+/// (`cargo run --release -p ubk-eval --example rest_accuracy`). Rest and a disturbed
 /// field combine (both factors apply).
 pub const REST_FACTOR: f64 = 0.56;
 

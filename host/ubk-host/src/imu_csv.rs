@@ -15,8 +15,6 @@
 use std::io::{BufRead, BufReader, Read};
 use std::path::{Path, PathBuf};
 
-use crate::broad::{BroadSample, BroadTrial};
-
 /// A time step further than this fraction from the file's mean step is refused: the filter
 /// integrates the gyro at one rate, and a dropped row (a step of twice the mean) would turn
 /// it by the wrong angle.
@@ -91,34 +89,6 @@ pub struct ImuLog {
 }
 
 impl ImuLog {
-    /// The log as a BROAD trial (for `ubk eval fusion`); refused unless it has the
-    /// magnetometer, the optical reference and the `movement` columns.
-    pub fn into_broad_trial(self) -> Result<BroadTrial, ImuCsvError> {
-        if !(self.has_mag && self.has_reference) {
-            return Err(ImuCsvError::Unusable {
-                path: self.path,
-                what: "a BROAD trial needs the columns mag_x..z, opt_w..z and movement".into(),
-            });
-        }
-        let samples = self
-            .samples
-            .iter()
-            .map(|s| BroadSample {
-                t_secs: s.t_secs,
-                gyro_rad_s: s.gyro_rad_s,
-                accel_m_s2: s.accel_m_s2,
-                mag_ut: s.mag_ut.unwrap_or([f32::NAN; 3]),
-                truth_wxyz: s.truth_wxyz,
-                moving: s.moving,
-            })
-            .collect();
-        Ok(BroadTrial {
-            name: self.name,
-            sample_period_secs: self.sample_period_secs,
-            samples,
-        })
-    }
-
     /// Times of the first and last sample (s).
     pub fn span_secs(&self) -> (f64, f64) {
         match (self.samples.first(), self.samples.last()) {
@@ -366,9 +336,6 @@ mod tests {
         assert_eq!(s.mag_ut, Some([20.0, 0.0, -40.0]));
         assert_eq!(s.truth_wxyz, [1.0, 0.0, 0.0, 0.0]);
         assert!(s.moving);
-        let trial = log.into_broad_trial().unwrap();
-        assert_eq!(trial.samples.len(), 5);
-        assert_eq!(trial.name, "a");
     }
 
     #[test]
@@ -380,7 +347,6 @@ mod tests {
         assert_eq!(log.samples[0].gyro_rad_s, [1.0, 2.0, 3.0]);
         assert_eq!(log.samples[0].mag_ut, None);
         assert!(log.samples[0].truth_wxyz[0].is_nan());
-        assert!(parse(text).unwrap().into_broad_trial().is_err());
     }
 
     fn message(r: Result<ImuLog, ImuCsvError>) -> String {

@@ -8,7 +8,6 @@
 //! and `board_calibration::simulated`. Without it the library does not depend on ubk-sim.
 
 pub mod board_calibration;
-pub mod broad;
 pub mod calibration;
 pub mod capture;
 pub mod clock_sync;
@@ -30,13 +29,3 @@ pub mod smooth;
 pub mod sto;
 pub mod stream;
 pub mod timeline;
-
-/// The workplace's shared folder (BROAD data, tools), read in place and never copied into the
-/// repository: `UBK_SHARED_DIR` if set, else the repository's sibling `shared/`
-/// (`repo_root/../shared`).
-pub fn shared_dir(repo_root: &std::path::Path) -> std::path::PathBuf {
-    match std::env::var_os("UBK_SHARED_DIR") {
-        Some(dir) => std::path::PathBuf::from(dir),
-        None => repo_root.join("../shared"),
-    }
-}

@@ -84,7 +84,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let data_dir = args
         .data_dir
         .clone()
-        .unwrap_or_else(|| ubk_host::shared_dir(&root).join("data/broad"));
+        .unwrap_or_else(|| crate::shared_dir(&root).join("data/broad"));
     let total = 2 * args.n as usize;
     let (samples, source) = input_samples(&data_dir, &args.trial, total)?;
     eprintln!("input: {source}, {} samples at {RATE_HZ} Hz", samples.len());
@@ -155,7 +155,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 }
 
 fn build_plugin(root: &Path, target: &Path) -> anyhow::Result<PathBuf> {
-    let src = ubk_host::shared_dir(root).join("tools/qemu-insncount.c");
+    let src = crate::shared_dir(root).join("tools/qemu-insncount.c");
     let out = target.join("libinsncount.so");
     std::fs::create_dir_all(target)?;
     let status = Command::new("gcc")
@@ -173,8 +173,8 @@ fn build_plugin(root: &Path, target: &Path) -> anyhow::Result<PathBuf> {
 fn input_samples(dir: &Path, trial: &str, n: usize) -> anyhow::Result<(Vec<SiSample>, String)> {
     let path = dir.join(format!("{trial}.csv.gz"));
     if path.exists() {
-        let t = ubk_host::broad::read_trial(&path)
-            .with_context(|| format!("read {}", path.display()))?;
+        let t =
+            crate::broad::read_trial(&path).with_context(|| format!("read {}", path.display()))?;
         let src: Vec<SiSample> = t
             .samples
             .iter()

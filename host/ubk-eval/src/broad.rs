@@ -24,6 +24,7 @@ use std::path::{Path, PathBuf};
 use ubk_core::fusion::lag::{SensorLagEstimator, SensorLags};
 use ubk_core::fusion::scale::{self, GyroScale, GyroScaleEstimator};
 use ubk_core::fusion::{Fusion, FusionConfig, FusionError, FusionQuat};
+use ubk_host::imu_csv::{ImuCsvError, ImuLog};
 
 /// Errors reading or scoring a BROAD trial.
 #[derive(Debug, thiserror::Error)]
@@ -203,6 +204,35 @@ pub fn read_trial(path: &Path) -> Result<BroadTrial, BroadError> {
     Ok(BroadTrial {
         name,
         sample_period_secs,
+        samples,
+    })
+}
+
+/// An IMU CSV log ([`ubk_host::imu_csv`]) as a BROAD trial (for `ubk eval fusion` on CSV
+/// files); refused unless it has the magnetometer, the optical reference and the `movement`
+/// columns.
+pub fn trial_from_imu_log(log: ImuLog) -> Result<BroadTrial, ImuCsvError> {
+    if !(log.has_mag && log.has_reference) {
+        return Err(ImuCsvError::Unusable {
+            path: log.path,
+            what: "a BROAD trial needs the columns mag_x..z, opt_w..z and movement".into(),
+        });
+    }
+    let samples = log
+        .samples
+        .iter()
+        .map(|s| BroadSample {
+            t_secs: s.t_secs,
+            gyro_rad_s: s.gyro_rad_s,
+            accel_m_s2: s.accel_m_s2,
+            mag_ut: s.mag_ut.unwrap_or([f32::NAN; 3]),
+            truth_wxyz: s.truth_wxyz,
+            moving: s.moving,
+        })
+        .collect();
+    Ok(BroadTrial {
+        name: log.name,
+        sample_period_secs: log.sample_period_secs,
         samples,
     })
 }
@@ -402,6 +432,53 @@ pub fn score_trial(trial: &BroadTrial, config: FusionConfig) -> Result<TrialScor
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn imu_log(has_mag: bool, has_reference: bool) -> ImuLog {
+        let sample = ubk_host::imu_csv::ImuSample {
+            t_secs: 0.0,
+            gyro_rad_s: [0.1, 0.2, 0.3],
+            accel_m_s2: [0.0, 0.0, 9.81],
+            mag_ut: has_mag.then_some([20.0, 0.0, -40.0]),
+            truth_wxyz: [1.0, 0.0, 0.0, 0.0],
+            moving: true,
+        };
+        let later = ubk_host::imu_csv::ImuSample {
+            t_secs: 0.01,
+            ..sample
+        };
+        ImuLog {
+            path: PathBuf::from("a.csv"),
+            name: "a".into(),
+            sample_period_secs: 0.01,
+            has_mag,
+            has_reference,
+            samples: vec![sample, later],
+        }
+    }
+
+    #[test]
+    fn an_imu_log_with_every_column_becomes_a_trial_sample_for_sample() {
+        let trial = trial_from_imu_log(imu_log(true, true)).unwrap();
+        assert_eq!(trial.name, "a");
+        assert_eq!(trial.sample_period_secs, 0.01);
+        assert_eq!(trial.samples.len(), 2);
+        let s = &trial.samples[1];
+        assert_eq!(s.t_secs, 0.01);
+        assert_eq!(s.gyro_rad_s, [0.1, 0.2, 0.3]);
+        assert_eq!(s.mag_ut, [20.0, 0.0, -40.0]);
+        assert_eq!(s.truth_wxyz, [1.0, 0.0, 0.0, 0.0]);
+        assert!(s.moving);
+    }
+
+    #[test]
+    fn an_imu_log_without_mag_or_reference_is_refused_naming_the_file() {
+        for (mag, reference) in [(false, true), (true, false), (false, false)] {
+            let e = trial_from_imu_log(imu_log(mag, reference)).unwrap_err();
+            let text = e.to_string();
+            assert!(text.starts_with("a.csv: "), "{text}");
+            assert!(text.contains("mag_x..z, opt_w..z and movement"), "{text}");
+        }
+    }
 
     fn trial_of(truth: [f64; 4], moving: bool) -> BroadTrial {
         BroadTrial {

@@ -110,10 +110,10 @@ fn peak_speed(script: MotionScript) -> f64 {
 fn broad_truth(dir: &Path, right: &str, left: &str, frames: usize) -> anyhow::Result<Truth> {
     let read = |name: &str| {
         let path = dir.join(format!("{name}.csv.gz"));
-        ubk_host::broad::read_trial(&path).map_err(|e| anyhow!("{}: {e}", path.display()))
+        crate::broad::read_trial(&path).map_err(|e| anyhow!("{}: {e}", path.display()))
     };
     let (r, l) = (read(right)?, read(left)?);
-    let valid = |s: &ubk_host::broad::BroadSample| s.truth_wxyz.iter().all(|v| v.is_finite());
+    let valid = |s: &crate::broad::BroadSample| s.truth_wxyz.iter().all(|v| v.is_finite());
     let to_quat = |w: &[f64; 4]| {
         let mut q = Quat::identity().into_inner();
         (q.w, q.i, q.j, q.k) = (w[0], w[1], w[2], w[3]);

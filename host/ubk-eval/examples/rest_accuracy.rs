@@ -2,7 +2,7 @@
 //! the measurement behind the confidence's rest factor (`ubk_host::confidence`).
 //!
 //! ```text
-//! cargo run --release -p ubk-host --example rest_accuracy [BROAD_DIR]
+//! cargo run --release -p ubk-eval --example rest_accuracy [BROAD_DIR]
 //! ```
 //!
 //! Per sample after the first 10 s of each trial (the filter's start-up is scored
@@ -12,7 +12,7 @@
 
 use std::path::PathBuf;
 use ubk_core::fusion::{Fusion, FusionConfig};
-use ubk_host::broad::{read_trial, sample_errors, trial_paths};
+use ubk_eval::broad::{read_trial, sample_errors, trial_paths};
 
 /// Samples before this time are left out, seconds.
 const SETTLE_SECS: f64 = 10.0;

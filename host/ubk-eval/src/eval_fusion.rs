@@ -20,9 +20,9 @@
 
 use std::path::PathBuf;
 
+use crate::broad::{self, BroadTrial, OrientationErrors, TrialScore};
 use anyhow::Context as _;
 use ubk_core::fusion::FusionConfig;
-use ubk_host::broad::{self, BroadTrial, OrientationErrors, TrialScore};
 use ubk_host::imu_csv;
 
 /// Arguments of this subcommand.
@@ -265,7 +265,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     );
     let trials = parallel_map(&paths, args.threads, |path| {
         // The shared IMU-CSV reader (its errors name the file and line).
-        Ok(imu_csv::read(path)?.into_broad_trial()?)
+        Ok(broad::trial_from_imu_log(imu_csv::read(path)?)?)
     })?;
 
     let defaults = FusionConfig::default();
@@ -475,7 +475,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use ubk_host::broad::BroadSample;
+    use crate::broad::BroadSample;
 
     /// A still sensor tilted 90° about y, 200 Hz, `secs` long, moving from `moving_from`.
     fn still_trial(secs: f64, moving_from: f64) -> BroadTrial {

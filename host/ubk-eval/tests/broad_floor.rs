@@ -17,7 +17,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use ubk_core::fusion::FusionConfig;
-use ubk_host::broad;
+use ubk_eval::broad;
 
 /// Mean 9D total error must stay below this (degrees).
 const FLOOR_TOTAL_DEG_9D: f64 = 2.30;
@@ -32,7 +32,7 @@ const FLOOR_TEST: &str = "default_filter_beats_floor_on_broad";
 
 fn shared_dir() -> PathBuf {
     let repo_root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
-    ubk_host::shared_dir(&repo_root)
+    ubk_eval::shared_dir(&repo_root)
 }
 
 /// What to do when `shared` is not a folder, given `UBK_REQUIRE_SHARED`: `Ok(None)` when it
