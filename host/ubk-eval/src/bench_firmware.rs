@@ -54,6 +54,166 @@ fn repo_root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
 }
 
+/// Builds both boards of the firmware workspace `fw` in release into `target`.
+fn build_firmware(fw: &Path, target: &Path) -> anyhow::Result<()> {
+    // One cargo invocation per board: built together, cargo would unify the blue
+    // pill's device features (its interrupt vector table) into the QEMU board.
+    for board in ["ubk-board-bluepill", "ubk-board-qemu"] {
+        eprintln!("building {board} (release)…");
+        let status = Command::new("cargo")
+            .args(["build", "--release", "--locked", "-p", board])
+            .current_dir(fw)
+            .env("CARGO_TARGET_DIR", target)
+            .status()
+            .context("run cargo in firmware/")?;
+        if !status.success() {
+            bail!("firmware build of {board} failed");
+        }
+    }
+    Ok(())
+}
+
+/// Instructions per sample from the counts of a run of `n` samples and one of `2n`: boot
+/// and set-up, the same in both, cancel.
+fn per_sample(short: u64, long: u64, n: u32) -> f64 {
+    (long as f64 - short as f64) / f64::from(n)
+}
+
+/// What the QEMU runs counted, per sample.
+struct Counts {
+    /// The bench harness without fusion.
+    harness: f64,
+    /// The harness with 9D fusion.
+    with_9d: f64,
+    /// The harness with 6D fusion.
+    with_6d: f64,
+    /// The streaming application's whole loop.
+    app_loop: f64,
+    /// The streaming application's stack high-water mark, bytes.
+    stack_bytes: u64,
+}
+
+/// Runs the bench binary in its three modes and the streaming application, each for `n` and
+/// `2n` of `samples` (which holds `2n`), in `work`.
+fn measure(
+    plugin: &Path,
+    elf_dir: &Path,
+    work: &Path,
+    samples: &[SiSample],
+    n: u32,
+) -> anyhow::Result<Counts> {
+    let bench_elf = elf_dir.join("ubk-qemu-bench");
+    let app_elf = elf_dir.join("ubk-qemu");
+    std::fs::write(work.join("ubk-replay.bin"), replay_bytes(samples))?;
+    let per_update = |mode: &str| -> anyhow::Result<f64> {
+        let short = count_bench(plugin, &bench_elf, work, mode, n)?;
+        let long = count_bench(plugin, &bench_elf, work, mode, 2 * n)?;
+        Ok(per_sample(short, long, n))
+    };
+    let harness = per_update("base")?;
+    let with_9d = per_update("9d")?;
+    let with_6d = per_update("6d")?;
+    let short = samples
+        .get(..n as usize)
+        .context("fewer input samples than --n")?;
+    let (short, _) = count_app(plugin, &app_elf, work, short)?;
+    let (long, stack_bytes) = count_app(plugin, &app_elf, work, samples)?;
+    Ok(Counts {
+        harness,
+        with_9d,
+        with_6d,
+        app_loop: per_sample(short, long, n),
+        stack_bytes,
+    })
+}
+
+/// The figures the subcommand prints.
+#[derive(Debug, PartialEq)]
+struct Figures {
+    fusion_9d_insns: f64,
+    fusion_6d_insns: f64,
+    harness_insns: f64,
+    loop_insns: f64,
+    /// The loop's CPU time per sample on a 72 MHz M3, µs (estimate).
+    cpu_us: f64,
+    /// The blocking sensor reads per sample at 1 kHz, µs.
+    bus_us: f64,
+    flash_bytes: u64,
+    ram_static_bytes: u64,
+    stack_bytes: u64,
+}
+
+impl Figures {
+    /// The figures from the counts and the ELF's sizes: fusion without the harness, and the
+    /// 1 kHz estimate.
+    fn new(counts: &Counts, sizes: &Sizes) -> Self {
+        // Budget at 1 kHz on a 72 MHz M3: CPU cycles ≈ 1.25 × instructions (2 flash wait
+        // states, prefetch), plus the blocking I²C reads at 400 kHz (ADXL345: ~85 bit times =
+        // 212 µs every sample; HMC5843: 212 µs at 50 Hz) and three ADC conversions (5 µs).
+        Self {
+            fusion_9d_insns: counts.with_9d - counts.harness,
+            fusion_6d_insns: counts.with_6d - counts.harness,
+            harness_insns: counts.harness,
+            loop_insns: counts.app_loop,
+            cpu_us: counts.app_loop * 1.25 / 72.0,
+            bus_us: 212.0 + 212.0 * 50.0 / 1000.0 + 5.0,
+            flash_bytes: sizes.flash,
+            ram_static_bytes: sizes.ram_static,
+            stack_bytes: counts.stack_bytes,
+        }
+    }
+
+    /// Static RAM and the measured stack, bytes.
+    fn ram_bytes(&self) -> u64 {
+        self.ram_static_bytes + self.stack_bytes
+    }
+
+    /// One loop at 1 kHz, µs of the 1000 available (estimate).
+    fn loop_us_at_1khz(&self) -> f64 {
+        self.cpu_us + self.bus_us
+    }
+}
+
+/// Prints the figures for a run of `n` samples.
+fn print_figures(n: u32, f: &Figures) {
+    let (nine, six, loop_per_sample) = (f.fusion_9d_insns, f.fusion_6d_insns, f.loop_insns);
+    let (cpu_us, bus_us, loop_us_1khz) = (f.cpu_us, f.bus_us, f.loop_us_at_1khz());
+    println!(
+        "firmware on the Cortex-M3 (QEMU lm3s6965evb, TCG instruction counts, N = {}):",
+        n
+    );
+    println!("  fusion 9D (200 Hz, mag 50 Hz): {nine:8.0} insns per update (target <= 8000)");
+    println!("  fusion 6D:                     {six:8.0} insns per update");
+    println!("  whole loop (replay, fusion, frames, UART): {loop_per_sample:8.0} insns per sample");
+    println!(
+        "  1 kHz estimate: {cpu_us:.0} us CPU + {bus_us:.0} us bus = {loop_us_1khz:.0} us of 1000 us"
+    );
+    println!(
+        "STM32F103C8 build: flash {} B (budget {FLASH_BUDGET}), RAM {} B = {} static + {} stack (budget {RAM_BUDGET})",
+        f.flash_bytes,
+        f.ram_bytes(),
+        f.ram_static_bytes,
+        f.stack_bytes
+    );
+}
+
+/// The last line: one JSON object with every figure, `n` and the input's description.
+fn json(n: u32, source: &str, f: &Figures) -> serde_json::Value {
+    serde_json::json!({
+        "fusion_9d_insns_per_update": f.fusion_9d_insns.round(),
+        "fusion_6d_insns_per_update": f.fusion_6d_insns.round(),
+        "harness_insns_per_sample": f.harness_insns.round(),
+        "loop_insns_per_sample": f.loop_insns.round(),
+        "loop_us_at_1khz_72mhz_estimate": f.loop_us_at_1khz().round(),
+        "flash_bytes": f.flash_bytes,
+        "ram_bytes": f.ram_bytes(),
+        "ram_static_bytes": f.ram_static_bytes,
+        "stack_bytes": f.stack_bytes,
+        "n": n,
+        "input": source,
+    })
+}
+
 /// Runs the subcommand.
 pub fn run(args: Args) -> anyhow::Result<()> {
     if args.n == 0 {
@@ -64,20 +224,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let target = fw.join("target");
     let elf_dir = target.join("thumbv7m-none-eabi/release");
     if !args.no_build {
-        // One cargo invocation per board: built together, cargo would unify the blue
-        // pill's device features (its interrupt vector table) into the QEMU board.
-        for board in ["ubk-board-bluepill", "ubk-board-qemu"] {
-            eprintln!("building {board} (release)…");
-            let status = Command::new("cargo")
-                .args(["build", "--release", "--locked", "-p", board])
-                .current_dir(&fw)
-                .env("CARGO_TARGET_DIR", &target)
-                .status()
-                .context("run cargo in firmware/")?;
-            if !status.success() {
-                bail!("firmware build of {board} failed");
-            }
-        }
+        build_firmware(&fw, &target)?;
     }
     let plugin = build_plugin(&root, &target)?;
 
@@ -91,66 +238,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 
     let work = target.join("bench-firmware");
     std::fs::create_dir_all(&work)?;
-    let bench_elf = elf_dir.join("ubk-qemu-bench");
-    let app_elf = elf_dir.join("ubk-qemu");
-    let flash_elf = elf_dir.join("ubk-bluepill");
-
-    // Fusion alone.
-    let replay_all = replay_bytes(&samples);
-    std::fs::write(work.join("ubk-replay.bin"), &replay_all)?;
-    let per_update = |mode: &str| -> anyhow::Result<f64> {
-        let short = count_bench(&plugin, &bench_elf, &work, mode, args.n)?;
-        let long = count_bench(&plugin, &bench_elf, &work, mode, 2 * args.n)?;
-        Ok((long as f64 - short as f64) / f64::from(args.n))
-    };
-    let base = per_update("base")?;
-    let nine = per_update("9d")? - base;
-    let six = per_update("6d")? - base;
-
-    // The streaming application: whole loop per sample.
-    let short = count_app(&plugin, &app_elf, &work, &samples[..args.n as usize])?;
-    let long = count_app(&plugin, &app_elf, &work, &samples)?;
-    let loop_per_sample = (long.0 as f64 - short.0 as f64) / f64::from(args.n);
-    let stack_bytes = long.1;
-
-    let sizes = elf_sizes(&flash_elf)?;
-    let ram_bytes = sizes.ram_static + stack_bytes;
-
-    // Budget at 1 kHz on a 72 MHz M3: CPU cycles ≈ 1.25 × instructions (2 flash wait
-    // states, prefetch), plus the blocking I²C reads at 400 kHz (ADXL345: ~85 bit times =
-    // 212 µs every sample; HMC5843: 212 µs at 50 Hz) and three ADC conversions (5 µs).
-    let cpu_us = loop_per_sample * 1.25 / 72.0;
-    let bus_us = 212.0 + 212.0 * 50.0 / 1000.0 + 5.0;
-    let loop_us_1khz = cpu_us + bus_us;
-
-    println!(
-        "firmware on the Cortex-M3 (QEMU lm3s6965evb, TCG instruction counts, N = {}):",
-        args.n
-    );
-    println!("  fusion 9D (200 Hz, mag 50 Hz): {nine:8.0} insns per update (target <= 8000)");
-    println!("  fusion 6D:                     {six:8.0} insns per update");
-    println!("  whole loop (replay, fusion, frames, UART): {loop_per_sample:8.0} insns per sample");
-    println!(
-        "  1 kHz estimate: {cpu_us:.0} us CPU + {bus_us:.0} us bus = {loop_us_1khz:.0} us of 1000 us"
-    );
-    println!(
-        "STM32F103C8 build: flash {} B (budget {FLASH_BUDGET}), RAM {} B = {} static + {} stack (budget {RAM_BUDGET})",
-        sizes.flash, ram_bytes, sizes.ram_static, stack_bytes
-    );
-    let json = serde_json::json!({
-        "fusion_9d_insns_per_update": nine.round(),
-        "fusion_6d_insns_per_update": six.round(),
-        "harness_insns_per_sample": base.round(),
-        "loop_insns_per_sample": loop_per_sample.round(),
-        "loop_us_at_1khz_72mhz_estimate": loop_us_1khz.round(),
-        "flash_bytes": sizes.flash,
-        "ram_bytes": ram_bytes,
-        "ram_static_bytes": sizes.ram_static,
-        "stack_bytes": stack_bytes,
-        "n": args.n,
-        "input": source,
-    });
-    println!("{json}");
+    let counts = measure(&plugin, &elf_dir, &work, &samples, args.n)?;
+    let sizes = elf_sizes(&elf_dir.join("ubk-bluepill"))?;
+    let figures = Figures::new(&counts, &sizes);
+    print_figures(args.n, &figures);
+    println!("{}", json(args.n, &source, &figures));
     Ok(())
 }
 
@@ -349,4 +441,92 @@ fn elf_sizes(path: &Path) -> anyhow::Result<Sizes> {
         flash,
         ram_static: ram,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn per_sample_counts_cancel_the_boot() {
+        // 10 000 instructions of boot, 300 per sample.
+        assert_eq!(
+            per_sample(10_000 + 300 * 100, 10_000 + 300 * 200, 100),
+            300.0
+        );
+    }
+
+    #[test]
+    fn fusion_figures_leave_out_the_harness_and_ram_adds_the_stack() {
+        let counts = Counts {
+            harness: 500.0,
+            with_9d: 6_500.0,
+            with_6d: 3_500.0,
+            app_loop: 7_200.0,
+            stack_bytes: 1_024,
+        };
+        let sizes = Sizes {
+            flash: 30_000,
+            ram_static: 4_000,
+        };
+        let f = Figures::new(&counts, &sizes);
+        assert_eq!(f.fusion_9d_insns, 6_000.0);
+        assert_eq!(f.fusion_6d_insns, 3_000.0);
+        assert_eq!(f.ram_bytes(), 5_024);
+        // 7 200 × 1.25 cycles at 72 MHz: 125 µs of CPU, plus 227.6 µs of bus.
+        assert!((f.cpu_us - 125.0).abs() < 1e-9);
+        assert!((f.loop_us_at_1khz() - 352.6).abs() < 1e-9);
+        let json = json(2000, "synthetic", &f);
+        assert_eq!(json.as_object().unwrap().len(), 11);
+        assert_eq!(json["fusion_9d_insns_per_update"], 6_000.0);
+        assert_eq!(json["loop_us_at_1khz_72mhz_estimate"], 353.0);
+        assert_eq!(json["ram_bytes"], 5_024);
+        assert_eq!(json["input"], "synthetic");
+    }
+
+    /// A 32-bit little-endian ELF with no program and these section headers
+    /// `(type, flags, size)`.
+    fn elf(sections: &[(u32, u32, u32)]) -> Vec<u8> {
+        let shoff = 52u32;
+        let mut b = vec![0u8; 52];
+        b[..5].copy_from_slice(b"\x7fELF\x01");
+        b[0x20..0x24].copy_from_slice(&shoff.to_le_bytes());
+        b[0x2E..0x30].copy_from_slice(&40u16.to_le_bytes());
+        b[0x30..0x32].copy_from_slice(&(sections.len() as u16).to_le_bytes());
+        for &(ty, flags, size) in sections {
+            let mut h = [0u8; 40];
+            h[4..8].copy_from_slice(&ty.to_le_bytes());
+            h[8..12].copy_from_slice(&flags.to_le_bytes());
+            h[20..24].copy_from_slice(&size.to_le_bytes());
+            b.extend_from_slice(&h);
+        }
+        b
+    }
+
+    #[test]
+    fn elf_sizes_count_allocated_sections_into_flash_and_ram() {
+        let dir = std::env::temp_dir().join(format!("ubk-eval-elf-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("board.elf");
+        const PROGBITS: u32 = 1;
+        const NOBITS: u32 = 8;
+        const WRITE: u32 = 1;
+        const ALLOC: u32 = 2;
+        std::fs::write(
+            &path,
+            elf(&[
+                (PROGBITS, ALLOC, 1_000),       // .text: flash
+                (PROGBITS, ALLOC | WRITE, 100), // .data: flash (its image) and RAM
+                (NOBITS, ALLOC | WRITE, 400),   // .bss: RAM only
+                (PROGBITS, 0, 5_000),           // debug info: neither
+            ]),
+        )
+        .unwrap();
+        let sizes = elf_sizes(&path).unwrap();
+        assert_eq!((sizes.flash, sizes.ram_static), (1_100, 500));
+        std::fs::write(&path, b"not an elf").unwrap();
+        let e = elf_sizes(&path).err().unwrap().to_string();
+        assert!(e.contains("board.elf is not a 32-bit ELF"), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 }

@@ -201,156 +201,350 @@ fn packing_error_deg(n: usize) -> anyhow::Result<(f64, f64)> {
     Ok((worst, sum / n.max(1) as f64))
 }
 
-/// Runs the subcommand.
-pub fn run(args: Args) -> anyhow::Result<()> {
+/// Refuses a stream, rate or baud rate of zero.
+fn check_args(args: &Args) -> anyhow::Result<()> {
     if args.ticks == 0 || args.rate_hz == 0 || args.baud == 0 {
         bail!("--ticks, --rate-hz and --baud must be positive");
     }
-    let messages = stream_messages(args.ticks)?;
-    let mut bytes = Vec::with_capacity(messages.len() * 24);
-    encode_all(&messages, &mut bytes)?;
-    let mb = bytes.len() as f64 / 1e6;
-    let frames = messages.len() as f64;
+    Ok(())
+}
 
-    let (_, encode_secs) = best_secs(args.passes, || {
+/// The codec's best times over the passes, seconds.
+struct CodecSecs {
+    /// Encoding the whole stream, on-CPU.
+    encode: f64,
+    /// Decoding in 4 KiB chunks, on-CPU.
+    decode: f64,
+    /// Decoding in 4 KiB chunks, wall clock.
+    decode_wall: f64,
+    /// Decoding byte by byte, on-CPU.
+    decode_bytewise: f64,
+}
+
+/// Times encoding `messages` and decoding their `bytes` both ways, best of `passes`; an
+/// error if a decoder does not give back every message.
+fn measure_codec(messages: &[Message], bytes: &[u8], passes: usize) -> anyhow::Result<CodecSecs> {
+    let (_, encode) = best_secs(passes, || {
         let mut out = Vec::with_capacity(bytes.len());
-        encode_all(black_box(&messages), &mut out)?;
+        encode_all(black_box(messages), &mut out)?;
         black_box(&out);
         Ok(())
     })?;
     let mut decoded = 0;
-    let (decode_wall_secs, decode_secs) = best_secs(args.passes, || {
-        decoded = decode_chunked(black_box(&bytes), 4096);
+    let (decode_wall, decode) = best_secs(passes, || {
+        decoded = decode_chunked(black_box(bytes), 4096);
         Ok(())
     })?;
     if decoded != messages.len() as u64 {
         bail!("decoded {decoded} of {} messages", messages.len());
     }
-    let (_, bytewise_secs) = best_secs(args.passes, || {
-        decoded = decode_bytewise(black_box(&bytes));
+    let (_, decode_bytewise) = best_secs(passes, || {
+        decoded = decode_bytewise(black_box(bytes));
         Ok(())
     })?;
     if decoded != messages.len() as u64 {
         bail!("byte-wise decoded {decoded} of {} messages", messages.len());
     }
-    let (q_worst_deg, q_mean_deg) = packing_error_deg(200_000)?;
+    Ok(CodecSecs {
+        encode,
+        decode,
+        decode_wall,
+        decode_bytewise,
+    })
+}
 
-    // Link budget from the encoder's real frame lengths.
-    let sample_msg = Message::Sample(Sample {
-        seq: 0,
-        t_micros: 0,
-        world_from_sensor: PackedQuaternion::IDENTITY,
-        flags: SampleFlags::EMPTY,
-    });
-    let raw_msg = Message::RawSample(RawSample {
-        seq: 0,
-        t_micros: 0,
-        accel: [0; 3],
-        gyro: [0; 3],
-        mag: [0; 3],
-    });
-    let status_msg = Message::Status(Status::default());
-    let (sample_b, raw_b, status_b) = (
-        frame_len(&sample_msg),
-        frame_len(&raw_msg),
-        frame_len(&status_msg),
-    );
-    let link_b_s = f64::from(args.baud) / 10.0;
-    let rate = f64::from(args.rate_hz);
-    let orient_b_s = rate * sample_b as f64;
-    let full_b_s = rate * (sample_b + raw_b) as f64 + status_b as f64;
-    let orient_util = 100.0 * orient_b_s / link_b_s;
-    let full_util = 100.0 * full_b_s / link_b_s;
-    let max_rate_orient = (link_b_s / sample_b as f64).floor();
-    let max_rate_full = ((link_b_s - status_b as f64) / (sample_b + raw_b) as f64).floor();
+/// The link budget from the encoder's real frame lengths.
+#[derive(Debug, PartialEq)]
+struct LinkBudget {
+    sample_frame_bytes: usize,
+    raw_frame_bytes: usize,
+    status_frame_bytes: usize,
+    /// The UART's capacity, 8N1 (10 bits a byte), B/s.
+    link_bytes_s: f64,
+    /// Orientation samples at the rate, % of the link.
+    orientation_pct: f64,
+    /// Orientation and raw samples at the rate and one status a second, % of the link.
+    orientation_raw_pct: f64,
+    /// The highest whole rate the link carries with orientation samples only, Hz.
+    max_rate_orientation_hz: f64,
+    /// The same with orientation and raw samples (and one status a second), Hz.
+    max_rate_orientation_raw_hz: f64,
+}
 
-    let decode_mb_s = mb / decode_secs;
-    let decode_wall_mb_s = mb / decode_wall_secs;
-    let bytewise_mb_s = mb / bytewise_secs;
-    let encode_mb_s = mb / encode_secs;
+impl LinkBudget {
+    /// The budget of streaming at `rate_hz` over a `baud` UART.
+    fn new(rate_hz: u32, baud: u32) -> Self {
+        let sample_msg = Message::Sample(Sample {
+            seq: 0,
+            t_micros: 0,
+            world_from_sensor: PackedQuaternion::IDENTITY,
+            flags: SampleFlags::EMPTY,
+        });
+        let raw_msg = Message::RawSample(RawSample {
+            seq: 0,
+            t_micros: 0,
+            accel: [0; 3],
+            gyro: [0; 3],
+            mag: [0; 3],
+        });
+        let status_msg = Message::Status(Status::default());
+        let (sample_b, raw_b, status_b) = (
+            frame_len(&sample_msg),
+            frame_len(&raw_msg),
+            frame_len(&status_msg),
+        );
+        let link_b_s = f64::from(baud) / 10.0;
+        let rate = f64::from(rate_hz);
+        let orient_b_s = rate * sample_b as f64;
+        let full_b_s = rate * (sample_b + raw_b) as f64 + status_b as f64;
+        Self {
+            sample_frame_bytes: sample_b,
+            raw_frame_bytes: raw_b,
+            status_frame_bytes: status_b,
+            link_bytes_s: link_b_s,
+            orientation_pct: 100.0 * orient_b_s / link_b_s,
+            orientation_raw_pct: 100.0 * full_b_s / link_b_s,
+            max_rate_orientation_hz: (link_b_s / sample_b as f64).floor(),
+            max_rate_orientation_raw_hz: ((link_b_s - status_b as f64) / (sample_b + raw_b) as f64)
+                .floor(),
+        }
+    }
+}
+
+/// The figures the benchmark prints.
+struct Figures {
+    /// Frames in the stream.
+    frames: usize,
+    /// The stream's size, MB.
+    mb: f64,
+    secs: CodecSecs,
+    link: LinkBudget,
+    quat_error_worst_deg: f64,
+    quat_error_mean_deg: f64,
+}
+
+/// Prints the table.
+fn print_table(args: &Args, f: &Figures) {
+    let frames = f.frames as f64;
+    let link = &f.link;
     println!(
         "ubk bench proto: {} frames, {:.2} MB stream, best of {} passes",
-        messages.len(),
-        mb,
-        args.passes
+        f.frames, f.mb, args.passes
     );
     println!("{:<44} {:>14}", "figure", "value");
     println!(
         "{:<44} {:>14.1}",
-        "decode, 4 KiB chunks (MB/s)", decode_mb_s
+        "decode, 4 KiB chunks (MB/s)",
+        f.mb / f.secs.decode
     );
     println!(
         "{:<44} {:>14.2}",
         "decode, 4 KiB chunks (M frames/s)",
-        frames / decode_secs / 1e6
+        frames / f.secs.decode / 1e6
     );
     println!(
         "{:<44} {:>14.1}",
-        "decode, byte by byte (MB/s)", bytewise_mb_s
+        "decode, byte by byte (MB/s)",
+        f.mb / f.secs.decode_bytewise
     );
-    println!("{:<44} {:>14.1}", "encode (MB/s)", encode_mb_s);
+    println!("{:<44} {:>14.1}", "encode (MB/s)", f.mb / f.secs.encode);
     println!(
         "{:<44} {:>14.2}",
         "encode (M frames/s)",
-        frames / encode_secs / 1e6
+        frames / f.secs.encode / 1e6
     );
     println!(
         "{:<44} {:>14}",
-        "orientation sample frame (bytes)", sample_b
+        "orientation sample frame (bytes)", link.sample_frame_bytes
     );
-    println!("{:<44} {:>14}", "raw sample frame (bytes)", raw_b);
-    println!("{:<44} {:>14}", "status frame (bytes)", status_b);
+    println!(
+        "{:<44} {:>14}",
+        "raw sample frame (bytes)", link.raw_frame_bytes
+    );
+    println!(
+        "{:<44} {:>14}",
+        "status frame (bytes)", link.status_frame_bytes
+    );
     println!(
         "{:<44} {:>14.0}",
         format!("link capacity at {} baud 8N1 (B/s)", args.baud),
-        link_b_s
+        link.link_bytes_s
     );
     println!(
         "{:<44} {:>14.1}",
         format!("orientation at {} Hz (% of link)", args.rate_hz),
-        orient_util
+        link.orientation_pct
     );
     println!(
         "{:<44} {:>14.1}",
         format!("orientation + raw + status at {} Hz (%)", args.rate_hz),
-        full_util
+        link.orientation_raw_pct
     );
     println!(
         "{:<44} {:>14.0}",
-        "max rate, orientation only (Hz)", max_rate_orient
+        "max rate, orientation only (Hz)", link.max_rate_orientation_hz
     );
     println!(
         "{:<44} {:>14.0}",
-        "max rate, orientation + raw (Hz)", max_rate_full
+        "max rate, orientation + raw (Hz)", link.max_rate_orientation_raw_hz
     );
     println!(
         "{:<44} {:>14.4}",
-        "quaternion packing error, worst (deg)", q_worst_deg
+        "quaternion packing error, worst (deg)", f.quat_error_worst_deg
     );
     println!(
         "{:<44} {:>14.4}",
-        "quaternion packing error, mean (deg)", q_mean_deg
+        "quaternion packing error, mean (deg)", f.quat_error_mean_deg
     );
-    let json = serde_json::json!({
-        "decode_mb_s": (decode_mb_s * 10.0).round() / 10.0,
-        "decode_wall_mb_s": (decode_wall_mb_s * 10.0).round() / 10.0,
-        "decode_bytewise_mb_s": (bytewise_mb_s * 10.0).round() / 10.0,
-        "decode_mframes_s": (frames / decode_secs / 1e4).round() / 100.0,
-        "encode_mb_s": (encode_mb_s * 10.0).round() / 10.0,
-        "encode_mframes_s": (frames / encode_secs / 1e4).round() / 100.0,
-        "sample_frame_bytes": sample_b,
-        "raw_frame_bytes": raw_b,
-        "status_frame_bytes": status_b,
+}
+
+/// `value` rounded to `decimals` decimal places (the JSON's figures carry no more digits
+/// than they mean).
+fn rounded(value: f64, decimals: i32) -> f64 {
+    let scale = 10f64.powi(decimals);
+    (value * scale).round() / scale
+}
+
+/// The last line: one JSON object with the run's settings and every figure.
+fn json(args: &Args, f: &Figures) -> serde_json::Value {
+    let frames = f.frames as f64;
+    let link = &f.link;
+    serde_json::json!({
+        "decode_mb_s": rounded(f.mb / f.secs.decode, 1),
+        "decode_wall_mb_s": rounded(f.mb / f.secs.decode_wall, 1),
+        "decode_bytewise_mb_s": rounded(f.mb / f.secs.decode_bytewise, 1),
+        "decode_mframes_s": (frames / f.secs.decode / 1e4).round() / 100.0,
+        "encode_mb_s": rounded(f.mb / f.secs.encode, 1),
+        "encode_mframes_s": (frames / f.secs.encode / 1e4).round() / 100.0,
+        "sample_frame_bytes": link.sample_frame_bytes,
+        "raw_frame_bytes": link.raw_frame_bytes,
+        "status_frame_bytes": link.status_frame_bytes,
         "rate_hz": args.rate_hz,
         "baud": args.baud,
-        "link_bytes_s": link_b_s,
-        "orientation_link_pct": (orient_util * 10.0).round() / 10.0,
-        "orientation_raw_link_pct": (full_util * 10.0).round() / 10.0,
-        "max_rate_orientation_hz": max_rate_orient,
-        "max_rate_orientation_raw_hz": max_rate_full,
-        "quat_error_worst_deg": (q_worst_deg * 1e4).round() / 1e4,
-        "quat_error_mean_deg": (q_mean_deg * 1e4).round() / 1e4,
-    });
-    println!("{json}");
+        "link_bytes_s": link.link_bytes_s,
+        "orientation_link_pct": rounded(link.orientation_pct, 1),
+        "orientation_raw_link_pct": rounded(link.orientation_raw_pct, 1),
+        "max_rate_orientation_hz": link.max_rate_orientation_hz,
+        "max_rate_orientation_raw_hz": link.max_rate_orientation_raw_hz,
+        "quat_error_worst_deg": rounded(f.quat_error_worst_deg, 4),
+        "quat_error_mean_deg": rounded(f.quat_error_mean_deg, 4),
+    })
+}
+
+/// Runs the subcommand.
+pub fn run(args: Args) -> anyhow::Result<()> {
+    check_args(&args)?;
+    let messages = stream_messages(args.ticks)?;
+    let mut bytes = Vec::with_capacity(messages.len() * 24);
+    encode_all(&messages, &mut bytes)?;
+    let secs = measure_codec(&messages, &bytes, args.passes)?;
+    let (quat_error_worst_deg, quat_error_mean_deg) = packing_error_deg(200_000)?;
+    let figures = Figures {
+        frames: messages.len(),
+        mb: bytes.len() as f64 / 1e6,
+        secs,
+        link: LinkBudget::new(args.rate_hz, args.baud),
+        quat_error_worst_deg,
+        quat_error_mean_deg,
+    };
+    print_table(&args, &figures);
+    println!("{}", json(&args, &figures));
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn args(ticks: u32, rate_hz: u32, baud: u32) -> Args {
+        Args {
+            ticks,
+            passes: 1,
+            rate_hz,
+            baud,
+        }
+    }
+
+    #[test]
+    fn a_zero_stream_rate_or_baud_is_refused() {
+        assert!(check_args(&args(10, 200, 115_200)).is_ok());
+        for a in [
+            args(0, 200, 115_200),
+            args(10, 0, 115_200),
+            args(10, 200, 0),
+        ] {
+            assert!(check_args(&a).is_err());
+        }
+    }
+
+    #[test]
+    fn the_link_budget_follows_from_the_frame_lengths() {
+        let b = LinkBudget::new(200, 115_200);
+        // 8N1: ten bits on the wire per byte.
+        assert_eq!(b.link_bytes_s, 11_520.0);
+        let sample = b.sample_frame_bytes as f64;
+        let raw = b.raw_frame_bytes as f64;
+        let status = b.status_frame_bytes as f64;
+        assert!((b.orientation_pct - 100.0 * 200.0 * sample / 11_520.0).abs() < 1e-9);
+        assert!(
+            (b.orientation_raw_pct - 100.0 * (200.0 * (sample + raw) + status) / 11_520.0).abs()
+                < 1e-9
+        );
+        // The highest whole rate fits, one more does not.
+        let max = b.max_rate_orientation_raw_hz;
+        assert!(max * (sample + raw) + status <= 11_520.0);
+        assert!((max + 1.0) * (sample + raw) + status > 11_520.0);
+        assert_eq!(b.max_rate_orientation_hz, (11_520.0 / sample).floor());
+        // Twice the rate, twice the share.
+        let fast = LinkBudget::new(400, 115_200);
+        assert!((fast.orientation_pct - 2.0 * b.orientation_pct).abs() < 1e-9);
+    }
+
+    #[test]
+    fn a_small_stream_round_trips_through_both_decoders() {
+        let messages = stream_messages(50).unwrap();
+        let mut bytes = Vec::new();
+        encode_all(&messages, &mut bytes).unwrap();
+        assert_eq!(decode_chunked(&bytes, 4096), messages.len() as u64);
+        assert_eq!(decode_chunked(&bytes, 7), messages.len() as u64);
+        assert_eq!(decode_bytewise(&bytes), messages.len() as u64);
+        let secs = measure_codec(&messages, &bytes, 1).unwrap();
+        assert!(secs.encode > 0.0 && secs.decode_bytewise > 0.0);
+        // One message short: the check refuses the run.
+        assert!(measure_codec(&messages[1..], &bytes, 1).is_err());
+    }
+
+    #[test]
+    fn packing_errors_are_small_and_the_worst_bounds_the_mean() {
+        let (worst, mean) = packing_error_deg(2_000).unwrap();
+        assert!(worst > 0.0 && worst < 0.1, "{worst}");
+        assert!(mean > 0.0 && mean <= worst, "{mean} {worst}");
+    }
+
+    #[test]
+    fn the_json_rounds_and_has_every_figure() {
+        assert_eq!(rounded(1.23456, 1), 1.2);
+        assert_eq!(rounded(0.123456, 4), 0.1235);
+        let f = Figures {
+            frames: 2_000_000,
+            mb: 10.0,
+            secs: CodecSecs {
+                encode: 0.5,
+                decode: 0.25,
+                decode_wall: 0.3,
+                decode_bytewise: 1.0,
+            },
+            link: LinkBudget::new(200, 115_200),
+            quat_error_worst_deg: 0.012345,
+            quat_error_mean_deg: 0.005,
+        };
+        let json = json(&args(10, 200, 115_200), &f);
+        assert_eq!(json.as_object().unwrap().len(), 18);
+        assert_eq!(json["decode_mb_s"], 40.0);
+        assert_eq!(json["decode_wall_mb_s"], 33.3);
+        assert_eq!(json["decode_mframes_s"], 8.0);
+        assert_eq!(json["encode_mb_s"], 20.0);
+        assert_eq!(json["quat_error_worst_deg"], 0.0123);
+        assert_eq!(json["baud"], 115_200);
+    }
 }
