@@ -318,11 +318,18 @@ fn time_per_frame(
     Ok(best)
 }
 
-/// Runs the benchmark.
-pub fn run(args: Args) -> anyhow::Result<()> {
-    if args.frames < 100 || args.recording_secs < 5.0 {
+/// Refuses a `.sto` or a recording too short to time.
+fn check_args(args: &Args) -> anyhow::Result<()> {
+    // `!(x >= 5)` also refuses a NaN.
+    if args.frames < 100 || !(args.recording_secs >= 5.0) {
         bail!("need at least 100 frames and 5 s of recording");
     }
+    Ok(())
+}
+
+/// Runs the benchmark.
+pub fn run(args: Args) -> anyhow::Result<()> {
+    check_args(&args)?;
     let model = BodyModel::from_height(1.75)
         .context("body height")?
         .with_mounts(mounts());
@@ -333,10 +340,20 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     result
 }
 
-fn bench(args: &Args, model: &BodyModel, tmp: &Path) -> anyhow::Result<()> {
-    // Cost: the `.sto`.
+/// What the cost measurements found, µs per frame (best of their passes).
+struct Cost {
+    sto_frames: usize,
+    sto_us: f64,
+    smooth_us: f64,
+    recording_frames: usize,
+    recording_us: f64,
+}
+
+/// Times `ubk solve`'s library calls on a generated `.sto` of `frames` rows (read, solve,
+/// write a CSV) and the smoother on its frames, in `tmp`.
+fn measure_sto(model: &BodyModel, tmp: &Path, frames: usize) -> anyhow::Result<(usize, f64, f64)> {
     let sto_path = tmp.join("take.sto");
-    std::fs::write(&sto_path, sto_text(model, args.frames))
+    std::fs::write(&sto_path, sto_text(model, frames))
         .with_context(|| sto_path.display().to_string())?;
     let csv = tmp.join("out.csv");
     let names = SegmentMap::from_fn(|s| default_sto_column(s).to_string());
@@ -354,15 +371,20 @@ fn bench(args: &Args, model: &BodyModel, tmp: &Path) -> anyhow::Result<()> {
         let (f, _) = smooth_frames(black_box(&sto_frames), model, &SmootherConfig::default());
         Ok(f.len())
     })?;
+    Ok((sto_frames.len(), sto_us, smooth_us))
+}
 
-    // Cost: a simulated recording.
+/// Times `ubk solve`'s library calls on a simulated recording of `secs` (read, solve, write
+/// a CSV), in `tmp`: the frames solved and µs per frame.
+fn measure_recording(model: &BodyModel, tmp: &Path, secs: f64) -> anyhow::Result<(usize, f64)> {
     let config = RigConfig::realistic(MotionScript::Random { seed: 1 }, 3);
-    let sim = OfflineRun::generate(&config, Some(args.recording_secs))
+    let sim = OfflineRun::generate(&config, Some(secs))
         .ok_or_else(|| anyhow!("could not build the simulated rig"))?;
     let rec_path = tmp.join("take.ubkrec");
     Capture::from_simulation(&sim)
         .write(&rec_path)
         .map_err(|e| anyhow!("{}: {e}", rec_path.display()))?;
+    let csv = tmp.join("out.csv");
     let mut recording_frames = 0;
     let recording_us = time_per_frame(2, || {
         let capture = Capture::read(&rec_path).map_err(|e| anyhow!("{e}"))?;
@@ -375,20 +397,33 @@ fn bench(args: &Args, model: &BodyModel, tmp: &Path) -> anyhow::Result<()> {
         recording_frames = frames.len();
         Ok(frames.len())
     })?;
+    Ok((recording_frames, recording_us))
+}
 
-    // Accuracy.
-    let take_frames = 6000;
-    let random = script_truth(MotionScript::Random { seed: 1 }, take_frames);
+/// The fastest by peak joint speed of the paper's scripts and random scripts 1–5: its peak
+/// speed (rad/s) and the script.
+fn fastest_script() -> (f64, MotionScript) {
     let candidates = MotionScript::PAPER
         .into_iter()
         .chain((1..=5).map(|seed| MotionScript::Random { seed }));
-    let fastest =
-        candidates
-            .map(|s| (peak_speed(s), s))
-            .fold((0.0, MotionScript::ForearmRaise), |a, b| {
-                if b.0 > a.0 { b } else { a }
-            });
-    let fastest_truth = script_truth(fastest.1, take_frames);
+    candidates
+        .map(|s| (peak_speed(s), s))
+        .fold((0.0, MotionScript::ForearmRaise), |a, b| {
+            if b.0 > a.0 { b } else { a }
+        })
+}
+
+/// The accuracy rows: random script 1 with white and drift errors, the `fastest` script with
+/// 2° of each, and the BROAD motion with 2° of each when `broad_dir` is a folder (the second
+/// value says whether it was).
+fn accuracy_rows(
+    model: &BodyModel,
+    fastest: MotionScript,
+    broad_dir: &Path,
+) -> anyhow::Result<(Vec<Row>, bool)> {
+    let take_frames = 6000;
+    let random = script_truth(MotionScript::Random { seed: 1 }, take_frames);
+    let fastest_truth = script_truth(fastest, take_frames);
     let mut rows = Vec::new();
     let deg = f64::to_radians;
     for sigma in [0.0, 1.0, 2.0, 5.0] {
@@ -400,38 +435,41 @@ fn bench(args: &Args, model: &BodyModel, tmp: &Path) -> anyhow::Result<()> {
     for noise in [Noise::White(deg(2.0)), Noise::Drift(deg(2.0))] {
         rows.push(accuracy(&fastest_truth, noise, model, 12));
     }
-    let broad = if args.broad.is_dir() {
-        let b = broad_truth(
-            &args.broad,
-            "21_undisturbed_fast_combined",
-            "07_undisturbed_fast_rotation_B",
-            12_000,
-        )?;
-        for noise in [Noise::White(deg(2.0)), Noise::Drift(deg(2.0))] {
-            rows.push(accuracy(&b, noise, model, 13));
-        }
-        true
-    } else {
+    if !broad_dir.is_dir() {
         eprintln!(
             "warning: {}: no BROAD trials there; the real-motion rows are left out",
-            args.broad.display()
+            broad_dir.display()
         );
-        false
-    };
+        return Ok((rows, false));
+    }
+    let b = broad_truth(
+        broad_dir,
+        "21_undisturbed_fast_combined",
+        "07_undisturbed_fast_rotation_B",
+        12_000,
+    )?;
+    for noise in [Noise::White(deg(2.0)), Noise::Drift(deg(2.0))] {
+        rows.push(accuracy(&b, noise, model, 13));
+    }
+    Ok((rows, true))
+}
 
+/// Prints the cost figures and the accuracy table.
+fn print_table(args: &Args, cost: &Cost, fastest: (f64, MotionScript), rows: &[Row]) {
     println!(
         "ubk bench solve: .sto {} frames at {RATE_HZ} Hz, recording {} frames ({} s at 200 Hz), one thread",
-        sto_frames.len(),
-        recording_frames,
-        args.recording_secs
+        cost.sto_frames, cost.recording_frames, args.recording_secs
     );
     println!("{:<34} {:>10}", "figure", "value");
-    println!("{:<34} {:>10.2}", "sto_us_per_frame (per-frame)", sto_us);
     println!(
         "{:<34} {:>10.2}",
-        "recording_us_per_frame (per-frame)", recording_us
+        "sto_us_per_frame (per-frame)", cost.sto_us
     );
-    println!("{:<34} {:>10.2}", "smooth_us_per_frame", smooth_us);
+    println!(
+        "{:<34} {:>10.2}",
+        "recording_us_per_frame (per-frame)", cost.recording_us
+    );
+    println!("{:<34} {:>10.2}", "smooth_us_per_frame", cost.smooth_us);
     println!(
         "fastest simulator script: {} (peak joint speed {:.1} rad/s)",
         fastest.1.name(),
@@ -446,7 +484,7 @@ fn bench(args: &Args, model: &BodyModel, tmp: &Path) -> anyhow::Result<()> {
         "{:<44} {:<9} {:>21}   {:>21}",
         "", "", "(°, °, cm)", "(°, °, cm)"
     );
-    for r in &rows {
+    for r in rows {
         let f = |e: &Errors| {
             format!(
                 "{:>5.2} {:>5.2} {:>5.2}",
@@ -461,6 +499,10 @@ fn bench(args: &Args, model: &BodyModel, tmp: &Path) -> anyhow::Result<()> {
             f(&r.smoothed)
         );
     }
+}
+
+/// The last line: one JSON object with the cost figures and every accuracy row.
+fn json(cost: &Cost, fastest: MotionScript, broad: bool, rows: &[Row]) -> serde_json::Value {
     let json_errors = |e: &Errors| {
         serde_json::json!({
             "elbow_rms_deg": e.elbow_deg,
@@ -468,14 +510,14 @@ fn bench(args: &Args, model: &BodyModel, tmp: &Path) -> anyhow::Result<()> {
             "wrist_rms_cm": e.wrist_cm,
         })
     };
-    let json = serde_json::json!({
+    serde_json::json!({
         "bench": "solve",
-        "sto_frames": sto_frames.len(),
-        "recording_frames": recording_frames,
-        "sto_us_per_frame": sto_us,
-        "recording_us_per_frame": recording_us,
-        "smooth_us_per_frame": smooth_us,
-        "fastest_script": fastest.1.name(),
+        "sto_frames": cost.sto_frames,
+        "recording_frames": cost.recording_frames,
+        "sto_us_per_frame": cost.sto_us,
+        "recording_us_per_frame": cost.recording_us,
+        "smooth_us_per_frame": cost.smooth_us,
+        "fastest_script": fastest.name(),
         "broad": broad,
         "accuracy": rows.iter().map(|r| serde_json::json!({
             "take": r.take,
@@ -483,7 +525,125 @@ fn bench(args: &Args, model: &BodyModel, tmp: &Path) -> anyhow::Result<()> {
             "per_frame": json_errors(&r.per_frame),
             "smoothed": json_errors(&r.smoothed),
         })).collect::<Vec<_>>(),
-    });
-    println!("{json}");
+    })
+}
+
+/// Measures, then prints the table and the JSON line; temporary files go to `tmp`.
+fn bench(args: &Args, model: &BodyModel, tmp: &Path) -> anyhow::Result<()> {
+    let (sto_frames, sto_us, smooth_us) = measure_sto(model, tmp, args.frames)?;
+    let (recording_frames, recording_us) = measure_recording(model, tmp, args.recording_secs)?;
+    let cost = Cost {
+        sto_frames,
+        sto_us,
+        smooth_us,
+        recording_frames,
+        recording_us,
+    };
+    let fastest = fastest_script();
+    let (rows, broad) = accuracy_rows(model, fastest.1, &args.broad)?;
+    print_table(args, &cost, fastest, &rows);
+    println!("{}", json(&cost, fastest.1, broad, &rows));
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn model() -> BodyModel {
+        BodyModel::from_height(1.75).unwrap().with_mounts(mounts())
+    }
+
+    #[test]
+    fn a_short_take_or_recording_is_refused() {
+        let args = |frames, recording_secs| Args {
+            frames,
+            recording_secs,
+            broad: PathBuf::from("nowhere"),
+        };
+        assert!(check_args(&args(100, 5.0)).is_ok());
+        for a in [args(99, 5.0), args(100, 4.9), args(100, f64::NAN)] {
+            let e = check_args(&a).unwrap_err().to_string();
+            assert!(e.contains("at least 100 frames and 5 s"), "{e}");
+        }
+    }
+
+    #[test]
+    fn drift_has_the_asked_rms_per_axis() {
+        let drift = Drift::new(&mut SimRng::new(3));
+        let rms = 0.02;
+        // Long enough for the slowest period (30 s) to average out.
+        let n = 200_000;
+        let mut sum = Vec3::zeros();
+        for k in 0..n {
+            let e = drift.at(k as f64 * 0.01, rms);
+            sum += e.component_mul(&e);
+        }
+        for axis in 0..3 {
+            let measured = (sum[axis] / n as f64).sqrt();
+            assert!(
+                (measured - rms).abs() < 0.1 * rms,
+                "axis {axis}: {measured}"
+            );
+        }
+    }
+
+    #[test]
+    fn noise_free_sensors_solve_to_the_truth_and_noise_costs_accuracy() {
+        let model = model();
+        let truth = script_truth(MotionScript::Random { seed: 1 }, 400);
+        let clean = accuracy(&truth, Noise::White(0.0), &model, 10);
+        assert_eq!(clean.noise, "white 0°");
+        for e in [clean.per_frame, clean.smoothed] {
+            assert!(e.elbow_deg < 1e-6 && e.shoulder_deg < 1e-6 && e.wrist_cm < 1e-6);
+        }
+        let noisy = accuracy(&truth, Noise::White(2f64.to_radians()), &model, 10);
+        assert_eq!(noisy.noise, "white 2°");
+        assert!(noisy.per_frame.elbow_deg > 1.0, "{:?}", noisy.per_frame);
+        // White noise is what the smoother removes.
+        assert!(noisy.smoothed.elbow_deg < noisy.per_frame.elbow_deg);
+        assert!(noisy.smoothed.wrist_cm < noisy.per_frame.wrist_cm);
+    }
+
+    #[test]
+    fn the_fastest_script_is_at_least_as_fast_as_every_candidate() {
+        let (speed, script) = fastest_script();
+        assert_eq!(peak_speed(script), speed);
+        for s in MotionScript::PAPER {
+            assert!(peak_speed(s) <= speed, "{}", s.name());
+        }
+    }
+
+    #[test]
+    fn the_json_has_the_cost_figures_and_a_row_per_take() {
+        let cost = Cost {
+            sto_frames: 100,
+            sto_us: 5.0,
+            smooth_us: 8.0,
+            recording_frames: 1000,
+            recording_us: 17.0,
+        };
+        let errors = Errors {
+            elbow_deg: 1.0,
+            shoulder_deg: 2.0,
+            wrist_cm: 3.0,
+        };
+        let row = Row {
+            take: "random-1".into(),
+            noise: "white 1°".into(),
+            per_frame: errors,
+            smoothed: Errors::default(),
+        };
+        let json = json(&cost, MotionScript::Random { seed: 3 }, false, &[row]);
+        assert_eq!(json.as_object().unwrap().len(), 9);
+        assert_eq!(json["bench"], "solve");
+        assert_eq!(json["fastest_script"], "random-3");
+        assert_eq!(json["broad"], false);
+        assert_eq!(json["recording_us_per_frame"], 17.0);
+        let rows = json["accuracy"].as_array().unwrap();
+        assert_eq!(rows.len(), 1);
+        assert_eq!(rows[0]["take"], "random-1");
+        assert_eq!(rows[0]["per_frame"]["shoulder_rms_deg"], 2.0);
+        assert_eq!(rows[0]["smoothed"]["wrist_rms_cm"], 0.0);
+    }
 }
