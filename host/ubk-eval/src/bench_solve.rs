@@ -320,8 +320,7 @@ fn time_per_frame(
 
 /// Refuses a `.sto` or a recording too short to time.
 fn check_args(args: &Args) -> anyhow::Result<()> {
-    // `!(x >= 5)` also refuses a NaN.
-    if args.frames < 100 || !(args.recording_secs >= 5.0) {
+    if args.frames < 100 || args.recording_secs.is_nan() || args.recording_secs < 5.0 {
         bail!("need at least 100 frames and 5 s of recording");
     }
     Ok(())

@@ -23,6 +23,8 @@ use std::path::PathBuf;
 use crate::broad::{self, BroadTrial, OrientationErrors, TrialScore};
 use anyhow::Context as _;
 use ubk_core::fusion::FusionConfig;
+use ubk_core::fusion::lag::SensorLags;
+use ubk_core::fusion::scale::GyroScale;
 use ubk_host::imu_csv;
 
 /// Arguments of this subcommand.
@@ -246,30 +248,37 @@ fn parallel_map<T: Sync, R: Send>(
         .collect()
 }
 
-/// Runs the subcommand.
-pub fn run(args: Args) -> anyhow::Result<()> {
+/// Refuses an empty or negative list of cold starts.
+fn check_cold_starts(at_secs: &[f64]) -> anyhow::Result<()> {
     anyhow::ensure!(
-        !args.cold_start_at.is_empty()
-            && args
-                .cold_start_at
-                .iter()
-                .all(|s| s.is_finite() && *s >= 0.0),
+        !at_secs.is_empty() && at_secs.iter().all(|s| s.is_finite() && *s >= 0.0),
         "--cold-start-at takes non-negative seconds, e.g. `5,10`"
     );
-    let paths = broad::trial_paths(&args.dir)
-        .with_context(|| format!("listing BROAD trials in {}", args.dir.display()))?;
-    anyhow::ensure!(
-        !paths.is_empty(),
-        "no *.csv.gz trials in {}",
-        args.dir.display()
-    );
-    let trials = parallel_map(&paths, args.threads, |path| {
+    Ok(())
+}
+
+/// Reads every trial in `dir` with `threads` workers; an error if there is none.
+fn read_trials(dir: &std::path::Path, threads: usize) -> anyhow::Result<Vec<BroadTrial>> {
+    let paths = broad::trial_paths(dir)
+        .with_context(|| format!("listing BROAD trials in {}", dir.display()))?;
+    anyhow::ensure!(!paths.is_empty(), "no *.csv.gz trials in {}", dir.display());
+    parallel_map(&paths, threads, |path| {
         // The shared IMU-CSV reader (its errors name the file and line).
         Ok(broad::trial_from_imu_log(imu_csv::read(path)?)?)
-    })?;
+    })
+}
 
+/// The pooled and per-trial lag estimates, when the lags were estimated.
+type LagEstimates = Option<(SensorLags, Vec<SensorLags>)>;
+
+/// The filter's configuration for the lags chosen: the defaults, the lags given, or the
+/// magnetometer's lag estimated from the trials' IMU readings (with the estimates).
+fn lag_config(
+    choice: LagChoice,
+    trials: &[BroadTrial],
+) -> anyhow::Result<(FusionConfig, LagEstimates)> {
     let defaults = FusionConfig::default();
-    let (config, estimates) = match args.lags {
+    Ok(match choice {
         LagChoice::Defaults => (defaults, None),
         LagChoice::Given(accel_ms, mag_ms) => (
             FusionConfig {
@@ -280,7 +289,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             None,
         ),
         LagChoice::Estimate => {
-            let (lags, per_trial) = broad::estimate_lags_pooled(&trials)?;
+            let (lags, per_trial) = broad::estimate_lags_pooled(trials)?;
             let config = FusionConfig {
                 mag_lag_secs: lags
                     .mag_lag_secs
@@ -289,46 +298,107 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             };
             (config, Some((lags, per_trial)))
         }
-    };
-    // The gyro scale is estimated with the configuration the trials are then fused with
-    // (the estimate reads the filter's own corrections).
-    let mut scale_std_error = None;
-    let (scale, scale_per_trial) = match args.gyro_scale {
-        ScaleChoice::None => (None, None),
-        ScaleChoice::Given(k) => (Some(k), None),
+    })
+}
+
+/// The gyro scale correction chosen, and where it came from.
+#[derive(Debug, Default)]
+struct Scale {
+    /// The correction applied to every reading, per axis; `None`: readings as recorded.
+    correction: Option<[f64; 3]>,
+    /// Each trial's own estimate, when the correction was estimated.
+    per_trial: Option<Vec<Option<GyroScale>>>,
+    /// The pooled estimate's standard error, per axis, when estimated.
+    std_error: Option<[f64; 3]>,
+}
+
+/// The gyro scale correction chosen: none, the one given, or estimated from the trials' IMU
+/// readings with `config` (the estimate reads the filter's own corrections, so it uses the
+/// configuration the trials are then fused with).
+fn gyro_scale(
+    choice: ScaleChoice,
+    trials: &[BroadTrial],
+    config: FusionConfig,
+) -> anyhow::Result<Scale> {
+    Ok(match choice {
+        ScaleChoice::None => Scale::default(),
+        ScaleChoice::Given(k) => Scale {
+            correction: Some(k),
+            ..Scale::default()
+        },
         ScaleChoice::Estimate => {
-            let (pooled, per_trial) = broad::estimate_gyro_scale(&trials, config)?;
+            let (pooled, per_trial) = broad::estimate_gyro_scale(trials, config)?;
             let pooled = pooled.context(
                 "the trials do not turn enough about every gyro axis to estimate its scale; \
                  pass --gyro-scale none",
             )?;
-            scale_std_error = Some(pooled.std_error);
-            (Some(pooled.correction), Some(per_trial))
+            Scale {
+                correction: Some(pooled.correction),
+                per_trial: Some(per_trial),
+                std_error: Some(pooled.std_error),
+            }
         }
-    };
-    let trials = match &scale {
-        Some(k) => trials
-            .iter()
-            .map(|t| broad::with_gyro_scale(t, k))
-            .collect(),
-        None => trials,
-    };
-    let scores = parallel_map(&trials, args.threads, |trial| {
-        broad::score_trial(trial, config).with_context(|| format!("trial {}", trial.name))
-    })?;
-    let cold = parallel_map(&trials, args.threads, |trial| {
-        cold_start_means(trial, config, &args.cold_start_at)
-    })?;
+    })
+}
 
-    let ms = |lag: Option<f64>| lag.map_or("-".to_string(), |l| format!("{:.2}", l * 1000.0));
-    let percent = |k: &[f64; 3]| {
-        format!(
-            "{:+.3} {:+.3} {:+.3}",
-            100.0 * k[0],
-            100.0 * k[1],
-            100.0 * k[2]
-        )
-    };
+/// The means over the trials, degrees.
+#[derive(Debug, PartialEq)]
+struct Means {
+    total_9d: f64,
+    heading_9d: f64,
+    inclination_9d: f64,
+    inclination_6d: f64,
+    cold_total_9d: f64,
+    cold_inclination_9d: f64,
+    cold_inclination_6d: f64,
+}
+
+impl Means {
+    /// The means of the trials' scores and cold-start figures (one per trial, in order).
+    fn new(scores: &[TrialScore], cold: &[[f64; 3]]) -> Self {
+        let n = scores.len() as f64;
+        let mean = |f: &dyn Fn(&TrialScore) -> f64| scores.iter().map(f).sum::<f64>() / n;
+        let cold_mean = |k: usize| cold.iter().map(|c| c[k]).sum::<f64>() / n;
+        Self {
+            total_9d: mean(&|s| s.errors_9d.total_deg),
+            heading_9d: mean(&|s| s.errors_9d.heading_deg),
+            inclination_9d: mean(&|s| s.errors_9d.inclination_deg),
+            inclination_6d: mean(&|s| s.errors_6d.inclination_deg),
+            cold_total_9d: cold_mean(0),
+            cold_inclination_9d: cold_mean(1),
+            cold_inclination_6d: cold_mean(2),
+        }
+    }
+}
+
+/// A lag in milliseconds with two decimals, `-` when not estimated.
+fn ms(lag: Option<f64>) -> String {
+    lag.map_or("-".to_string(), |l| format!("{:.2}", l * 1000.0))
+}
+
+/// A per-axis scale correction in percent, signed, three decimals.
+fn percent(k: &[f64; 3]) -> String {
+    format!(
+        "{:+.3} {:+.3} {:+.3}",
+        100.0 * k[0],
+        100.0 * k[1],
+        100.0 * k[2]
+    )
+}
+
+/// What was scored: the trials (after any scale correction), their scores and cold-start
+/// means in the same order, with the settings they were scored with.
+struct Scored<'a> {
+    trials: &'a [BroadTrial],
+    scores: &'a [TrialScore],
+    cold: &'a [[f64; 3]],
+    config: FusionConfig,
+    lags: &'a LagEstimates,
+    scale: &'a Scale,
+}
+
+/// Prints the per-trial table and the line of means.
+fn print_table(s: &Scored, means: &Means) {
     println!(
         "{:<48} {:>6} {:>9} {:>11} {:>10} {:>10} {:>11} {:>11} {:>13} {:>11} {:>22}",
         "trial",
@@ -343,21 +413,23 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         "mag lag ms",
         "own gyro scale % x y z"
     );
-    for (i, ((s, c), t)) in scores.iter().zip(&cold).zip(&trials).enumerate() {
-        let lags = estimates.as_ref().and_then(|(_, t)| t.get(i));
-        let own_scale = scale_per_trial
+    for (i, ((score, c), t)) in s.scores.iter().zip(s.cold).zip(s.trials).enumerate() {
+        let lags = s.lags.as_ref().and_then(|(_, t)| t.get(i));
+        let own_scale = s
+            .scale
+            .per_trial
             .as_ref()
             .and_then(|t| t.get(i).copied().flatten())
             .map_or("-".to_string(), |k| percent(&k.correction));
         let rate_hz = 1.0 / t.sample_period_secs;
         println!(
             "{:<48} {:>6.1} {:>9.2} {:>11.2} {:>10.2} {:>10.2} {:>11.2} {:>11.2} {:>13} {:>11} {:>22}",
-            s.name,
+            score.name,
             rate_hz,
-            s.errors_9d.total_deg,
-            s.errors_9d.heading_deg,
-            s.errors_9d.inclination_deg,
-            s.errors_6d.inclination_deg,
+            score.errors_9d.total_deg,
+            score.errors_9d.heading_deg,
+            score.errors_9d.inclination_deg,
+            score.errors_6d.inclination_deg,
             c[0],
             c[2],
             ms(lags.and_then(|l| l.accel_lag_secs)),
@@ -365,37 +437,40 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             own_scale,
         );
     }
-    let n = scores.len() as f64;
-    let mean = |f: &dyn Fn(&TrialScore) -> f64| scores.iter().map(f).sum::<f64>() / n;
-    let total = mean(&|s| s.errors_9d.total_deg);
-    let heading = mean(&|s| s.errors_9d.heading_deg);
-    let incl_9d = mean(&|s| s.errors_9d.inclination_deg);
-    let incl_6d = mean(&|s| s.errors_6d.inclination_deg);
-    let cold_mean = |k: usize| cold.iter().map(|c| c[k]).sum::<f64>() / n;
-    let (cold_total_9d, cold_incl_9d, cold_incl_6d) = (cold_mean(0), cold_mean(1), cold_mean(2));
     println!(
         "{:<48} {:>6} {:>9.2} {:>11.2} {:>10.2} {:>10.2} {:>11.2} {:>11.2}",
-        format!("mean of {} trials (degrees, RMS over motion)", scores.len()),
+        format!(
+            "mean of {} trials (degrees, RMS over motion)",
+            s.scores.len()
+        ),
         "",
-        total,
-        heading,
-        incl_9d,
-        incl_6d,
-        cold_total_9d,
-        cold_incl_6d
+        means.total_9d,
+        means.heading_9d,
+        means.inclination_9d,
+        means.inclination_6d,
+        means.cold_total_9d,
+        means.cold_inclination_6d
     );
+}
+
+/// Prints the cold starts, the lags and the gyro scale the trials were scored with.
+fn print_settings(s: &Scored, cold_start_at: &[f64], means: &Means) {
+    let config = s.config;
     println!(
         "cold starts in motion: a fresh filter {} s into each trial's first motion phase, \
          scored over its first {COLD_START_SCORED_SECS} s (mean over the starts): 9D total \
-         {cold_total_9d:.2}, 9D inclination {cold_incl_9d:.2}, 6D inclination \
-         {cold_incl_6d:.2} degrees",
-        args.cold_start_at
+         {:.2}, 9D inclination {:.2}, 6D inclination \
+         {:.2} degrees",
+        cold_start_at
             .iter()
             .map(|s| s.to_string())
             .collect::<Vec<_>>()
-            .join(", ")
+            .join(", "),
+        means.cold_total_9d,
+        means.cold_inclination_9d,
+        means.cold_inclination_6d,
     );
-    match &estimates {
+    match s.lags {
         Some((lags, _)) => println!(
             "sensor lags estimated from the IMU readings of all trials: magnetometer {} ms \
              ({} samples), accelerometer {} ms ({} samples, not used: see its per-trial \
@@ -413,12 +488,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             config.mag_lag_secs * 1000.0
         ),
     }
-    match (&scale, &scale_per_trial) {
+    match (&s.scale.correction, &s.scale.per_trial) {
         (Some(k), Some(_)) => println!(
             "gyro scale estimated from the IMU readings of all trials and applied to every \
              reading: x y z {} % (standard error {} %)",
             percent(k),
-            scale_std_error
+            s.scale
+                .std_error
                 .as_ref()
                 .map_or("-".to_string(), |e| format!(
                     "{:.3} {:.3} {:.3}",
@@ -430,45 +506,82 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         (Some(k), None) => println!("gyro scale given: x y z {} %", percent(k)),
         (None, _) => println!("gyro readings used as recorded (no scale correction)"),
     }
-    let per_trial: Vec<_> = scores
+}
+
+/// The last line: one JSON object with the means, the settings and the per-trial figures.
+fn json(s: &Scored, cold_start_at: &[f64], means: &Means) -> serde_json::Value {
+    let per_trial: Vec<_> = s
+        .scores
         .iter()
-        .zip(&cold)
-        .zip(&trials)
-        .map(|((s, c), t)| {
+        .zip(s.cold)
+        .zip(s.trials)
+        .map(|((score, c), t)| {
             serde_json::json!({
-                "trial": s.name,
+                "trial": score.name,
                 "sample_rate_hz": 1.0 / t.sample_period_secs,
                 "cold_start_total_deg_9d": c[0],
                 "cold_start_inclination_deg_9d": c[1],
                 "cold_start_inclination_deg_6d": c[2],
-                "total_deg_9d": s.errors_9d.total_deg,
-                "heading_deg_9d": s.errors_9d.heading_deg,
-                "inclination_deg_9d": s.errors_9d.inclination_deg,
-                "inclination_deg_6d": s.errors_6d.inclination_deg,
-                "rejected_samples": s.rejected_samples,
+                "total_deg_9d": score.errors_9d.total_deg,
+                "heading_deg_9d": score.errors_9d.heading_deg,
+                "inclination_deg_9d": score.errors_9d.inclination_deg,
+                "inclination_deg_6d": score.errors_6d.inclination_deg,
+                "rejected_samples": score.rejected_samples,
             })
         })
         .collect();
-    let summary = serde_json::json!({
-        "trials": scores.len(),
-        "mean_total_deg_9d": total,
-        "mean_heading_deg_9d": heading,
-        "mean_inclination_deg_9d": incl_9d,
-        "mean_inclination_deg_6d": incl_6d,
-        "cold_start_at_secs": args.cold_start_at,
+    serde_json::json!({
+        "trials": s.scores.len(),
+        "mean_total_deg_9d": means.total_9d,
+        "mean_heading_deg_9d": means.heading_9d,
+        "mean_inclination_deg_9d": means.inclination_9d,
+        "mean_inclination_deg_6d": means.inclination_6d,
+        "cold_start_at_secs": cold_start_at,
         "cold_start_scored_secs": COLD_START_SCORED_SECS,
-        "mean_cold_start_total_deg_9d": cold_total_9d,
-        "mean_cold_start_inclination_deg_9d": cold_incl_9d,
-        "mean_cold_start_inclination_deg_6d": cold_incl_6d,
-        "accel_lag_secs": config.accel_lag_secs,
-        "mag_lag_secs": config.mag_lag_secs,
-        "lags_estimated": estimates.is_some(),
-        "gyro_scale_correction": scale,
-        "gyro_scale_estimated": scale_per_trial.is_some(),
-        "gyro_scale_std_error": scale_std_error,
+        "mean_cold_start_total_deg_9d": means.cold_total_9d,
+        "mean_cold_start_inclination_deg_9d": means.cold_inclination_9d,
+        "mean_cold_start_inclination_deg_6d": means.cold_inclination_6d,
+        "accel_lag_secs": s.config.accel_lag_secs,
+        "mag_lag_secs": s.config.mag_lag_secs,
+        "lags_estimated": s.lags.is_some(),
+        "gyro_scale_correction": s.scale.correction,
+        "gyro_scale_estimated": s.scale.per_trial.is_some(),
+        "gyro_scale_std_error": s.scale.std_error,
         "per_trial": per_trial,
-    });
-    println!("{summary}");
+    })
+}
+
+/// Runs the subcommand.
+pub fn run(args: Args) -> anyhow::Result<()> {
+    check_cold_starts(&args.cold_start_at)?;
+    let trials = read_trials(&args.dir, args.threads)?;
+    let (config, lags) = lag_config(args.lags, &trials)?;
+    let scale = gyro_scale(args.gyro_scale, &trials, config)?;
+    let trials = match &scale.correction {
+        Some(k) => trials
+            .iter()
+            .map(|t| broad::with_gyro_scale(t, k))
+            .collect(),
+        None => trials,
+    };
+    let scores = parallel_map(&trials, args.threads, |trial| {
+        broad::score_trial(trial, config).with_context(|| format!("trial {}", trial.name))
+    })?;
+    let cold = parallel_map(&trials, args.threads, |trial| {
+        cold_start_means(trial, config, &args.cold_start_at)
+    })?;
+    let scored = Scored {
+        trials: &trials,
+        scores: &scores,
+        cold: &cold,
+        config,
+        lags: &lags,
+        scale: &scale,
+    };
+    let means = Means::new(&scores, &cold);
+    print_table(&scored, &means);
+    print_settings(&scored, &args.cold_start_at, &means);
+    println!("{}", json(&scored, &args.cold_start_at, &means));
     Ok(())
 }
 
@@ -476,6 +589,127 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 mod tests {
     use super::*;
     use crate::broad::BroadSample;
+
+    fn score(name: &str, total: f64, heading: f64, incl_9d: f64, incl_6d: f64) -> TrialScore {
+        let e = |total_deg, heading_deg, inclination_deg| OrientationErrors {
+            total_deg,
+            heading_deg,
+            inclination_deg,
+        };
+        TrialScore {
+            name: name.into(),
+            errors_9d: e(total, heading, incl_9d),
+            errors_6d: e(9.0, 9.0, incl_6d),
+            rejected_samples: 0,
+        }
+    }
+
+    #[test]
+    fn cold_starts_must_be_non_negative_seconds() {
+        assert!(check_cold_starts(&[5.0, 10.0]).is_ok());
+        assert!(check_cold_starts(&[0.0]).is_ok());
+        for bad in [&[][..], &[-1.0], &[5.0, f64::NAN], &[f64::INFINITY]] {
+            let e = check_cold_starts(bad).unwrap_err().to_string();
+            assert!(e.contains("--cold-start-at"), "{e}");
+        }
+    }
+
+    #[test]
+    fn an_empty_folder_is_an_error_naming_it() {
+        let dir = std::env::temp_dir().join(format!("ubk-eval-empty-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let e = read_trials(&dir, 1).unwrap_err().to_string();
+        std::fs::remove_dir_all(&dir).unwrap();
+        assert!(e.starts_with("no *.csv.gz trials in "), "{e}");
+        assert!(e.contains("ubk-eval-empty-"), "{e}");
+    }
+
+    #[test]
+    fn given_lags_are_milliseconds_and_none_keeps_the_defaults() {
+        let (config, estimates) = lag_config(LagChoice::Given(2.0, 30.0), &[]).unwrap();
+        assert!(estimates.is_none());
+        assert!((config.accel_lag_secs - 0.002).abs() < 1e-9);
+        assert!((config.mag_lag_secs - 0.030).abs() < 1e-9);
+        let (config, _) = lag_config(LagChoice::Defaults, &[]).unwrap();
+        assert_eq!(config, FusionConfig::default());
+    }
+
+    #[test]
+    fn a_given_scale_is_applied_without_estimates() {
+        let config = FusionConfig::default();
+        let given = gyro_scale(ScaleChoice::Given([0.001, 0.0, -0.002]), &[], config).unwrap();
+        assert_eq!(given.correction, Some([0.001, 0.0, -0.002]));
+        assert!(given.per_trial.is_none() && given.std_error.is_none());
+        let none = gyro_scale(ScaleChoice::None, &[], config).unwrap();
+        assert!(none.correction.is_none());
+    }
+
+    #[test]
+    fn means_are_over_the_trials() {
+        let scores = [
+            score("a", 1.0, 2.0, 0.5, 0.25),
+            score("b", 3.0, 4.0, 1.5, 0.75),
+        ];
+        let cold = [[2.0, 1.0, 0.5], [4.0, 3.0, 1.5]];
+        let m = Means::new(&scores, &cold);
+        assert_eq!(
+            m,
+            Means {
+                total_9d: 2.0,
+                heading_9d: 3.0,
+                inclination_9d: 1.0,
+                inclination_6d: 0.5,
+                cold_total_9d: 3.0,
+                cold_inclination_9d: 2.0,
+                cold_inclination_6d: 1.0,
+            }
+        );
+    }
+
+    #[test]
+    fn the_json_has_the_means_the_settings_and_a_row_per_trial() {
+        let trials = [still_trial(1.0, 0.0), still_trial(1.0, 0.0)];
+        let scores = [
+            score("a", 1.0, 2.0, 0.5, 0.25),
+            score("b", 3.0, 4.0, 1.5, 0.75),
+        ];
+        let cold = [[2.0, 1.0, 0.5], [4.0, 3.0, 1.5]];
+        let scale = Scale {
+            correction: Some([0.001, 0.0, 0.0]),
+            ..Scale::default()
+        };
+        let scored = Scored {
+            trials: &trials,
+            scores: &scores,
+            cold: &cold,
+            config: FusionConfig::default(),
+            lags: &None,
+            scale: &scale,
+        };
+        let means = Means::new(&scores, &cold);
+        let json = json(&scored, &[5.0, 10.0], &means);
+        assert_eq!(json.as_object().unwrap().len(), 17);
+        assert_eq!(json["trials"], 2);
+        assert_eq!(json["mean_total_deg_9d"], 2.0);
+        assert_eq!(json["mean_cold_start_inclination_deg_6d"], 1.0);
+        assert_eq!(json["lags_estimated"], false);
+        assert_eq!(json["gyro_scale_estimated"], false);
+        assert_eq!(json["gyro_scale_correction"][0], 0.001);
+        assert!(json["gyro_scale_std_error"].is_null());
+        assert_eq!(json["cold_start_at_secs"][1], 10.0);
+        let rows = json["per_trial"].as_array().unwrap();
+        assert_eq!(rows.len(), 2);
+        assert_eq!(rows[1]["trial"], "b");
+        assert_eq!(rows[1]["sample_rate_hz"], 200.0);
+        assert_eq!(rows[1]["cold_start_inclination_deg_9d"], 3.0);
+    }
+
+    #[test]
+    fn lags_and_scales_print_as_the_table_shows_them() {
+        assert_eq!(ms(Some(0.0123)), "12.30");
+        assert_eq!(ms(None), "-");
+        assert_eq!(percent(&[0.001, -0.0005, 0.0]), "+0.100 -0.050 +0.000");
+    }
 
     /// A still sensor tilted 90° about y, 200 Hz, `secs` long, moving from `moving_from`.
     fn still_trial(secs: f64, moving_from: f64) -> BroadTrial {
