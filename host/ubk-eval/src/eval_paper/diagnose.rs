@@ -373,6 +373,16 @@ fn aligned(ticks: &[Tick], estimate: impl Fn(&Tick) -> SegmentMap<Quat>) -> Segm
     })
 }
 
+/// When the experiment proper starts, seconds: after the static window, and after the
+/// T-pose when the subject holds one.
+fn experiment_start_secs(t_pose_prefix: bool) -> f64 {
+    if t_pose_prefix {
+        STATIC_SECS + T_POSE_PREFIX_SECS
+    } else {
+        STATIC_SECS
+    }
+}
+
 /// Runs the decomposition of `script` with `seed` for each fusion configuration.
 pub fn run(
     script: MotionScript,
@@ -382,12 +392,6 @@ pub fn run(
     t_pose_prefix: bool,
     t_pose_imprecision_deg: f64,
 ) -> anyhow::Result<()> {
-    // With a T-pose prefix the experiment proper starts after it.
-    let from = if t_pose_prefix {
-        STATIC_SECS + T_POSE_PREFIX_SECS
-    } else {
-        STATIC_SECS
-    };
     for (label, fusion) in configs {
         let mut config = RigConfig::realistic(script, seed);
         config.fusion = *fusion;
@@ -395,7 +399,6 @@ pub fn run(
         config.t_pose_prefix = t_pose_prefix;
         config.t_pose_imprecision_deg = t_pose_imprecision_deg;
         let rec = record(&config)?;
-        let ticks = &rec.ticks;
         let nominal = host_model(config.height_m)?;
         println!(
             "{} seed {seed}, fusion {label} (accel lag {} ms, mag lag {} ms), sensor errors {:?}, {} ticks at the boards",
@@ -403,177 +406,266 @@ pub fn run(
             1e3 * fusion.accel_lag_secs,
             1e3 * fusion.mag_lag_secs,
             per_sensor_errors.unwrap_or([config.errors; 3]),
-            ticks.len()
+            rec.ticks.len()
         );
-        let fused = |t: &Tick| t.fused;
-        let truth = |t: &Tick| t.truth.imu.map(|_, i| i.world_from_sensor);
-        let align = aligned(ticks, |t| t.fused_6d);
-        let align_9d = aligned(ticks, fused);
-        let nine = move |t: &Tick| SegmentMap::from_fn(|s| align_9d[s] * t.fused[s]);
-        let calib_9d_aligned = calibrate(ticks, &nominal, nine)?;
-        let six = move |t: &Tick| SegmentMap::from_fn(|s| align[s] * t.fused_6d[s]);
-        let calib_fused = calibrate(ticks, &nominal, fused)?;
-        let calib_truth = calibrate(ticks, &nominal, truth)?;
-        let calib_6d = calibrate(ticks, &nominal, six)?;
-        let cases = [
-            (
-                "A fused 9D + calibration(fused)",
-                solve_case(ticks, from, &calib_fused, fused),
-            ),
-            (
-                "B0 truth + true mounts        [IK alone]",
-                solve_case(ticks, from, &rec.true_model, truth),
-            ),
-            (
-                "B truth + calibration(truth)  [IK + ψ]",
-                solve_case(ticks, from, &calib_truth, truth),
-            ),
-            (
-                "C truth + calibration(fused)  [calib]",
-                solve_case(ticks, from, &calib_fused, truth),
-            ),
-            (
-                "D fused 9D + true mounts      [fusion]",
-                solve_case(ticks, from, &rec.true_model, fused),
-            ),
-            (
-                "E 6D aligned + calibration(6D)",
-                solve_case(ticks, from, &calib_6d, six),
-            ),
-            (
-                "F 6D aligned + true mounts",
-                solve_case(ticks, from, &rec.true_model, six),
-            ),
-            (
-                "G 9D aligned + calibration(9D aligned)",
-                solve_case(ticks, from, &calib_9d_aligned, nine),
-            ),
-        ];
-        for (name, r) in &cases {
-            print_case(name, r);
-        }
-        println!("  mount error after calibration (deg): fused / truth orientations");
-        for s in Segment::ALL {
-            let t = rec.true_model.segment_from_sensor[s];
-            println!(
-                "    {:<12} {:5.2} / {:5.2}   (nominal {:5.2})",
-                s.name(),
-                calib_fused.segment_from_sensor[s].angle_to(&t).to_degrees(),
-                calib_truth.segment_from_sensor[s].angle_to(&t).to_degrees(),
-                nominal.segment_from_sensor[s].angle_to(&t).to_degrees(),
-            );
-        }
-        if let Some(second) = t_pose_window(script, t_pose_prefix) {
-            let in_second = |t: &&Tick| t.truth.t_secs >= second.0 && t.truth.t_secs <= second.1;
-            let true_rate = ticks
-                .iter()
-                .filter(in_second)
-                .flat_map(|t| t.truth.imu.0.map(|i| i.omega_in_sensor_rad_s.norm()))
-                .fold(0.0, f64::max);
-            let fused_rate = ticks
-                .iter()
-                .filter(in_second)
-                .zip(ticks.iter().filter(in_second).skip(1))
-                .flat_map(|(a, b)| {
-                    let dt = b.truth.t_secs - a.truth.t_secs;
-                    Segment::ALL.map(|s| a.fused[s].angle_to(&b.fused[s]) / dt)
-                })
-                .fold(0.0, f64::max);
-            println!(
-                "  second window {second:?}: largest true rate {:.1}°/s, fused sample-to-sample {:.1}°/s",
-                true_rate.to_degrees(),
-                fused_rate.to_degrees()
-            );
-            let calibration = two_pose(ticks, &nominal, second, fused)?;
-            let model = nominal.with_mounts(calibration.segment_from_sensor);
-            let r = solve_case(ticks, from, &model, |t| calibration.align(&t.fused));
-            print_case("T 9D + two-pose calibration (N, T)", &r);
-            let h = calibration.heading_offset_rad();
-            println!(
-                "  {:<44} measured heading offsets (deg): {}",
-                "",
-                Segment::ALL
-                    .map(|s| format!("{} {:+.2}", s.name(), h[s].to_degrees()))
-                    .join(", ")
-            );
-        }
-        if let Some(t) = ticks.iter().find(|t| t.truth.t_secs >= 1.5) {
-            println!(
-                "  static tilt the accelerometer errors imply at t = 1.5 s, and the fused tilt error (deg); gyro bias (°/s)"
-            );
-            for (k, s) in Segment::ALL.into_iter().enumerate() {
-                let [acc, gyro, _] = rec.errors[k];
-                let f = t.truth.imu[s].specific_force_in_sensor_m_s2;
-                let measured = f.component_mul(&(Vec3::repeat(1.0) + acc.scale_error)) + acc.bias;
-                let implied = f.angle(&measured).to_degrees();
-                let fused_tilt = heading_and_tilt(&t.fused[s], &t.truth.imu[s].world_from_sensor)
-                    .1
-                    .to_degrees();
-                let g = gyro.bias.map(f64::to_degrees);
-                println!(
-                    "    {:<12} implied {implied:4.2}  fused {fused_tilt:4.2}   gyro bias [{:+.2} {:+.2} {:+.2}]",
-                    s.name(),
-                    g.x,
-                    g.y,
-                    g.z
-                );
-            }
-        }
-        print_sensor_errors(ticks, "9D", fused);
-        print_sensor_errors(ticks, "6D aligned", six);
-        println!(
-            "  9D heading error per half second (deg), sensors in segment order; tilt of upper arms"
-        );
-        for k in 0..(ticks.len() / 100) {
-            let t = &ticks[k * 100];
-            let h = Segment::ALL.map(|s| {
-                heading_and_tilt(&t.fused[s], &t.truth.imu[s].world_from_sensor)
-                    .0
-                    .to_degrees()
-            });
-            let tilt = |s| {
-                heading_and_tilt(&t.fused[s], &t.truth.imu[s].world_from_sensor)
-                    .1
-                    .to_degrees()
-            };
-            println!(
-                "    {:5.1}  {:+5.2} {:+5.2} {:+5.2} {:+5.2} {:+5.2} {:+5.2}   tilt ua_r {:4.2} ua_l {:4.2}",
-                t.truth.t_secs,
-                h[0],
-                h[1],
-                h[2],
-                h[3],
-                h[4],
-                h[5],
-                tilt(Segment::UpperArmR),
-                tilt(Segment::UpperArmL)
-            );
-        }
-        println!("  case A per second: t  {}", JOINT_NAMES.join(" "));
-        for (k, row) in cases[0].1.per_second.iter().enumerate() {
-            let d = &cases[4].1.per_second[k];
-            println!(
-                "    {:>3}  {:5.2} {:5.2} {:5.2} {:5.2} {:5.2}   | D {:5.2} {:5.2} {:5.2} {:5.2} {:5.2}",
-                k + STATIC_SECS as usize,
-                row[0],
-                row[1],
-                row[2],
-                row[3],
-                row[4],
-                d[0],
-                d[1],
-                d[2],
-                d[3],
-                d[4]
-            );
-        }
+        diagnose_run(&rec, &nominal, script, t_pose_prefix)?;
     }
     Ok(())
+}
+
+/// The decomposition of one recorded run, printed: the cases, the calibrated mounts, the
+/// second calibration window, the static tilt, the sensors' errors, the heading over time
+/// and case A's and D's error per second.
+fn diagnose_run(
+    rec: &Recorded,
+    nominal: &BodyModel,
+    script: MotionScript,
+    t_pose_prefix: bool,
+) -> anyhow::Result<()> {
+    let ticks = &rec.ticks;
+    let from = experiment_start_secs(t_pose_prefix);
+    let fused = |t: &Tick| t.fused;
+    let truth = |t: &Tick| t.truth.imu.map(|_, i| i.world_from_sensor);
+    let align = aligned(ticks, |t| t.fused_6d);
+    let align_9d = aligned(ticks, fused);
+    let nine = move |t: &Tick| SegmentMap::from_fn(|s| align_9d[s] * t.fused[s]);
+    let calib_9d_aligned = calibrate(ticks, nominal, nine)?;
+    let six = move |t: &Tick| SegmentMap::from_fn(|s| align[s] * t.fused_6d[s]);
+    let calib_fused = calibrate(ticks, nominal, fused)?;
+    let calib_truth = calibrate(ticks, nominal, truth)?;
+    let calib_6d = calibrate(ticks, nominal, six)?;
+    let cases = [
+        (
+            "A fused 9D + calibration(fused)",
+            solve_case(ticks, from, &calib_fused, fused),
+        ),
+        (
+            "B0 truth + true mounts        [IK alone]",
+            solve_case(ticks, from, &rec.true_model, truth),
+        ),
+        (
+            "B truth + calibration(truth)  [IK + ψ]",
+            solve_case(ticks, from, &calib_truth, truth),
+        ),
+        (
+            "C truth + calibration(fused)  [calib]",
+            solve_case(ticks, from, &calib_fused, truth),
+        ),
+        (
+            "D fused 9D + true mounts      [fusion]",
+            solve_case(ticks, from, &rec.true_model, fused),
+        ),
+        (
+            "E 6D aligned + calibration(6D)",
+            solve_case(ticks, from, &calib_6d, six),
+        ),
+        (
+            "F 6D aligned + true mounts",
+            solve_case(ticks, from, &rec.true_model, six),
+        ),
+        (
+            "G 9D aligned + calibration(9D aligned)",
+            solve_case(ticks, from, &calib_9d_aligned, nine),
+        ),
+    ];
+    for (name, r) in &cases {
+        print_case(name, r);
+    }
+    print_mount_errors(&rec.true_model, &calib_fused, &calib_truth, nominal);
+    if let Some(second) = t_pose_window(script, t_pose_prefix) {
+        print_second_window(ticks, nominal, from, second)?;
+    }
+    print_static_tilt(rec);
+    print_sensor_errors(ticks, "9D", fused);
+    print_sensor_errors(ticks, "6D aligned", six);
+    print_heading_series(ticks);
+    print_per_second(&cases[0].1, &cases[4].1);
+    Ok(())
+}
+
+/// Prints each calibrated mount's angle to the true mount, from the fused and from the true
+/// orientations, and the nominal mount's.
+fn print_mount_errors(
+    true_model: &BodyModel,
+    calib_fused: &BodyModel,
+    calib_truth: &BodyModel,
+    nominal: &BodyModel,
+) {
+    println!("  mount error after calibration (deg): fused / truth orientations");
+    for s in Segment::ALL {
+        let t = true_model.segment_from_sensor[s];
+        println!(
+            "    {:<12} {:5.2} / {:5.2}   (nominal {:5.2})",
+            s.name(),
+            calib_fused.segment_from_sensor[s].angle_to(&t).to_degrees(),
+            calib_truth.segment_from_sensor[s].angle_to(&t).to_degrees(),
+            nominal.segment_from_sensor[s].angle_to(&t).to_degrees(),
+        );
+    }
+}
+
+/// The largest sample-to-sample rotation rate of any fused orientation over `ticks`, rad/s.
+fn largest_fused_rate(ticks: &[&Tick]) -> f64 {
+    ticks
+        .iter()
+        .zip(ticks.iter().skip(1))
+        .flat_map(|(a, b)| {
+            let dt = b.truth.t_secs - a.truth.t_secs;
+            Segment::ALL.map(|s| a.fused[s].angle_to(&b.fused[s]) / dt)
+        })
+        .fold(0.0, f64::max)
+}
+
+/// Prints the second (T-pose) calibration window's rates and the case solved with a
+/// two-pose calibration from it, with the heading offsets it measured.
+fn print_second_window(
+    ticks: &[Tick],
+    nominal: &BodyModel,
+    from: f64,
+    second: (f64, f64),
+) -> anyhow::Result<()> {
+    let in_second: Vec<&Tick> = ticks
+        .iter()
+        .filter(|t| t.truth.t_secs >= second.0 && t.truth.t_secs <= second.1)
+        .collect();
+    let true_rate = in_second
+        .iter()
+        .flat_map(|t| t.truth.imu.0.map(|i| i.omega_in_sensor_rad_s.norm()))
+        .fold(0.0, f64::max);
+    let fused_rate = largest_fused_rate(&in_second);
+    println!(
+        "  second window {second:?}: largest true rate {:.1}°/s, fused sample-to-sample {:.1}°/s",
+        true_rate.to_degrees(),
+        fused_rate.to_degrees()
+    );
+    let fused = |t: &Tick| t.fused;
+    let calibration = two_pose(ticks, nominal, second, fused)?;
+    let model = nominal.with_mounts(calibration.segment_from_sensor);
+    let r = solve_case(ticks, from, &model, |t| calibration.align(&t.fused));
+    print_case("T 9D + two-pose calibration (N, T)", &r);
+    let h = calibration.heading_offset_rad();
+    println!(
+        "  {:<44} measured heading offsets (deg): {}",
+        "",
+        Segment::ALL
+            .map(|s| format!("{} {:+.2}", s.name(), h[s].to_degrees()))
+            .join(", ")
+    );
+    Ok(())
+}
+
+/// The tilt, rad, that an accelerometer with `errors` reads into a specific force `f` at
+/// rest: the angle between `f` and what it measures.
+fn implied_tilt_rad(f: &Vec3, errors: &ubk_sim::sensors::TriaxialErrors) -> f64 {
+    let measured = f.component_mul(&(Vec3::repeat(1.0) + errors.scale_error)) + errors.bias;
+    f.angle(&measured)
+}
+
+/// Prints, at t = 1.5 s (still), the tilt each board's accelerometer errors imply, the fused
+/// tilt error and the gyro bias.
+fn print_static_tilt(rec: &Recorded) {
+    let Some(t) = rec.ticks.iter().find(|t| t.truth.t_secs >= 1.5) else {
+        return;
+    };
+    println!(
+        "  static tilt the accelerometer errors imply at t = 1.5 s, and the fused tilt error (deg); gyro bias (°/s)"
+    );
+    for (k, s) in Segment::ALL.into_iter().enumerate() {
+        let [acc, gyro, _] = rec.errors[k];
+        let f = t.truth.imu[s].specific_force_in_sensor_m_s2;
+        let implied = implied_tilt_rad(&f, &acc).to_degrees();
+        let fused_tilt = heading_and_tilt(&t.fused[s], &t.truth.imu[s].world_from_sensor)
+            .1
+            .to_degrees();
+        let g = gyro.bias.map(f64::to_degrees);
+        println!(
+            "    {:<12} implied {implied:4.2}  fused {fused_tilt:4.2}   gyro bias [{:+.2} {:+.2} {:+.2}]",
+            s.name(),
+            g.x,
+            g.y,
+            g.z
+        );
+    }
+}
+
+/// Prints the 9D heading error of every sensor and the upper arms' tilt error every half
+/// second (every 100th tick).
+fn print_heading_series(ticks: &[Tick]) {
+    println!(
+        "  9D heading error per half second (deg), sensors in segment order; tilt of upper arms"
+    );
+    for t in ticks.iter().step_by(100).take(ticks.len() / 100) {
+        let h = Segment::ALL.map(|s| {
+            heading_and_tilt(&t.fused[s], &t.truth.imu[s].world_from_sensor)
+                .0
+                .to_degrees()
+        });
+        let tilt = |s| {
+            heading_and_tilt(&t.fused[s], &t.truth.imu[s].world_from_sensor)
+                .1
+                .to_degrees()
+        };
+        println!(
+            "    {:5.1}  {:+5.2} {:+5.2} {:+5.2} {:+5.2} {:+5.2} {:+5.2}   tilt ua_r {:4.2} ua_l {:4.2}",
+            t.truth.t_secs,
+            h[0],
+            h[1],
+            h[2],
+            h[3],
+            h[4],
+            h[5],
+            tilt(Segment::UpperArmR),
+            tilt(Segment::UpperArmL)
+        );
+    }
+}
+
+/// Prints case A's joint errors per second of the motion beside case D's.
+fn print_per_second(a: &CaseResult, d: &CaseResult) {
+    println!("  case A per second: t  {}", JOINT_NAMES.join(" "));
+    for (k, (row, d)) in a.per_second.iter().zip(&d.per_second).enumerate() {
+        println!(
+            "    {:>3}  {:5.2} {:5.2} {:5.2} {:5.2} {:5.2}   | D {:5.2} {:5.2} {:5.2} {:5.2} {:5.2}",
+            k + STATIC_SECS as usize,
+            row[0],
+            row[1],
+            row[2],
+            row[3],
+            row[4],
+            d[0],
+            d[1],
+            d[2],
+            d[3],
+            d[4]
+        );
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_experiment_starts_after_the_t_pose_when_there_is_one() {
+        assert_eq!(experiment_start_secs(false), STATIC_SECS);
+        assert_eq!(
+            experiment_start_secs(true),
+            STATIC_SECS + T_POSE_PREFIX_SECS
+        );
+    }
+
+    #[test]
+    fn an_accelerometer_bias_across_gravity_implies_its_tilt() {
+        let g = Vec3::new(0.0, 0.0, 9.81);
+        let mut errors = ubk_sim::sensors::TriaxialErrors::none();
+        assert!(implied_tilt_rad(&g, &errors) < 1e-12);
+        // A scale error along gravity does not tilt it.
+        errors.scale_error = Vec3::new(0.0, 0.0, 0.02);
+        assert!(implied_tilt_rad(&g, &errors) < 1e-12);
+        // A bias of g·tan 1° across it tilts it by 1°.
+        errors.bias = Vec3::new(9.81 * 1.02 * 1f64.to_radians().tan(), 0.0, 0.0);
+        assert!((implied_tilt_rad(&g, &errors).to_degrees() - 1.0).abs() < 1e-9);
+    }
 
     #[test]
     fn true_orientations_and_mounts_give_the_true_joints() {
