@@ -86,7 +86,10 @@ mod tests {
         let a: std::collections::HashSet<u8> = (0..1000).map(|_| session.take()).collect();
         let b: std::collections::HashSet<u8> = (0..1000).map(|_| run.take()).collect();
         assert!(a.is_disjoint(&b));
-        assert_eq!(a.len() + b.len(), usize::from(u8::MAX - FIRST_ALLOCATED) + 1);
+        assert_eq!(
+            a.len() + b.len(),
+            usize::from(u8::MAX - FIRST_ALLOCATED) + 1
+        );
         assert!(b.iter().all(|id| *id >= FIRST_BOARD_CALIBRATION));
     }
 }
