@@ -23,6 +23,13 @@ export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$root/target}/fuzz"
 mkdir -p corpus/decoder
 echo "==> fuzz: build the decoder target (nightly, with the sanitizer)"
 cargo +nightly fuzz build decoder
+# scripts/test-all.sh builds this in the background while the host's tests run, and holds
+# the timed run back until its real-time tests are over (a run frozen half way would be cut
+# short: the time limit is wall clock).
+if [ -n "${UBK_FUZZ_RUN_GATE:-}" ]; then
+    echo "==> fuzz: waits for the real-time tests to end"
+    while [ ! -e "$UBK_FUZZ_RUN_GATE" ]; do sleep 1; done
+fi
 echo "==> fuzz: run for $seconds s"
 cargo +nightly fuzz run decoder corpus/decoder -- \
     -max_total_time="$seconds" -max_len=4096 -print_final_stats=1

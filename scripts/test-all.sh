@@ -114,12 +114,45 @@ bg_start() {
   bg_starts+=("$(now_ms)")
   (
     rc=0
-    nice -n 19 env -u RUSTC_WORKSPACE_WRAPPER -u CLIPPY_ARGS "$@" 2>&1 | stamp_lines || rc=$?
+    $bg_sched env -u RUSTC_WORKSPACE_WRAPPER -u CLIPPY_ARGS "$@" 2>&1 | stamp_lines || rc=$?
     printf '%s\t%s\n' "$(now_ms)" "$bg_end_marker"
     exit "$rc"
   ) >"$log" &
   bg_pids+=($!)
-  printf '\n==> %s: started in the background (niced)\n' "$name"
+  printf '\n==> %s: started in the background (idle priority)\n' "$name"
+}
+# The jobs get the CPU only when nothing else wants it (SCHED_IDLE, and the lowest nice
+# level where chrt is missing): they fill the cores the test build leaves idle, and give
+# way at once to everything in the foreground.
+if chrt --idle 0 true 2>/dev/null; then
+  bg_sched="chrt --idle 0 nice -n 19"
+else
+  bg_sched="nice -n 19"
+fi
+# Sends `signal` to a process and everything under it, the parent first (a stopped parent
+# starts no new child).
+signal_tree() {
+  local signal=$1 pid=$2 child
+  kill "-$signal" "$pid" 2>/dev/null || true
+  for child in $(cat /proc/"$pid"/task/*/children 2>/dev/null); do signal_tree "$signal" "$child"; done
+}
+# Freezes the running jobs while the real-time tests run (even idle-priority compiles take
+# the caches and memory bandwidth they share), and lets them go on after.
+bg_pause() {
+  local pid
+  for pid in "${bg_pids[@]}"; do [ -n "$pid" ] && signal_tree STOP "$pid"; done
+  return 0
+}
+bg_resume() {
+  local pid
+  for pid in "${bg_pids[@]}"; do [ -n "$pid" ] && signal_tree CONT "$pid"; done
+  return 0
+}
+# Files the jobs wait on: the host's test build is done (the M3 cost runs the host's `ubk`),
+# and the real-time tests are over (the fuzzer's timed run must not be frozen half way).
+gates=$(mktemp -d)
+gate_wait() {
+  while [ ! -e "$1" ]; do sleep 1; done
 }
 # Kills a process and everything under it.
 kill_tree() {
@@ -161,8 +194,9 @@ bg_failed=""
 bg_stop_all() {
   local pid
   for pid in "${bg_pids[@]}"; do
-    [ -n "$pid" ] && kill_tree "$pid"
+    [ -n "$pid" ] && kill_tree "$pid" && signal_tree CONT "$pid"
   done
+  rm -rf "$gates"
   return 0
 }
 
@@ -191,12 +225,62 @@ clippy_driver="$(rustc --print sysroot)/bin/clippy-driver"
 export RUSTC_WORKSPACE_WRAPPER=$clippy_driver
 export CLIPPY_ARGS="-D__CLIPPY_HACKERY__warnings__CLIPPY_HACKERY__"
 
+export -f gate_wait
+# The jobs start before the host's test build, at idle priority: they use the cores it
+# leaves idle, and are frozen while the real-time tests on ptys run (run beside those, even
+# niced, they made tests/faults.rs lose frames and fail now and then).
+# The no_std gate checks (cargo check) the shared crates alone for the Cortex-M3, with
+# ubk-core's default features off; the boards' release builds compile and link them too.
+# `ubk bench firmware` runs QEMU under an instruction-counting plugin: its figures are
+# instruction counts, which the job's low priority does not change.
+# The docs go with the firmware: measured, the firmware job took 73 s and the fuzz job with
+# the docs 200 s (fuzz build 54 s, run 61 s, docs 85 s), so the whole run waited on the
+# second job alone. Run after the real-time tests, as they were before 2026-12-18, the two
+# jobs made the clean-clone run 13.8 min (the firmware job 264 s, the fuzz job 219 s, after
+# a 436 s test build).
+bg_start "firmware: boards (format, clippy, release builds, sizes), no_std gate, M3 cost; docs" \
+  bash -c '
+    set -euo pipefail
+    bash firmware/scripts/ci.sh boards
+    echo "==> no_std gate: the shared crates for the Cortex-M3"
+    CARGO_TARGET_DIR="$1/no-std-gate" cargo check --locked -p ubk-core \
+      --no-default-features --features libm --target thumbv7m-none-eabi
+    CARGO_TARGET_DIR="$1/no-std-gate" cargo check --locked -p ubk-proto -p ubk-drivers \
+      --target thumbv7m-none-eabi
+    echo "==> docs: cargo doc, warnings are errors"
+    RUSTDOCFLAGS="-D warnings" CARGO_TARGET_DIR="$1/ci-doc" cargo doc --workspace --no-deps --locked
+    echo "==> firmware: waits for the host test build (the M3 cost runs its ubk)"
+    gate_wait "$2/test-build-done"
+    UBK_BIN="$1/debug/ubk" bash firmware/scripts/ci.sh bench
+  ' _ "$target_dir" "$gates"
+# ubk-host without its simulator feature goes with the fuzzer: the workspace's builds above
+# unify the feature on (the tracker and the CLI turn it on), so only this one builds the
+# library, its tests and examples without ubk-sim; checked (clippy), not built, in its own
+# target directory: 53 s of CPU (76 s wall, niced, with the machine's load at 3–4). Measured
+# before it, the fuzz job ended 68 s before the firmware's (123 s and 191 s), so the run
+# need not wait for it.
+bg_start "fuzz (ubk-proto decoder, 60 s, nightly); ubk-host without the simulator" \
+  bash -c '
+    set -euo pipefail
+    UBK_FUZZ_RUN_GATE="$2/realtime-done" bash scripts/fuzz-proto.sh 60
+    echo "==> ubk-host without the simulator feature: no ubk-sim among its dependencies, clippy"
+    tree=$(cargo tree --locked -p ubk-host -e normal --no-default-features)
+    if grep -q "ubk-sim" <<<"$tree"; then
+      echo "test-all.sh: ubk-host depends on ubk-sim without its simulator feature:" >&2
+      echo "$tree" >&2
+      exit 1
+    fi
+    CARGO_TARGET_DIR="$1/no-simulator" cargo clippy --locked -p ubk-host \
+      --no-default-features --all-targets -- -D warnings
+  ' _ "$target_dir" "$gates"
+
 step "clippy and the test build (host workspace, warnings are errors)"
 # The build's artifact list (JSON on stdout; warnings and errors still read as text) says
 # where every test executable is: the run below starts them itself.
 artifacts=$(mktemp)
 cargo test --workspace --all-targets --locked --no-run --message-format=json-render-diagnostics \
   >"$artifacts"
+touch "$gates/test-build-done"
 
 # The test executables `cargo test --workspace` would run (the libraries', binaries' and
 # integration tests'; not the examples or benches), one per line: name, package folder,
@@ -248,7 +332,8 @@ if [ ${#failed_tests[@]} -gt 0 ]; then
   exit 1
 fi
 
-step "tests (host workspace): the real-time tests on ptys, side by side"
+step "tests (host workspace): the real-time tests on ptys, side by side (background jobs frozen)"
+bg_pause
 rt_pids=()
 rt_names=()
 rt_logs=()
@@ -282,6 +367,8 @@ for i in "${!rt_pids[@]}"; do
   rm -f "${rt_logs[$i]}" "${rt_logs[$i]}.end"
   [ "$rc" -eq 0 ] || failed_tests+=("${rt_names[$i]}")
 done
+bg_resume
+touch "$gates/realtime-done"
 if [ ${#failed_tests[@]} -gt 0 ]; then
   echo "test-all.sh: failed: ${failed_tests[*]}; their output is above" >&2
   exit 1
@@ -301,51 +388,6 @@ tracker_bin=$target_dir/debug/ubk-tracker
   exit 1
 }
 UBK_TRACKER_BIN=$tracker_bin bash host/ubk-tracker/scripts/screenshot.sh
-
-# The jobs below start only now: run beside the host's tests, even at the lowest priority,
-# they made the real-time tests on ptys (tests/faults.rs) lose frames and fail. Beside each
-# other and the QEMU test (bit-exact, deterministic) they are harmless.
-end_step
-# The no_std gate checks (cargo check) the shared crates alone for the Cortex-M3, with
-# ubk-core's default features off; the boards' release builds compile and link them too.
-# `ubk bench firmware` runs QEMU under an instruction-counting plugin: its figures are
-# instruction counts, which the job's low priority does not change.
-# The docs go with the firmware: measured, the firmware job took 73 s and the fuzz job with
-# the docs 200 s (fuzz build 54 s, run 61 s, docs 85 s), so the whole run waited on the
-# second job alone.
-bg_start "firmware: boards (format, clippy, release builds, sizes), no_std gate, M3 cost; docs" \
-  bash -c '
-    set -euo pipefail
-    bash firmware/scripts/ci.sh boards
-    echo "==> no_std gate: the shared crates for the Cortex-M3"
-    CARGO_TARGET_DIR="$1/no-std-gate" cargo check --locked -p ubk-core \
-      --no-default-features --features libm --target thumbv7m-none-eabi
-    CARGO_TARGET_DIR="$1/no-std-gate" cargo check --locked -p ubk-proto -p ubk-drivers \
-      --target thumbv7m-none-eabi
-    UBK_BIN="$1/debug/ubk" bash firmware/scripts/ci.sh bench
-    echo "==> docs: cargo doc, warnings are errors"
-    RUSTDOCFLAGS="-D warnings" CARGO_TARGET_DIR="$1/ci-doc" cargo doc --workspace --no-deps --locked
-  ' _ "$target_dir"
-# ubk-host without its simulator feature goes with the fuzzer: the workspace's builds above
-# unify the feature on (the tracker and the CLI turn it on), so only this one builds the
-# library, its tests and examples without ubk-sim; checked (clippy), not built, in its own
-# target directory: 53 s of CPU (76 s wall, niced, with the machine's load at 3–4). Measured
-# before it, the fuzz job ended 68 s before the firmware's (123 s and 191 s), so the run
-# need not wait for it.
-bg_start "fuzz (ubk-proto decoder, 60 s, nightly); ubk-host without the simulator" \
-  bash -c '
-    set -euo pipefail
-    bash scripts/fuzz-proto.sh 60
-    echo "==> ubk-host without the simulator feature: no ubk-sim among its dependencies, clippy"
-    tree=$(cargo tree --locked -p ubk-host -e normal --no-default-features)
-    if grep -q "ubk-sim" <<<"$tree"; then
-      echo "test-all.sh: ubk-host depends on ubk-sim without its simulator feature:" >&2
-      echo "$tree" >&2
-      exit 1
-    fi
-    CARGO_TARGET_DIR="$1/no-simulator" cargo clippy --locked -p ubk-host \
-      --no-default-features --all-targets -- -D warnings
-  ' _ "$target_dir"
 
 bg_wait 0
 
