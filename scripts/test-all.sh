@@ -306,8 +306,9 @@ PY
 }
 # The tests that run in real time on pseudo-terminals (virtual boards streaming at 200 Hz,
 # reboots, stalls, calibration countdowns): together 3 min of waiting for 18 s of CPU. They
-# run side by side after the others, never beside CPU-heavy work, which made them lose
-# frames and fail now and then.
+# run side by side, never beside CPU-heavy work: beside a compile, even one at idle
+# priority (SCHED_IDLE), three of them lost frames (2026-12-18; the two vCPUs here are
+# likely one core's two threads).
 realtime_tests=" faults record_calibration calibrate_boards pipeline_e2e live_calibration calibration_wizard "
 # Runs one test executable in its package's folder; its time (ms) goes to the table when it
 # took 5 s or more.
@@ -320,19 +321,10 @@ run_test_executable() {
   return "$rc"
 }
 
-step "tests (host workspace): unit and integration tests, one executable after another"
-failed_tests=()
-while IFS=$'\t' read -r name dir exe; do
-  case $realtime_tests in *" $name "*) continue ;; esac
-  printf '\n--- %s (%s)\n' "$name" "$(basename "$dir")"
-  run_test_executable "$name" "$dir" "$exe" || failed_tests+=("$name ($(basename "$dir"))")
-done < <(test_executables)
-if [ ${#failed_tests[@]} -gt 0 ]; then
-  echo "test-all.sh: failed: ${failed_tests[*]}; their output is above" >&2
-  exit 1
-fi
-
+# The real-time tests first, while the machine has nothing else to do: the background jobs
+# are frozen only for them, and then share the cores with the other tests.
 step "tests (host workspace): the real-time tests on ptys, side by side (background jobs frozen)"
+failed_tests=()
 bg_pause
 rt_pids=()
 rt_names=()
@@ -374,6 +366,17 @@ if [ ${#failed_tests[@]} -gt 0 ]; then
   exit 1
 fi
 
+step "tests (host workspace): unit and integration tests, one executable after another"
+while IFS=$'\t' read -r name dir exe; do
+  case $realtime_tests in *" $name "*) continue ;; esac
+  printf '\n--- %s (%s)\n' "$name" "$(basename "$dir")"
+  run_test_executable "$name" "$dir" "$exe" || failed_tests+=("$name ($(basename "$dir"))")
+done < <(test_executables)
+if [ ${#failed_tests[@]} -gt 0 ]; then
+  echo "test-all.sh: failed: ${failed_tests[*]}; their output is above" >&2
+  exit 1
+fi
+
 step "tests (host workspace): doc tests"
 cargo test --workspace --locked --doc
 rm -f "$artifacts"
@@ -389,6 +392,7 @@ tracker_bin=$target_dir/debug/ubk-tracker
 }
 UBK_TRACKER_BIN=$tracker_bin bash host/ubk-tracker/scripts/screenshot.sh
 
+end_step
 bg_wait 0
 
 step "firmware: the QEMU board against the host's fusion"

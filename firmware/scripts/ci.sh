@@ -49,15 +49,19 @@ boards() {
   cargo fmt --check -p ubk-board-bluepill -p ubk-board-qemu
   (cd "$repo" && cargo fmt --check -p ubk-node)
 
-  step "clippy (both boards)"
-  # One invocation per board: built together, cargo would unify the blue pill's device
-  # features (its interrupt vector table) into the QEMU board.
-  cargo clippy --locked --release -p ubk-board-bluepill -- -D warnings
-  cargo clippy --locked --release -p ubk-board-qemu -- -D warnings
-
-  step "build both boards (release)"
-  cargo build --locked --release -p ubk-board-bluepill
-  cargo build --locked --release -p ubk-board-qemu
+  step "clippy and the release build, both boards (warnings are errors)"
+  # Clippy runs as the compiler of the boards' own packages (what `cargo clippy` does, in
+  # check mode): one compilation lints them and builds them, instead of compiling every
+  # crate once to lint and again to build. One invocation per board: built together, cargo
+  # would unify the blue pill's device features (its interrupt vector table) into the QEMU
+  # board.
+  local clippy_driver
+  clippy_driver="$(rustc --print sysroot)/bin/clippy-driver"
+  for board in ubk-board-bluepill ubk-board-qemu; do
+    RUSTC_WORKSPACE_WRAPPER=$clippy_driver \
+      CLIPPY_ARGS="-D__CLIPPY_HACKERY__warnings__CLIPPY_HACKERY__" \
+      cargo build --locked --release -p "$board"
+  done
   size "$elf_dir/ubk-bluepill" "$elf_dir/ubk-qemu" "$elf_dir/ubk-qemu-bench"
 }
 
