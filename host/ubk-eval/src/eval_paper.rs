@@ -303,11 +303,10 @@ fn calibrate_and_solve(
                 // The step's own seconds, as the wizard collects them (the experiment after it
                 // is not part of the calibration).
                 let streamed = streamed_orientations(config, STATIC_SECS + step_secs)?;
-                let no_gaps = SegmentMap::splat(false);
                 let f = ubk_host::calibration::functional_calibration(
                     &calibrated,
                     outcome,
-                    streamed.iter().map(|q| (q, &no_gaps)),
+                    ubk_host::calibration::without_gaps(&streamed),
                 );
                 (
                     solve_capture(capture, &f.model, None, &mut |_| {}).0,

@@ -31,7 +31,7 @@ mod functional;
 pub use functional::{
     ElbowHeading, ElbowReport, FunctionalOutcome, HeadingKept, MAX_ELBOW_HEADING_CORRECTION_RAD,
     apply_elbow_axes, describe_elbow, describe_heading, elbow_axes, functional_calibration,
-    functional_elbows, functional_elbows_with_gaps,
+    functional_elbows, functional_elbows_with_gaps, without_gaps,
 };
 use ubk_core::calib::{self, Heading, StaticPose};
 use ubk_core::model::{BodyModel, Segment, SegmentMap};

@@ -149,8 +149,16 @@ pub fn functional_elbows<'a>(
     model: &BodyModel,
     frames: impl IntoIterator<Item = &'a SegmentMap<Quat>>,
 ) -> (BodyModel, Sides<Result<ElbowReport, HingeError>>) {
+    functional_elbows_with_gaps(model, without_gaps(frames))
+}
+
+/// Frames that have no gaps (a `.sto`, the live wizard's own step), as the `_with_gaps`
+/// functions and [`functional_calibration`] take them.
+pub fn without_gaps<'a>(
+    frames: impl IntoIterator<Item = &'a SegmentMap<Quat>>,
+) -> impl Iterator<Item = (&'a SegmentMap<Quat>, &'a SegmentMap<bool>)> {
     static NO_GAPS: SegmentMap<bool> = SegmentMap([false; Segment::COUNT]);
-    functional_elbows_with_gaps(model, frames.into_iter().map(|f| (f, &NO_GAPS)))
+    frames.into_iter().map(|f| (f, &NO_GAPS))
 }
 
 /// [`functional_elbows`] over frames with gap flags (a recording's, as the pipeline solved
@@ -237,13 +245,17 @@ fn yaw_between(from: &Vec3, to: &Vec3) -> Option<f64> {
     Some(f64::atan2(a.perp(&b), a.dot(&b)))
 }
 
+/// An arm's name for people.
+fn arm(side: Side) -> &'static str {
+    match side {
+        Side::Right => "right",
+        Side::Left => "left",
+    }
+}
+
 /// One line on where the heading stands after the functional step, as `ubk solve` and the
 /// live calibration report it.
 pub fn describe_heading(heading: &ElbowHeading) -> String {
-    let arm = |side: Side| match side {
-        Side::Right => "right",
-        Side::Left => "left",
-    };
     match heading {
         ElbowHeading::FromElbows {
             heading_rad,
@@ -283,10 +295,7 @@ pub fn describe_heading(heading: &ElbowHeading) -> String {
 
 /// One line on one arm's functional step, as `ubk solve` and the live calibration report it.
 pub fn describe_elbow(side: Side, report: &Result<ElbowReport, HingeError>) -> String {
-    let arm = match side {
-        Side::Right => "right",
-        Side::Left => "left",
-    };
+    let arm = arm(side);
     match report {
         Ok(r) => {
             let a = r.calibration.axis_in_upper_arm;
@@ -378,13 +387,6 @@ mod tests {
         c.finish_facing(host, facing)
     }
 
-    fn no_gaps(
-        frames: &[SegmentMap<Quat>],
-    ) -> impl Iterator<Item = (&SegmentMap<Quat>, &SegmentMap<bool>)> {
-        static NONE: SegmentMap<bool> = SegmentMap([false; Segment::COUNT]);
-        frames.iter().map(|f| (f, &NONE))
-    }
-
     fn largest_mount_error(a: &BodyModel, b: &BodyModel) -> f64 {
         Segment::ALL
             .iter()
@@ -401,7 +403,7 @@ mod tests {
         // The trunk sensors' heading is off by the mean of their yaws, and so is every mount.
         assert!((outcome.heading_rad - HEADING_RAD + 0.03).abs() < 1e-9);
         assert!(largest_mount_error(&static_model, &truth) > 0.02);
-        let f = functional_calibration(&static_model, &outcome, no_gaps(&moving));
+        let f = functional_calibration(&static_model, &outcome, without_gaps(&moving));
         let ElbowHeading::FromElbows {
             heading_rad,
             correction_rad,
@@ -430,7 +432,7 @@ mod tests {
         let (truth, host) = subject([0.05, 0.05]);
         let (still, moving) = take(&truth, 0.15);
         let outcome = static_outcome(&host, &still, Facing::TrunkSensors);
-        let f = functional_calibration(&outcome.model.unwrap(), &outcome, no_gaps(&moving));
+        let f = functional_calibration(&outcome.model.unwrap(), &outcome, without_gaps(&moving));
         let ElbowHeading::FromElbows {
             heading_rad,
             arm_yaw_rad,
@@ -453,7 +455,7 @@ mod tests {
         let (truth, host) = subject([0.08, 0.0]);
         let (still, moving) = take(&truth, 0.0);
         let stated = static_outcome(&host, &still, Facing::Known { heading_rad: 0.5 });
-        let f = functional_calibration(&stated.model.unwrap(), &stated, no_gaps(&moving));
+        let f = functional_calibration(&stated.model.unwrap(), &stated, without_gaps(&moving));
         assert_eq!(f.heading, ElbowHeading::Kept(HeadingKept::Stated));
         assert!(describe_heading(&f.heading).contains("stated"));
 
@@ -466,7 +468,7 @@ mod tests {
                 * still[0][Segment::UpperArmL].inverse()
                 * still[0][Segment::ForearmL];
         }
-        let f = functional_calibration(&static_model, &outcome, no_gaps(&one_arm));
+        let f = functional_calibration(&static_model, &outcome, without_gaps(&one_arm));
         assert_eq!(
             f.heading,
             ElbowHeading::Kept(HeadingKept::NoAxis(Side::Left))

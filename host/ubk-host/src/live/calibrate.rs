@@ -10,7 +10,7 @@ use super::{
 };
 use crate::calibration::{
     CalibrationCollector, CalibrationOutcome, ElbowHeading, MAX_STILL_DRIFT_RAD,
-    functional_calibration, sensor_name, two_pose_outcome,
+    functional_calibration, sensor_name, two_pose_outcome, without_gaps,
 };
 use std::sync::Arc;
 use ubk_core::model::{BodyModel, Segment, SegmentMap};
@@ -252,12 +252,8 @@ impl CalibrationRun {
         };
         let (model, functional, functional_heading) = match frames {
             Some(f) => {
-                static NO_GAPS: SegmentMap<bool> = SegmentMap([false; Segment::COUNT]);
-                let outcome = functional_calibration(
-                    &static_model,
-                    &static_outcome,
-                    f.iter().map(|q| (q, &NO_GAPS)),
-                );
+                let outcome =
+                    functional_calibration(&static_model, &static_outcome, without_gaps(f));
                 (outcome.model, Some(outcome.elbows), Some(outcome.heading))
             }
             None => (static_model, None, None),
