@@ -304,6 +304,7 @@ for line in open(sys.argv[1]):
     print(m["target"]["name"], os.path.dirname(m["manifest_path"]), m["executable"], sep="\t")
 PY
 }
+executables=$(test_executables)
 # The tests that run in real time on pseudo-terminals (virtual boards streaming at 200 Hz,
 # reboots, stalls, calibration countdowns): together 3 min of waiting for 18 s of CPU. They
 # run side by side, never beside CPU-heavy work: beside a compile, even one at idle
@@ -344,7 +345,7 @@ while IFS=$'\t' read -r name dir exe; do
     exit "$rc"
   ) >"$log" 2>&1 &
   rt_pids+=($!)
-done < <(test_executables)
+done <<<"$executables"
 if [ ${#rt_pids[@]} -ne $(wc -w <<<"$realtime_tests") ]; then
   echo "test-all.sh: expected the real-time tests$realtime_tests, found ${rt_names[*]:-none}" >&2
   exit 1
@@ -371,7 +372,7 @@ while IFS=$'\t' read -r name dir exe; do
   case $realtime_tests in *" $name "*) continue ;; esac
   printf '\n--- %s (%s)\n' "$name" "$(basename "$dir")"
   run_test_executable "$name" "$dir" "$exe" || failed_tests+=("$name ($(basename "$dir"))")
-done < <(test_executables)
+done <<<"$executables"
 if [ ${#failed_tests[@]} -gt 0 ]; then
   echo "test-all.sh: failed: ${failed_tests[*]}; their output is above" >&2
   exit 1
