@@ -8,9 +8,9 @@ use ubk_core::calib::{Heading, StaticPose, calibrate_static};
 use ubk_core::model::{BodyModel, Segment, SegmentMap, Side, Sides};
 use ubk_core::types::Quat;
 use ubk_host::calibration::{
-    CalibrationCollector, CalibrationOutcome, ElbowReport, Facing, MAX_STILL_DRIFT_RAD,
-    describe_elbow, describe_heading, functional_calibration, functional_elbows,
-    functional_elbows_with_gaps,
+    AxisSource, CalibrationCollector, CalibrationOutcome, ElbowReport, Facing, MAX_STILL_DRIFT_RAD,
+    describe_elbow_from, describe_heading, functional_calibration_with_rates, functional_elbows,
+    functional_elbows_with_rates, raw_rates,
 };
 use ubk_host::capture::Capture;
 use ubk_host::export::{ExportFormat, export_file};
@@ -207,16 +207,29 @@ fn functional_step<'a>(
     model: &BodyModel,
     frames: impl IntoIterator<Item = &'a SegmentMap<Quat>>,
 ) -> (BodyModel, Vec<String>) {
-    functional_lines(functional_elbows(model, frames))
+    let (model, reports) = functional_elbows(model, frames);
+    functional_lines(
+        model,
+        &reports,
+        &Sides::from_fn(|_| AxisSource::Orientations),
+    )
 }
 
-/// The functional step's model and its report, one line per arm.
+/// The functional step's model and its report, one line per arm (with where its axes came
+/// from).
 fn functional_lines(
-    (model, reports): (BodyModel, Sides<Result<ElbowReport, HingeError>>),
+    model: BodyModel,
+    reports: &Sides<Result<ElbowReport, HingeError>>,
+    sources: &Sides<AxisSource>,
 ) -> (BodyModel, Vec<String>) {
     let lines = Side::ALL
         .into_iter()
-        .map(|side| format!("functional: {}", describe_elbow(side, &reports[side])))
+        .map(|side| {
+            format!(
+                "functional: {}",
+                describe_elbow_from(side, &reports[side], &sources[side])
+            )
+        })
         .collect();
     (model, lines)
 }
@@ -519,17 +532,29 @@ fn solve_recording(
                 .to_string(),
         ]
     } else {
-        // From the very orientations the solve gave the IK, each arm skipping its gaps.
+        // From the very orientations the solve gave the IK, each arm skipping its gaps, and
+        // from the boards' raw gyros where the recording has them (on the solve's clock
+        // mapping), which need no common heading.
         let frames_with_gaps = inputs.iter().map(|f| (&f.world_from_sensor, &f.gaps));
+        let rates = raw_rates(&capture, &used);
         let (m, lines) = match calibration.as_ref() {
             // With this take's static window, the elbows also tell the subject's heading.
             Some(outcome) => {
-                let f = functional_calibration(&used, outcome, frames_with_gaps);
-                let (m, mut lines) = functional_lines((f.model, f.elbows));
+                let f = functional_calibration_with_rates(
+                    &used,
+                    outcome,
+                    frames_with_gaps,
+                    Some(&rates),
+                );
+                let (m, mut lines) = functional_lines(f.model, &f.elbows, &f.sources);
                 lines.push(format!("functional: {}", describe_heading(&f.heading)));
                 (m, lines)
             }
-            None => functional_lines(functional_elbows_with_gaps(&used, frames_with_gaps)),
+            None => {
+                let (m, reports, sources) =
+                    functional_elbows_with_rates(&used, frames_with_gaps, Some(&rates));
+                functional_lines(m, &reports, &sources)
+            }
         };
         if m != used {
             used = m;

@@ -27,9 +27,26 @@
 //! enough (or whose axis is near vertical in the pose, as in a T-pose) keeps the static
 //! heading; so do a stated heading and a two-pose calibration. With noise-free data the
 //! step recovers the true heading and mounts exactly (tests below).
+//!
+//! # Axes from the gyros
+//!
+//! The orientation form of the axis estimate ([`RelativeAxisAccumulator`]) compares the two
+//! sensors' orientations in one world frame: a heading offset between them that changes
+//! during the take (a magnetic disturbance at one board, 6D fusion drifting on its own at
+//! each) reads as relative rotation about the vertical and tilts the axis. A recording made
+//! with `ubk record --raw` holds each board's gyro readings ([`super::raw_rates()`]); from them
+//! the rate form ([`axes_from_rates`], Seel, Raisch and Schauer 2014) needs no common
+//! heading. The axes' signs are then paired from the orientations' inclinations only
+//! ([`pair_signs`]), which no heading error touches. [`elbow_axes_with_rates`] prefers the
+//! gyros for every arm whose two boards recorded them, and falls back on the orientations
+//! where the gyro estimate fails (too little motion, not a hinge); [`AxisSource`] says which
+//! was used.
 
 use super::CalibrationOutcome;
-use ubk_core::calib::hinge::{HingeAxes, HingeError, RelativeAxisAccumulator};
+use super::raw_rates::{SegmentRates, paired_rates};
+use ubk_core::calib::hinge::{
+    HingeAxes, HingeError, RelativeAxisAccumulator, axes_from_rates, pair_signs,
+};
 use ubk_core::calib::{self, ElbowAxisCalibration, Heading};
 use ubk_core::model::{BodyModel, Segment, SegmentMap, Side, Sides};
 use ubk_core::types::{Quat, Vec3};
@@ -42,6 +59,24 @@ pub const MAX_ELBOW_HEADING_CORRECTION_RAD: f64 = core::f64::consts::FRAC_PI_4;
 /// An axis whose horizontal part, in the subject frame of the pose, is shorter than this
 /// (unit axis) tells no heading: within 30° of the vertical.
 const MIN_HORIZONTAL_AXIS: f64 = 0.5;
+
+/// Where an arm's hinge axes came from (module docs).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum AxisSource {
+    /// The fused orientations; no raw gyros were given (a `.sto`, the live step).
+    Orientations,
+    /// The fused orientations: the recording holds no raw gyro stream for one of this
+    /// arm's two boards (`ubk record --raw` keeps one).
+    OrientationsWithoutRawGyros,
+    /// The fused orientations, because the estimate from the gyros failed (this is why).
+    OrientationsAfterGyros(HingeError),
+    /// The two boards' raw gyros, signs paired by the inclinations.
+    Gyros {
+        /// The angle between this axis and the orientation form's, in the upper-arm
+        /// sensor's frame, rad (`None`: the orientation form gave none).
+        orientation_form_rad: Option<f64>,
+    },
+}
 
 /// One arm's functional elbow step ([`functional_elbows`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -96,6 +131,8 @@ pub struct FunctionalOutcome {
     pub elbows: Sides<Result<ElbowReport, HingeError>>,
     /// Where the heading stands.
     pub heading: ElbowHeading,
+    /// Per arm, where its axes came from (or were sought, for an arm that kept the model's).
+    pub sources: Sides<AxisSource>,
 }
 
 /// Each elbow's hinge axes in its two sensors' frames from a take's orientations, skipping
@@ -115,6 +152,65 @@ pub fn elbow_axes<'a>(
         }
     }
     Sides::from_fn(|side| acc[side].estimate())
+}
+
+/// [`elbow_axes`], preferring each arm's raw gyros where `rates` has them for both of its
+/// boards (module docs): the axes per arm and where they came from. The orientations (with
+/// their gap flags) still pair the gyro axes' signs, and are the fallback.
+pub fn elbow_axes_with_rates<'a>(
+    frames: impl IntoIterator<Item = (&'a SegmentMap<Quat>, &'a SegmentMap<bool>)>,
+    rates: Option<&SegmentRates>,
+) -> (Sides<Result<HingeAxes, HingeError>>, Sides<AxisSource>) {
+    let mut acc = Sides::from_fn(|_| RelativeAxisAccumulator::new());
+    // Each arm's gap-free orientation pairs, for the gyro axes' signs.
+    let mut inclinations: Sides<(Vec<Quat>, Vec<Quat>)> =
+        Sides::from_fn(|_| (Vec::new(), Vec::new()));
+    for (f, gaps) in frames {
+        for side in Side::ALL {
+            let (ua, fa) = (side.upper_arm(), side.forearm());
+            if !(gaps[ua] || gaps[fa]) {
+                acc[side].push(&f[ua], &f[fa]);
+                if rates.is_some() {
+                    inclinations[side].0.push(f[ua]);
+                    inclinations[side].1.push(f[fa]);
+                }
+            }
+        }
+    }
+    let mut axes = Sides::from_fn(|side| acc[side].estimate());
+    let mut sources = Sides::from_fn(|_| AxisSource::Orientations);
+    let Some(rates) = rates else {
+        return (axes, sources);
+    };
+    for side in Side::ALL {
+        let (ua, fa) = (&rates[side.upper_arm()], &rates[side.forearm()]);
+        if ua.is_empty() || fa.is_empty() {
+            sources[side] = AxisSource::OrientationsWithoutRawGyros;
+            continue;
+        }
+        let (wa, wb) = paired_rates(ua, fa);
+        match axes_from_rates(&wa, &wb) {
+            Ok(mut gyro) => {
+                let (qa, qb) = &inclinations[side];
+                pair_signs(&mut gyro, qa, qb);
+                let orientation_form_rad = axes[side]
+                    .as_ref()
+                    .ok()
+                    .map(|o| line_angle(&gyro.axis_in_a, &o.axis_in_a));
+                sources[side] = AxisSource::Gyros {
+                    orientation_form_rad,
+                };
+                axes[side] = Ok(gyro);
+            }
+            Err(e) => sources[side] = AxisSource::OrientationsAfterGyros(e),
+        }
+    }
+    (axes, sources)
+}
+
+/// The angle between the lines of two unit vectors (their signs ignored), rad.
+fn line_angle(a: &Vec3, b: &Vec3) -> f64 {
+    f64::atan2(a.cross(b).norm(), a.dot(b).abs())
 }
 
 /// The elbow axes `axes` applied to `model`'s mounts ([`calib::functional_elbow`]): the new
@@ -170,6 +266,22 @@ pub fn functional_elbows_with_gaps<'a>(
     apply_elbow_axes(model, &elbow_axes(frames))
 }
 
+/// [`functional_elbows_with_gaps`] preferring the raw gyros of `rates`
+/// ([`elbow_axes_with_rates`]); also says per arm where the axes came from.
+pub fn functional_elbows_with_rates<'a>(
+    model: &BodyModel,
+    frames: impl IntoIterator<Item = (&'a SegmentMap<Quat>, &'a SegmentMap<bool>)>,
+    rates: Option<&SegmentRates>,
+) -> (
+    BodyModel,
+    Sides<Result<ElbowReport, HingeError>>,
+    Sides<AxisSource>,
+) {
+    let (axes, sources) = elbow_axes_with_rates(frames, rates);
+    let (model, reports) = apply_elbow_axes(model, &axes);
+    (model, reports, sources)
+}
+
 /// The functional step with the heading (module docs): `model` carries the mounts that the
 /// static calibration `static_outcome` gave (or that were solved with despite it), `frames`
 /// the take's orientations with their gap flags.
@@ -178,12 +290,24 @@ pub fn functional_calibration<'a>(
     static_outcome: &CalibrationOutcome,
     frames: impl IntoIterator<Item = (&'a SegmentMap<Quat>, &'a SegmentMap<bool>)>,
 ) -> FunctionalOutcome {
-    let axes = elbow_axes(frames);
+    functional_calibration_with_rates(model, static_outcome, frames, None)
+}
+
+/// [`functional_calibration`] preferring the raw gyros of `rates` for the axes
+/// ([`elbow_axes_with_rates`]).
+pub fn functional_calibration_with_rates<'a>(
+    model: &BodyModel,
+    static_outcome: &CalibrationOutcome,
+    frames: impl IntoIterator<Item = (&'a SegmentMap<Quat>, &'a SegmentMap<bool>)>,
+    rates: Option<&SegmentRates>,
+) -> FunctionalOutcome {
+    let (axes, sources) = elbow_axes_with_rates(frames, rates);
     let (first, elbows) = apply_elbow_axes(model, &axes);
     let kept = |why| FunctionalOutcome {
         model: first,
         elbows,
         heading: ElbowHeading::Kept(why),
+        sources,
     };
     if !static_outcome.heading_from_trunk_sensors {
         return kept(HeadingKept::Stated);
@@ -232,6 +356,7 @@ pub fn functional_calibration<'a>(
             correction_rad,
             arm_yaw_rad,
         },
+        sources,
     }
 }
 
@@ -293,31 +418,78 @@ pub fn describe_heading(heading: &ElbowHeading) -> String {
     }
 }
 
-/// One line on one arm's functional step, as `ubk solve` and the live calibration report it.
+/// One line on one arm's functional step from the orientations, as the live calibration
+/// reports it ([`describe_elbow_from`] with [`AxisSource::Orientations`]).
 pub fn describe_elbow(side: Side, report: &Result<ElbowReport, HingeError>) -> String {
+    describe_elbow_from(side, report, &AxisSource::Orientations)
+}
+
+/// A unit axis for people.
+fn axis_text(a: &Vec3) -> String {
+    format!("({:.3}, {:.3}, {:.3})", a.x, a.y, a.z)
+}
+
+/// One line on one arm's functional step with where its axes came from, as `ubk solve`
+/// reports it: the axis in the upper-arm frame and in both sensors' frames, the change from
+/// the model's, the two sensors' agreement, the quality figure, and the source.
+pub fn describe_elbow_from(
+    side: Side,
+    report: &Result<ElbowReport, HingeError>,
+    source: &AxisSource,
+) -> String {
     let arm = arm(side);
     match report {
         Ok(r) => {
-            let a = r.calibration.axis_in_upper_arm;
+            let (from, counted) = match source {
+                AxisSource::Gyros { .. } => ("from the gyros", "samples"),
+                _ => ("from the orientations", "pairs"),
+            };
+            let why = match source {
+                AxisSource::Orientations => String::new(),
+                AxisSource::OrientationsWithoutRawGyros => {
+                    " (no raw gyro stream for this arm's boards: `ubk record --raw` keeps one)"
+                        .to_string()
+                }
+                AxisSource::OrientationsAfterGyros(e) => format!(" (the gyros gave no axis: {e})"),
+                AxisSource::Gyros {
+                    orientation_form_rad: Some(a),
+                } => format!(
+                    " (the orientations' estimate is {:.1}° from it)",
+                    a.to_degrees()
+                ),
+                AxisSource::Gyros {
+                    orientation_form_rad: None,
+                } => " (the orientations gave no estimate)".to_string(),
+            };
             format!(
-                "{arm} elbow axis in the upper arm ({:.3}, {:.3}, {:.3}), {:.1}° from the model's; \
-                 the two sensors agree within {:.1}°; off-axis ratio {:.2} over {} pairs \
-                 (0 is an ideal hinge)",
-                a.x,
-                a.y,
-                a.z,
+                "{arm} elbow axis in the upper arm {}, {:.1}° from the model's; the two sensors \
+                 agree within {:.1}°; off-axis ratio {:.2} over {} {counted} (0 is an ideal \
+                 hinge); {from}: in the upper-arm sensor {}, in the forearm sensor {}{why}",
+                axis_text(&r.calibration.axis_in_upper_arm),
                 r.calibration.change_rad.to_degrees(),
                 r.calibration.disagreement_rad.to_degrees(),
                 r.axes.off_axis_ratio,
-                r.axes.samples
+                r.axes.samples,
+                axis_text(&r.axes.axis_in_a),
+                axis_text(&r.axes.axis_in_b),
             )
         }
-        Err(e) => format!("{arm} elbow keeps the model's axis and the static mounts: {e}"),
+        Err(e) => {
+            let gyros = match source {
+                AxisSource::OrientationsAfterGyros(g) => format!(" (from the gyros: {g})"),
+                AxisSource::OrientationsWithoutRawGyros => {
+                    " (no raw gyro stream for this arm's boards)".to_string()
+                }
+                _ => String::new(),
+            };
+            format!("{arm} elbow keeps the model's axis and the static mounts: {e}{gyros}")
+        }
     }
 }
 
 #[cfg(test)]
 mod tests {
+    use super::super::raw_rates::RateSample;
     use super::super::{CalibrationCollector, Facing};
     use super::*;
     use ubk_core::calib::StaticPose;
@@ -477,5 +649,123 @@ mod tests {
         // The right arm's step still ran, on the static mounts.
         let (alone, _) = functional_elbows(&static_model, &one_arm);
         assert_eq!(f.model, alone);
+    }
+
+    /// Every sensor's body rate between consecutive frames (0.01 s apart), at the midpoint.
+    fn rates_of(frames: &[SegmentMap<Quat>]) -> SegmentRates {
+        SegmentMap::from_fn(|s| {
+            frames
+                .windows(2)
+                .enumerate()
+                .map(|(k, w)| RateSample {
+                    t_secs: (k as f64 + 0.5) * 0.01,
+                    omega_rad_s: so3::log_quat(&(w[0][s].inverse() * w[1][s])) / 0.01,
+                })
+                .collect()
+        })
+    }
+
+    fn line_error(a: &Vec3, b: &Vec3) -> f64 {
+        line_angle(a, b).to_degrees()
+    }
+
+    #[test]
+    fn the_gyros_give_the_axes_that_a_drifting_heading_takes_from_the_orientations() {
+        let (truth, _) = subject([0.0, 0.0]);
+        let (_, moving) = take(&truth, 0.0);
+        let rates = rates_of(&moving);
+        // The right forearm's board drifts in heading, 3°/s, as a disturbed magnetometer
+        // or 6D fusion would: its orientations turn about the vertical, its gyros do not.
+        let mut drifting = moving.clone();
+        for (k, f) in drifting.iter_mut().enumerate() {
+            let delta = 3f64.to_radians() * k as f64 * 0.01;
+            f[Segment::ForearmR] =
+                so3::exp_quat(&Vec3::new(0.0, 0.0, delta)) * f[Segment::ForearmR];
+        }
+        let true_axes = |side: Side| {
+            let axis = truth.arms[side].elbow_axis_in_upper_arm;
+            (
+                truth.segment_from_sensor[side.upper_arm()].inverse() * axis,
+                truth.segment_from_sensor[side.forearm()].inverse() * axis,
+            )
+        };
+        let orientations = elbow_axes(without_gaps(&drifting));
+        let (axes, sources) = elbow_axes_with_rates(without_gaps(&drifting), Some(&rates));
+        for side in Side::ALL {
+            let (ja, jb) = true_axes(side);
+            let Ok(g) = axes[side] else {
+                panic!("{side:?}: {:?}", axes[side]);
+            };
+            // Both sensors' axes, and with their signs paired (a_from_b · j_b = j_a).
+            assert!(line_error(&g.axis_in_a, &ja) < 0.1, "{side:?} {g:?}");
+            assert!(line_error(&g.axis_in_b, &jb) < 0.1, "{side:?} {g:?}");
+            assert!(g.axis_in_a.dot(&ja) * g.axis_in_b.dot(&jb) > 0.0);
+            assert!(matches!(sources[side], AxisSource::Gyros { .. }));
+        }
+        // The orientation form is taken off the right axis; the left arm has no drift.
+        let right_off = match orientations.right {
+            Ok(o) => line_error(&o.axis_in_a, &true_axes(Side::Right).0),
+            Err(_) => 90.0,
+        };
+        assert!(right_off > 3.0, "{right_off}°");
+        let AxisSource::Gyros {
+            orientation_form_rad: Some(left_off),
+        } = sources.left
+        else {
+            panic!("{:?}", sources.left);
+        };
+        assert!(left_off.to_degrees() < 0.1, "{}", left_off.to_degrees());
+        let report = describe_elbow_from(
+            Side::Right,
+            &apply_elbow_axes(&truth, &axes).1.right,
+            &sources.right,
+        );
+        assert!(
+            report.contains("; from the gyros: in the upper-arm sensor ("),
+            "{report}"
+        );
+    }
+
+    #[test]
+    fn without_raw_gyros_or_with_too_little_gyro_motion_the_orientations_are_used_and_said() {
+        let (truth, _) = subject([0.0, 0.0]);
+        let (_, moving) = take(&truth, 0.0);
+        let mut rates = rates_of(&moving);
+        // No raw stream from the right forearm's board; the left arm's gyros read still.
+        rates[Segment::ForearmR].clear();
+        for s in [Segment::UpperArmL, Segment::ForearmL] {
+            for r in &mut rates[s] {
+                *r = RateSample {
+                    omega_rad_s: Vec3::zeros(),
+                    ..*r
+                };
+            }
+        }
+        let orientations = elbow_axes(without_gaps(&moving));
+        let (axes, sources) = elbow_axes_with_rates(without_gaps(&moving), Some(&rates));
+        assert_eq!(axes, orientations);
+        assert_eq!(sources.right, AxisSource::OrientationsWithoutRawGyros);
+        assert!(matches!(
+            sources.left,
+            AxisSource::OrientationsAfterGyros(HingeError::TooLittleMotion { .. })
+        ));
+        let reports = apply_elbow_axes(&truth, &axes).1;
+        let right = describe_elbow_from(Side::Right, &reports.right, &sources.right);
+        assert!(
+            right.contains("; from the orientations: ") && right.contains("no raw gyro stream"),
+            "{right}"
+        );
+        let left = describe_elbow_from(Side::Left, &reports.left, &sources.left);
+        assert!(
+            left.contains("(the gyros gave no axis: the joint moved too little"),
+            "{left}"
+        );
+        // No rates at all (a `.sto`, the live step): the orientations, as before.
+        let (_, none) = elbow_axes_with_rates(without_gaps(&moving), None);
+        assert_eq!(none, Sides::from_fn(|_| AxisSource::Orientations));
+        assert_eq!(
+            describe_elbow(Side::Left, &reports.left),
+            describe_elbow_from(Side::Left, &reports.left, &AxisSource::Orientations)
+        );
     }
 }
