@@ -38,6 +38,7 @@
 //! mounts minimally so that each sensor's axis lands on it.
 
 pub mod hinge;
+pub mod two_dof;
 
 use crate::kinematics::{JointVariables, forward};
 use crate::math;

@@ -187,7 +187,7 @@ impl RelativeAxisAccumulator {
 /// The unit eigenvector of the largest eigenvalue of a symmetric positive semi-definite 3×3
 /// matrix (power iteration from the column of largest norm, which is never orthogonal to
 /// it unless the matrix is zero).
-fn dominant_eigenvector(m: &Mat3) -> Vec3 {
+pub(crate) fn dominant_eigenvector(m: &Mat3) -> Vec3 {
     let mut v = (0..3)
         .map(|i| m.column(i).into_owned())
         .fold(
@@ -212,7 +212,7 @@ fn dominant_eigenvector(m: &Mat3) -> Vec3 {
 }
 
 /// Two unit vectors spanning the plane perpendicular to unit `j`.
-fn tangent_basis(j: &Vec3) -> (Vec3, Vec3) {
+pub(crate) fn tangent_basis(j: &Vec3) -> (Vec3, Vec3) {
     let seed = if math::abs(j.x) < 0.6 {
         Vec3::x()
     } else {
