@@ -4,7 +4,7 @@
 //! mounts, the default elbow axis) must come within 10 % (plus 0.2° / 0.2 cm for the
 //! noise-free case) of the solve given the true mounts and axis.
 
-mod support;
+use crate::support;
 use std::path::Path;
 use std::process::Command;
 use support::{solve_stderr as solve, workdir};

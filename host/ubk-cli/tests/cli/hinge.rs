@@ -2,7 +2,7 @@
 //! axes, their gyro, accelerometer and magnetometer signals computed exactly from the known
 //! orientation trajectory, plus white noise.
 
-mod support;
+use crate::support;
 use std::path::Path;
 use std::process::{Command, Output};
 use support::workdir;

@@ -1,7 +1,7 @@
 //! Every message survives encode → frame → decode, and frames have the documented sizes.
 #![allow(clippy::unwrap_used)] // tests may unwrap
 
-mod strategies;
+use crate::strategies;
 
 use proptest::prelude::*;
 use ubk_proto::*;

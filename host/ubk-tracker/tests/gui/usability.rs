@@ -9,7 +9,7 @@ use ubk_tracker::app::{Tab, TrackerApp};
 use ubk_tracker::session::Message;
 use ubk_tracker::settings::Settings;
 
-mod support;
+use crate::support;
 use support::{H, app, app_mut, harness};
 
 fn step_until(h: &mut H, secs: f64, what: &str, done: impl Fn(&TrackerApp) -> bool) {

@@ -1,7 +1,7 @@
 //! The streaming decoder against chunking, garbage and corruption.
 #![allow(clippy::unwrap_used)] // tests may unwrap
 
-mod strategies;
+use crate::strategies;
 
 use proptest::prelude::*;
 use strategies::{decode_chunked, stream};

@@ -5,7 +5,7 @@
 //! without, and `--save-model` must write them; a take without elbow motion falls back and
 //! says so; an uncalibrated recording says why the step did not run.
 
-mod support;
+use crate::support;
 use std::path::Path;
 use support::{solve_stderr as solve, workdir};
 use ubk_core::model::{BodyModel, Side};

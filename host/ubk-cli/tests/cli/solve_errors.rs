@@ -1,7 +1,7 @@
 //! `ubk solve` on bad input: it exits 1, prints one line `ubk: ...` naming the file at
 //! fault, and writes no output file. Recordings come from the simulator (no hardware).
 
-mod support;
+use crate::support;
 use std::path::Path;
 use std::process::Output;
 use std::sync::OnceLock;

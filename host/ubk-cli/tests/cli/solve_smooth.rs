@@ -1,7 +1,7 @@
 //! `ubk solve` smooths offline input by default; `--per-frame` gives exactly what the live
 //! pipeline (the library's per-frame solve, exported) gives, for `.sto` files and recordings.
 
-mod support;
+use crate::support;
 use support::{solve_ok as solve, workdir};
 use ubk_core::kinematics::{JointVariables, forward};
 use ubk_core::model::{BodyModel, Segment, SegmentMap, Sides};
