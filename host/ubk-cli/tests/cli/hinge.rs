@@ -228,7 +228,7 @@ fn the_axis_and_angle_of_random_hinges_are_recovered() {
 
 #[test]
 fn without_a_still_period_the_zero_is_the_first_sample() {
-    let dir = workdir("moving");
+    let dir = workdir("hinge_moving");
     let hinge = Hinge::random(9);
     // Both logs start 5 s in, mid-motion.
     let t0 = 5.0;

@@ -1,11 +1,12 @@
 //! What the command line's integration tests share: a fresh directory per test, running
-//! `ubk`, and `ubk solve`. Each test file is its own crate and uses part of it.
+//! `ubk`, and `ubk solve`. Each test executable uses part of it.
 #![allow(dead_code)]
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-/// A fresh, empty directory for the test `name` of the test file including this module.
+/// A fresh, empty directory for the test `name` of the test executable including this module
+/// (one name per test of the executable: the `cli` one holds several files' tests).
 pub fn workdir(name: &str) -> PathBuf {
     let dir = Path::new(env!("CARGO_TARGET_TMPDIR"))
         .join(env!("CARGO_CRATE_NAME"))

@@ -2,7 +2,6 @@
 //! file (one test executable). live_calibration stays its own (the test command runs it with
 //! the other real-time tests); board_calibration_tumble needs no simulator feature.
 
-
 mod reboot;
 mod replay_end;
 mod stream;

@@ -5,8 +5,8 @@
 #[path = "../support/mod.rs"]
 mod support;
 
+mod live_repaint;
+mod stream_ui;
 mod ui;
 mod usability;
-mod stream_ui;
 mod view3d;
-mod live_repaint;
