@@ -7,7 +7,7 @@
 //! the boards' raw stream takes the axes from the gyros, which a heading drifting at one
 //! board does not touch; one without says that it used the orientations.
 
-mod support;
+use crate::support;
 use std::path::Path;
 use support::{solve_stderr as solve, workdir};
 use ubk_core::model::{BodyModel, Segment, SegmentMap, Side};
