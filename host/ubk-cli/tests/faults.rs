@@ -15,7 +15,7 @@ use std::io::Read;
 use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
-use std::sync::{Mutex, MutexGuard, OnceLock};
+use std::sync::{Condvar, Mutex, OnceLock};
 use std::time::{Duration, Instant};
 use ubk_core::model::Segment;
 use ubk_host::capture::Capture;
@@ -26,13 +26,42 @@ use ubk_sim::pty::PtyPort;
 use ubk_sim::relay::{Relay, RelayFaults};
 use ubk_sim::rig::{PtyRig, RigConfig};
 
-/// Real-time boards need the CPU: one such test at a time.
-static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
+/// Real-time boards need the CPU: at most this many such tests at a time. Each streams six
+/// virtual boards at 200 Hz for a few seconds, and the slowest of them spend most of that
+/// waiting (connect timeouts, a stalled link): two side by side keep well inside the
+/// frame budget: the file ran in 43 s, against 72 s one at a time (2026-12-18, with the
+/// machine at load 2–3).
+const REAL_TIME_SLOTS: usize = 2;
 
-fn one_at_a_time() -> MutexGuard<'static, ()> {
-    ONE_AT_A_TIME
+/// The slots in use, and the signal that one was freed.
+static SLOTS_IN_USE: Mutex<usize> = Mutex::new(0);
+static SLOT_FREED: Condvar = Condvar::new();
+
+/// A real-time slot, held until dropped.
+struct RealTimeSlot;
+
+impl Drop for RealTimeSlot {
+    fn drop(&mut self) {
+        let mut used = SLOTS_IN_USE
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        *used -= 1;
+        SLOT_FREED.notify_one();
+    }
+}
+
+/// Waits for one of the [`REAL_TIME_SLOTS`].
+fn real_time_slot() -> RealTimeSlot {
+    let mut used = SLOTS_IN_USE
         .lock()
-        .unwrap_or_else(std::sync::PoisonError::into_inner)
+        .unwrap_or_else(std::sync::PoisonError::into_inner);
+    while *used >= REAL_TIME_SLOTS {
+        used = SLOT_FREED
+            .wait(used)
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
+    }
+    *used += 1;
+    RealTimeSlot
 }
 
 /// The boards' sample period, seconds (200 Hz).
@@ -731,14 +760,14 @@ fn check_reboot(tag: &str, take: &RebootTake, rebooted: &[usize]) {
 
 #[test]
 fn reboot_of_all_six_boards_mid_take_solves_as_the_records_after_it() {
-    let _serial = one_at_a_time();
+    let _slot = real_time_slot();
     let take = all_six_reboot_take().as_ref().unwrap();
     check_reboot("reboot-all", take, &[0, 1, 2, 3, 4, 5]);
 }
 
 #[test]
 fn reboot_of_one_board_mid_take_solves_as_the_records_after_it() {
-    let _serial = one_at_a_time();
+    let _slot = real_time_slot();
     let rebooted = [3]; // forearm_r
     let take = record_reboot_take("reboot-one-take", &rebooted).unwrap();
     check_reboot("reboot-one", &take, &rebooted);
@@ -746,7 +775,7 @@ fn reboot_of_one_board_mid_take_solves_as_the_records_after_it() {
 
 #[test]
 fn reboot_mid_take_keeps_time_in_the_bvh_export() {
-    let _serial = one_at_a_time();
+    let _slot = real_time_slot();
     let take = all_six_reboot_take().as_ref().unwrap();
     let dir = TempDir::new("reboot-bvh");
     let take_path = dir.join("take.ubkrec");
@@ -875,7 +904,7 @@ fn record_failure_on_silent_port(tag: &str, port: &Path) {
 
 #[test]
 fn record_on_a_port_that_never_sends_a_frame_fails_after_the_connect_timeout() {
-    let _serial = one_at_a_time();
+    let _slot = real_time_slot();
     let dir = TempDir::new("silent");
     let nobody = PtyPort::open(Some(&dir.join("nobody"))).unwrap();
     let relay = Relay::spawn(nobody.host_path(), &dir.join("relay"), 1).unwrap();
@@ -886,7 +915,7 @@ fn record_on_a_port_that_never_sends_a_frame_fails_after_the_connect_timeout() {
 
 #[test]
 fn record_on_a_stalled_port_fails_after_the_connect_timeout() {
-    let _serial = one_at_a_time();
+    let _slot = real_time_slot();
     let dir = TempDir::new("stalled");
     let rig = PtyRig::spawn(
         RigConfig::realistic(MotionScript::ArmStill, 3),
@@ -902,7 +931,7 @@ fn record_on_a_stalled_port_fails_after_the_connect_timeout() {
 
 #[test]
 fn record_to_an_existing_output_fails_before_calibrating() {
-    let _serial = one_at_a_time();
+    let _slot = real_time_slot();
     let dir = TempDir::new("out-exists");
     let rig = PtyRig::spawn(
         RigConfig::realistic(MotionScript::ArmStill, 4),
@@ -944,7 +973,7 @@ fn record_to_an_existing_output_fails_before_calibrating() {
 
 #[test]
 fn record_of_zero_seconds_fails() {
-    let _serial = one_at_a_time();
+    let _slot = real_time_slot();
     let dir = TempDir::new("zero-secs");
     let port = PtyPort::open(Some(&dir.join("board"))).unwrap();
     let out = dir.join("x.ubkrec");
@@ -968,7 +997,7 @@ fn record_of_zero_seconds_fails() {
 
 #[test]
 fn record_on_a_full_disk_fails_naming_the_file_and_keeps_what_it_wrote() {
-    let _serial = one_at_a_time();
+    let _slot = real_time_slot();
     let dir = TempDir::new("disk-full");
     let rig = PtyRig::spawn(
         RigConfig::realistic(MotionScript::Random { seed: 3 }, 5),
@@ -1021,7 +1050,7 @@ fn record_on_a_full_disk_fails_naming_the_file_and_keeps_what_it_wrote() {
 
 #[test]
 fn lost_hellos_on_a_lossy_link_are_asked_again() {
-    let _serial = one_at_a_time();
+    let _slot = real_time_slot();
     let dir = TempDir::new("lost-hello");
     let rig = PtyRig::spawn(
         RigConfig::realistic(MotionScript::Random { seed: 5 }, 6),
@@ -1082,7 +1111,7 @@ fn lost_hellos_on_a_lossy_link_are_asked_again() {
 
 #[test]
 fn stale_bytes_from_before_a_second_record_are_not_solved() {
-    let _serial = one_at_a_time();
+    let _slot = real_time_slot();
     let dir = TempDir::new("stale");
     let mut config = RigConfig::realistic(MotionScript::Random { seed: 8 }, 7);
     config.link = LinkFaultConfig::PERFECT;
@@ -1150,7 +1179,7 @@ fn rig_ports(ports: &[String]) -> Vec<PathBuf> {
 
 #[test]
 fn corrupted_bytes_are_counted_as_crc_or_framing_errors() {
-    let _serial = one_at_a_time();
+    let _slot = real_time_slot();
     let dir = TempDir::new("corrupt");
     let rig = PtyRig::spawn(
         RigConfig::realistic(MotionScript::Random { seed: 9 }, 8),
@@ -1194,7 +1223,7 @@ fn corrupted_bytes_are_counted_as_crc_or_framing_errors() {
 
 #[test]
 fn a_two_second_stall_is_counted_as_about_400_lost_samples() {
-    let _serial = one_at_a_time();
+    let _slot = real_time_slot();
     let dir = TempDir::new("stall");
     let rig = PtyRig::spawn(
         RigConfig::realistic(MotionScript::Random { seed: 10 }, 9),
