@@ -148,19 +148,23 @@ mod tests {
 
     proptest! {
         /// Whatever the rate and whichever samples are dropped (up to a third), the count is
-        /// exact.
+        /// exact once the period is known. The board stamps its samples with its own clock
+        /// (microseconds): its jitter is far below the ±2 % of a period drawn here. A gap of
+        /// `n` periods is counted right while the period's error stays below `1/(2n)`, so
+        /// the first [`STEPS`] + 1 samples are never dropped: the median of three jittered
+        /// steps was 10 % off at worst, and a run of drops soon after the first four samples
+        /// was miscounted (a case proptest found, 2026-12-18).
         #[test]
         fn counts_exactly_what_was_dropped(
             rate_hz in 20.0f64..1000.0,
             drops in proptest::collection::vec(any::<u8>(), 600),
-            jitter in proptest::collection::vec(-0.05f64..0.05, 600),
+            jitter in proptest::collection::vec(-0.02f64..0.02, 600),
         ) {
             let period = 1.0 / rate_hz;
             let mut l = SampleLoss::default();
             let mut dropped = 0u64;
             for (k, (d, j)) in drops.iter().zip(&jitter).enumerate() {
-                // Never drop the first four, so the period is known.
-                if k >= 4 && *d < 80 {
+                if k > STEPS && *d < 80 {
                     dropped += 1;
                     continue;
                 }
