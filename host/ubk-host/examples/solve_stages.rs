@@ -1,0 +1,111 @@
+//! The stages of `ubk bench solve`'s `.sto` measurement, one by one: reading the file,
+//! parsing it, solving every row per frame on one thread, writing the CSV export.
+//!
+//! ```text
+//! cargo run --release -p ubk-host --example solve_stages [frames] [keep_dir]
+//! ```
+//!
+//! The `.sto` is the bench's own (`ubk-eval`'s `bench_solve::sto_text`: the simulator's
+//! random script 1 through non-trivial mounts, 1° of white noise, nine decimals), so the
+//! stages cost here what they cost there; no accuracy part, so that a profiler
+//! (`valgrind --tool=callgrind`) can run it on a few thousand frames. With `keep_dir`, the
+//! `.sto` and the CSV are written there and kept (to compare the bytes two builds write).
+
+use std::path::PathBuf;
+use std::time::Instant;
+use ubk_core::kinematics::forward;
+use ubk_core::model::{BodyModel, Segment, SegmentMap};
+use ubk_core::so3;
+use ubk_core::types::{Quat, Vec3};
+use ubk_host::export::{export_file, write_csv};
+use ubk_host::offline::solve_rows;
+use ubk_host::sto::{UpAxis, default_sto_column, read_sto};
+use ubk_sim::motion::{Motion, MotionScript};
+use ubk_sim::rng::SimRng;
+
+/// The bench's non-trivial sensor mounts.
+fn mounts() -> SegmentMap<Quat> {
+    SegmentMap::from_fn(|s| {
+        let i = s.index() as f64;
+        so3::exp_quat(&Vec3::new(0.3 * i - 0.7, 0.5 - 0.2 * i, 0.9 * (i - 2.5)))
+    })
+}
+
+/// The bench's `.sto`: `frames` rows at 100 Hz (y up) of the random script with 1° of noise.
+fn sto_text(model: &BodyModel, frames: usize) -> String {
+    let motion = Motion::new(MotionScript::Random { seed: 1 });
+    let mut rng = SimRng::new(5);
+    let y_from_z = so3::exp_quat(&Vec3::new(-std::f64::consts::FRAC_PI_2, 0.0, 0.0));
+    let columns: Vec<&str> = Segment::ALL
+        .iter()
+        .map(|s| default_sto_column(*s))
+        .collect();
+    let mut text = format!(
+        "DataRate=100.000000\nDataType=Quaternion\nversion=3\nOpenSimVersion=4.4\nendheader\ntime\t{}\n",
+        columns.join("\t")
+    );
+    for k in 0..frames {
+        let t = k as f64 / 100.0;
+        let p = motion.pose_at(t);
+        let pose = forward(model, &p.world_from_pelvis, &p.joints);
+        text.push_str(&format!("{t:.5}"));
+        for s in Segment::ALL {
+            let w = y_from_z
+                * model.world_from_sensor(s, &pose.world_from_segment[s])
+                * so3::exp_quat(&rng.normal3(1f64.to_radians()));
+            text.push_str(&format!("\t{:.9},{:.9},{:.9},{:.9}", w.w, w.i, w.j, w.k));
+        }
+        text.push('\n');
+    }
+    text
+}
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let mut args = std::env::args().skip(1);
+    let frames: usize = args
+        .next()
+        .map(|a| a.parse())
+        .transpose()?
+        .unwrap_or(30_000);
+    let keep = args.next().map(PathBuf::from);
+    let model = BodyModel::from_height(1.75)?.with_mounts(mounts());
+    let dir = keep.clone().unwrap_or_else(|| {
+        std::env::temp_dir().join(format!("ubk-solve-stages-{}", std::process::id()))
+    });
+    std::fs::create_dir_all(&dir)?;
+    let sto_path = dir.join("take.sto");
+    let csv_path = dir.join("out.csv");
+    std::fs::write(&sto_path, sto_text(&model, frames))?;
+    let names = SegmentMap::from_fn(|s| default_sto_column(s).to_string());
+    let mut best = [f64::INFINITY; 5];
+    let mut memory = Vec::new();
+    for _ in 0..3 {
+        let t0 = Instant::now();
+        let text = std::fs::read_to_string(&sto_path)?;
+        let t1 = Instant::now();
+        let rows = read_sto(&text, &names, UpAxis::Y)?;
+        let t2 = Instant::now();
+        let (solved, _) = solve_rows(&rows, &model, None, &mut |_| {});
+        let t3 = Instant::now();
+        export_file(&csv_path, &solved, &model, &mut |_| {})?;
+        let t4 = Instant::now();
+        // The same CSV into memory: the export's formatting without the file system's part.
+        memory.clear();
+        write_csv(&mut memory, &solved, &mut |_| {})?;
+        let t5 = Instant::now();
+        let n = solved.len().max(1) as f64;
+        let stages = [(t0, t1), (t1, t2), (t2, t3), (t3, t4), (t4, t5)];
+        for (b, (a, z)) in best.iter_mut().zip(stages) {
+            *b = b.min(1e6 * (z - a).as_secs_f64() / n);
+        }
+    }
+    let total: f64 = best[..4].iter().sum();
+    println!(
+        "µs/frame (best of 3 per stage): read {:.3}  parse {:.3}  solve {:.3}  export {:.3}  sum {:.3}  (CSV into memory {:.3})",
+        best[0], best[1], best[2], best[3], total, best[4]
+    );
+    if keep.is_none() {
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+    Ok(())
+}
