@@ -165,13 +165,98 @@ fn push_scaled(buf: &mut Vec<u8>, mut n: u64, decimals: usize) {
 /// How many bytes [`Rows`] gathers before handing them to its writer.
 const BLOCK_BYTES: usize = 64 * 1024;
 
+/// The room a cell is written into in place ([`fixed_in_place`]): a sign, at most eight
+/// digits before the point, the point and an eight-byte store of the fraction's digits
+/// (18 bytes), rounded up.
+const CELL_ROOM: usize = 32;
+
+/// The magnitudes `|value · 10^d|` [`fixed_in_place`] rounds itself: below 2^51, adding
+/// [`ROUNDING_BIAS`] lands in `[2^52, 2^53)`, where the `f64`s are exactly the integers.
+const IN_PLACE_LIMIT: f64 = 2_251_799_813_685_248.0;
+
+/// 2^52: `fl(p + 2^52)` is `2^52` plus `p` rounded to an integer (ties to even), and its
+/// bits minus this one's are that integer.
+const ROUNDING_BIAS: f64 = 4_503_599_627_370_496.0;
+
+/// `value` with `D` (1 to 8) decimals written at the start of `room`, the same bytes as
+/// [`push_fixed`] (so as `format!("{value:.D$}")`), and their count; `None`, with nothing
+/// meant to be kept, for a tie, a magnitude of [`IN_PLACE_LIMIT`] or more, a value not
+/// finite, or a whole part of more than eight digits (the caller then formats the cell the
+/// general way).
+///
+/// The same rounding as [`push_fixed`] (see there why it is exact), done without a float to
+/// integer conversion: `m = fl(p + 2^52)` holds `r`, the integer nearest `p` (a tie rounded
+/// to even), in its low bits; `p − r` is exact (Sterbenz), so `|p − r| = 1/2` finds every
+/// tie, left to the general path as there. Written into a buffer of known room with
+/// fixed-offset stores: the sign byte is always stored and only counted when negative, and
+/// the fraction is one eight-byte store.
+#[inline(always)]
+fn fixed_in_place<const D: u32>(room: &mut [u8; CELL_ROOM], value: f64) -> Option<usize> {
+    const { assert!(D >= 1 && D <= 8) };
+    let p = value.abs() * POW10[D as usize];
+    // False for NaN and infinities too.
+    if !(p < IN_PLACE_LIMIT) {
+        return None;
+    }
+    let biased = p + ROUNDING_BIAS;
+    if (p - (biased - ROUNDING_BIAS)).abs() == 0.5 {
+        return None;
+    }
+    let n = biased.to_bits() - ROUNDING_BIAS.to_bits();
+    let unit = 10u64.pow(D);
+    let whole = n / unit;
+    // Below 10^D ≤ 10^8.
+    let fraction = (n - whole * unit) as u32;
+    room[0] = b'-';
+    let mut at = usize::from(value.is_sign_negative());
+    match whole {
+        0..=9 => {
+            room[at] = b'0' + whole as u8;
+            at += 1;
+        }
+        10..=99 => {
+            let i = 2 * whole as usize;
+            room[at..at + 2].copy_from_slice(&PAIRS[i..i + 2]);
+            at += 2;
+        }
+        100..=99_999_999 => {
+            // The eight digits, their leading zeros shifted out.
+            let digits = 3
+                + usize::from(whole >= 1_000)
+                + usize::from(whole >= 10_000)
+                + usize::from(whole >= 100_000)
+                + usize::from(whole >= 1_000_000)
+                + usize::from(whole >= 10_000_000);
+            let word = eight_digits(whole as u32) >> (8 * (8 - digits));
+            room[at..at + 8].copy_from_slice(&word.to_le_bytes());
+            at += digits;
+        }
+        _ => return None,
+    }
+    room[at] = b'.';
+    at += 1;
+    // The fraction's eight digits begin with 8 − D zeros: drop them, store eight bytes,
+    // count the first D.
+    let word = eight_digits(fraction) >> (8 * (8 - D));
+    room[at..at + 8].copy_from_slice(&word.to_le_bytes());
+    Some(at + D as usize)
+}
+
 /// Rows of an export, gathered in one reused buffer and written in blocks of about
 /// [`BLOCK_BYTES`]: no allocation per row or cell, and few calls into the writer (which may
 /// be a caller's unbuffered one).
+///
+/// The buffer is kept longer than its text, the rest zeros: numbers are written in place
+/// into the room after the text ([`fixed_in_place`]), with no capacity check per byte.
 pub(super) struct Rows<'a> {
     out: &'a mut dyn Write,
-    /// The text not yet written; the row being built is at its end.
-    pub(super) buf: Vec<u8>,
+    /// `buf[..at]` is the text not yet written (the row being built at its end); the bytes
+    /// after it are room to write into, at least [`CELL_ROOM`] of them.
+    buf: Vec<u8>,
+    /// The end of the text in `buf`.
+    at: usize,
+    /// The few cells formatted the general way go through here.
+    slow: Vec<u8>,
 }
 
 impl<'a> Rows<'a> {
@@ -179,40 +264,109 @@ impl<'a> Rows<'a> {
     pub(super) fn new(out: &'a mut dyn Write) -> Self {
         Self {
             out,
-            buf: Vec::with_capacity(BLOCK_BYTES + 4096),
+            buf: vec![0; BLOCK_BYTES + 4096],
+            at: 0,
+            slow: Vec::new(),
         }
     }
 
-    /// Appends `value` with `decimals` (see [`push_fixed`]).
+    /// The text gathered and not yet written.
+    #[cfg(test)]
+    pub(super) fn pending(&self) -> &[u8] {
+        &self.buf[..self.at]
+    }
+
+    /// Makes room for `n` more bytes after the text (a row longer than the buffer's slack).
+    #[cold]
+    fn grow(&mut self, n: usize) {
+        let len = (self.at + n).max(2 * self.buf.len());
+        self.buf.resize(len, 0);
+    }
+
+    /// The [`CELL_ROOM`] bytes after the text.
+    #[inline(always)]
+    fn room(&mut self) -> Option<&mut [u8; CELL_ROOM]> {
+        if self.buf.len() - self.at < CELL_ROOM {
+            self.grow(CELL_ROOM);
+        }
+        let room = self.buf.get_mut(self.at..)?;
+        room.first_chunk_mut::<CELL_ROOM>()
+    }
+
+    /// Appends `value` with `decimals`: the same bytes as [`push_fixed`] (and so as
+    /// `format!("{value:.decimals$}")`), written in place for the exports' decimal counts.
+    /// Always inlined: the exports pass constant decimals, so the `match` goes away.
+    #[inline(always)]
     pub(super) fn fixed(&mut self, value: f64, decimals: usize) {
-        push_fixed(&mut self.buf, value, decimals);
+        let used = self.room().and_then(|room| match decimals {
+            3 => fixed_in_place::<3>(room, value),
+            4 => fixed_in_place::<4>(room, value),
+            5 => fixed_in_place::<5>(room, value),
+            6 => fixed_in_place::<6>(room, value),
+            8 => fixed_in_place::<8>(room, value),
+            _ => None,
+        });
+        match used {
+            Some(n) => self.at += n,
+            None => self.fixed_general(value, decimals),
+        }
+    }
+
+    /// [`Rows::fixed`] through [`push_fixed`]: other decimal counts, ties, large values and
+    /// values that are not finite.
+    #[cold]
+    fn fixed_general(&mut self, value: f64, decimals: usize) {
+        let mut slow = std::mem::take(&mut self.slow);
+        slow.clear();
+        push_fixed(&mut slow, value, decimals);
+        self.bytes(&slow);
+        self.slow = slow;
+    }
+
+    /// Appends `bytes` as they are.
+    fn bytes(&mut self, bytes: &[u8]) {
+        if self.buf.len() - self.at < bytes.len() + CELL_ROOM {
+            self.grow(bytes.len() + CELL_ROOM);
+        }
+        if let Some(room) = self.buf.get_mut(self.at..self.at + bytes.len()) {
+            room.copy_from_slice(bytes);
+            self.at += bytes.len();
+        }
     }
 
     /// Appends `text` as it is.
     pub(super) fn text(&mut self, text: &str) {
-        self.buf.extend_from_slice(text.as_bytes());
+        self.bytes(text.as_bytes());
     }
 
     /// Appends one byte (a separator).
+    #[inline]
     pub(super) fn byte(&mut self, byte: u8) {
-        self.buf.push(byte);
+        if let Some(room) = self.room() {
+            room[0] = byte;
+            self.at += 1;
+        }
     }
 
     /// Ends the row with a newline, and writes the gathered rows once there are many.
     pub(super) fn end_row(&mut self) -> std::io::Result<()> {
-        self.buf.push(b'\n');
-        if self.buf.len() >= BLOCK_BYTES {
-            self.out.write_all(&self.buf)?;
-            self.buf.clear();
+        self.byte(b'\n');
+        if self.at >= BLOCK_BYTES {
+            self.flush()?;
         }
+        Ok(())
+    }
+
+    /// Writes the gathered text.
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.out.write_all(&self.buf[..self.at])?;
+        self.at = 0;
         Ok(())
     }
 
     /// Writes what is left.
     pub(super) fn finish(mut self) -> std::io::Result<()> {
-        self.out.write_all(&self.buf)?;
-        self.buf.clear();
-        Ok(())
+        self.flush()
     }
 }
 
@@ -221,10 +375,18 @@ mod tests {
     use super::*;
     use proptest::prelude::*;
 
+    /// `value` through [`Rows::fixed`] (in place where it can) and through [`push_fixed`]:
+    /// both must give the same text.
     fn fixed(value: f64, decimals: usize) -> String {
         let mut buf = Vec::new();
         push_fixed(&mut buf, value, decimals);
-        String::from_utf8(buf).unwrap()
+        let pushed = String::from_utf8(buf).unwrap();
+        let mut out = Vec::new();
+        let mut rows = Rows::new(&mut out);
+        rows.fixed(value, decimals);
+        let in_place = String::from_utf8(rows.pending().to_vec()).unwrap();
+        assert_eq!(in_place, pushed, "{value:e} with {decimals} decimals");
+        pushed
     }
 
     fn assert_as_std(value: f64, decimals: usize) {
@@ -233,6 +395,84 @@ mod tests {
             format!("{value:.decimals$}"),
             "{value:e} with {decimals} decimals"
         );
+    }
+
+    #[test]
+    fn carries_into_the_whole_part_and_every_whole_length_are_as_the_standard_library() {
+        // 0.9999995 and its kin round up into the next whole number (or not, on either side
+        // of the tie); whole parts of one to ten digits take each branch of the in-place
+        // writer, the last two its fallback.
+        for decimals in [3, 4, 5, 6, 8] {
+            let half_ulp = 0.5 / POW10[decimals];
+            for whole in [0.0, 9.0, 99.0, 999.0, 9_999.0, 99_999_999.0, 999_999_999.0] {
+                let edge = whole + 1.0 - half_ulp;
+                let mut below = edge;
+                let mut above = edge;
+                for _ in 0..3 {
+                    for v in [below, above, -below, -above] {
+                        assert_as_std(v, decimals);
+                    }
+                    below = below.next_down();
+                    above = above.next_up();
+                }
+            }
+            let mut whole = 1.0;
+            for _ in 0..12 {
+                for v in [whole, whole + 0.123_456_789, whole * 7.654_321] {
+                    assert_as_std(v, decimals);
+                    assert_as_std(-v, decimals);
+                }
+                whole *= 10.0;
+            }
+        }
+        // Around the magnitude the in-place writer rounds itself up to, for each count.
+        for decimals in [3, 4, 5, 6, 8] {
+            let limit = IN_PLACE_LIMIT / POW10[decimals];
+            let mut below = limit;
+            let mut above = limit;
+            for _ in 0..3 {
+                for v in [below, above, -below, -above] {
+                    assert_as_std(v, decimals);
+                }
+                below = below.next_down();
+                above = above.next_up();
+            }
+        }
+        for v in [
+            0.9999995,
+            0.999_999_5,
+            9.999_999_5,
+            0.999_5,
+            0.000_000_05,
+            0.999_999_995,
+        ] {
+            for decimals in 0..=9 {
+                assert_as_std(v, decimals);
+                assert_as_std(-v, decimals);
+            }
+        }
+    }
+
+    #[test]
+    fn a_row_longer_than_the_buffer_slack_is_written_whole() {
+        let mut out = Vec::new();
+        let mut rows = Rows::new(&mut out);
+        let mut expected = String::new();
+        // One row of about 200 kB, with cells of every kind, then a short one.
+        for i in 0..20_000 {
+            let v = f64::from(i) * -1.234_567_1;
+            rows.fixed(v, 6);
+            rows.byte(b',');
+            rows.text("ab");
+            rows.fixed(f64::NAN, 3);
+            expected.push_str(&format!("{v:.6},ab{:.3}", f64::NAN));
+        }
+        rows.end_row().unwrap();
+        rows.fixed(0.5, 3);
+        rows.end_row().unwrap();
+        rows.finish().unwrap();
+        expected.push_str("\n0.500\n");
+        assert_eq!(String::from_utf8(out).unwrap(), expected);
     }
 
     #[test]
@@ -327,6 +567,18 @@ mod tests {
             v in -2000.0f64..2000.0,
             decimals in 0usize..=9,
         ) {
+            prop_assert_eq!(fixed(v, decimals), format!("{v:.decimals$}"));
+        }
+
+        #[test]
+        fn values_of_any_magnitude_and_sign_are_as_the_standard_library(
+            mantissa in -1.0f64..1.0,
+            exponent in -14i32..=14,
+            decimals in prop::sample::select(vec![3usize, 4, 5, 6, 8]),
+        ) {
+            // Log-uniform magnitudes from tiny (every digit zero, -0.000 for negatives) to
+            // huge (past the in-place writer's eight whole digits).
+            let v = mantissa * 10f64.powi(exponent);
             prop_assert_eq!(fixed(v, decimals), format!("{v:.decimals$}"));
         }
     }
