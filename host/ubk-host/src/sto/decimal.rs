@@ -40,6 +40,10 @@ pub(super) fn fast(bytes: &[u8]) -> Option<f64> {
 /// the end): the number and the bytes it took. Any other byte that is not part of a plain
 /// decimal gives `None`, as in [`fast`]. A row is read in one pass this way, without
 /// cutting it into cells first.
+///
+/// Where a run of digits starts (the number's first digit, the first after the point), eight
+/// bytes that are all digits are taken at once ([`eight_digits`]); the mantissa, the digit
+/// and decimal counts, and so the result, are those of reading them one by one.
 pub(super) fn fast_prefix(bytes: &[u8]) -> Option<(f64, usize)> {
     let (negative, start) = match bytes.first() {
         Some(b'-') => (true, 1),
@@ -50,7 +54,31 @@ pub(super) fn fast_prefix(bytes: &[u8]) -> Option<(f64, usize)> {
     let mut decimals = 0usize;
     let mut point = false;
     let mut used = start;
-    for &b in &bytes[start..] {
+    // True where a run of digits may start: eight at once are tried there.
+    let mut run_start = true;
+    loop {
+        if run_start {
+            run_start = false;
+            if let Some(value) = bytes
+                .get(used..)
+                .and_then(|rest| rest.first_chunk::<8>())
+                .and_then(|chunk| eight_digits(u64::from_le_bytes(*chunk)))
+            {
+                digits += 8;
+                if digits > MAX_DIGITS {
+                    return None;
+                }
+                // At most 19 digits so far: below 10^19 < 2^64.
+                mantissa = mantissa * 100_000_000 + u64::from(value);
+                if point {
+                    decimals += 8;
+                }
+                used += 8;
+            }
+        }
+        let Some(&b) = bytes.get(used) else {
+            break;
+        };
         match b {
             b'0'..=b'9' => {
                 digits += 1;
@@ -62,7 +90,10 @@ pub(super) fn fast_prefix(bytes: &[u8]) -> Option<(f64, usize)> {
                     decimals += 1;
                 }
             }
-            b'.' if !point => point = true,
+            b'.' if !point => {
+                point = true;
+                run_start = true;
+            }
             b',' | b'\t' => break,
             _ => return None,
         }
@@ -73,6 +104,27 @@ pub(super) fn fast_prefix(bytes: &[u8]) -> Option<(f64, usize)> {
     }
     let magnitude = mantissa as f64 / *POW10.get(decimals)?;
     Some((if negative { -magnitude } else { magnitude }, used))
+}
+
+/// The number written by eight ASCII digits, the first in the low byte of `chunk` (as
+/// `u64::from_le_bytes` reads them), or `None` if any byte is not a digit.
+///
+/// SIMD within a register: a byte is a digit when its high nibble is 3 and adding 6 leaves
+/// it 3 (`0x30..=0x39`); then neighbouring lanes are merged, digit pairs (`10a + b`, bytes),
+/// pairs of pairs (`100p + q`, 16-bit lanes), then the two halves (`10⁴h + l`), each lane
+/// wide enough for its merged value, so no carry reaches the next lane.
+#[inline(always)]
+fn eight_digits(chunk: u64) -> Option<u32> {
+    const HIGH: u64 = 0xF0F0_F0F0_F0F0_F0F0;
+    const ZEROS: u64 = 0x3030_3030_3030_3030;
+    if chunk & HIGH != ZEROS || chunk.wrapping_add(0x0606_0606_0606_0606) & HIGH != ZEROS {
+        return None;
+    }
+    let d = chunk - ZEROS;
+    let pairs = (d.wrapping_mul(10) + (d >> 8)) & 0x00FF_00FF_00FF_00FF;
+    let quads = (pairs.wrapping_mul(100) + (pairs >> 16)) & 0x0000_FFFF_0000_FFFF;
+    // Below 10^8 < 2^32.
+    Some((quads.wrapping_mul(10_000) + (quads >> 32)) as u32)
 }
 
 #[cfg(test)]
@@ -151,8 +203,111 @@ mod tests {
         }
     }
 
+    /// [`fast_prefix`] as it was before digits were taken eight at a time: one byte at a
+    /// time, the reference the fast path must agree with.
+    fn prefix_bytewise(bytes: &[u8]) -> Option<(f64, usize)> {
+        let (negative, start) = match bytes.first() {
+            Some(b'-') => (true, 1),
+            _ => (false, 0),
+        };
+        let mut mantissa: u64 = 0;
+        let mut digits = 0usize;
+        let mut decimals = 0usize;
+        let mut point = false;
+        let mut used = start;
+        for &b in &bytes[start..] {
+            match b {
+                b'0'..=b'9' => {
+                    digits += 1;
+                    if digits > MAX_DIGITS {
+                        return None;
+                    }
+                    mantissa = mantissa * 10 + u64::from(b - b'0');
+                    if point {
+                        decimals += 1;
+                    }
+                }
+                b'.' if !point => point = true,
+                b',' | b'\t' => break,
+                _ => return None,
+            }
+            used += 1;
+        }
+        if digits == 0 || mantissa > MAX_EXACT {
+            return None;
+        }
+        let magnitude = mantissa as f64 / *POW10.get(decimals)?;
+        Some((if negative { -magnitude } else { magnitude }, used))
+    }
+
+    fn assert_as_bytewise(cell: &[u8]) {
+        let bits = |r: Option<(f64, usize)>| r.map(|(v, used)| (v.to_bits(), used));
+        assert_eq!(
+            bits(fast_prefix(cell)),
+            bits(prefix_bytewise(cell)),
+            "{:?}",
+            String::from_utf8_lossy(cell)
+        );
+    }
+
+    #[test]
+    fn eight_digits_read_every_digit_and_refuse_every_other_byte() {
+        let word = |text: &[u8; 8]| u64::from_le_bytes(*text);
+        let mut x = 0u32;
+        while x < 100_000_000 {
+            let text = format!("{x:08}");
+            let chunk: [u8; 8] = text.as_bytes().try_into().unwrap();
+            assert_eq!(eight_digits(word(&chunk)), Some(x), "{text}");
+            x += 7_919;
+        }
+        assert_eq!(eight_digits(word(b"99999999")), Some(99_999_999));
+        assert_eq!(eight_digits(word(b"00000000")), Some(0));
+        // Any byte that is not a digit, in any place, refuses the chunk.
+        for place in 0..8 {
+            for b in (0..=255u8).filter(|b| !b.is_ascii_digit()) {
+                let mut chunk = *b"12345678";
+                chunk[place] = b;
+                assert_eq!(eight_digits(word(&chunk)), None, "{chunk:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn runs_of_every_length_read_as_one_byte_at_a_time() {
+        let digits = "1234567890123456789012345";
+        for int in 0..=21 {
+            for frac in 0..=21 {
+                for end in ["", ",", "\t", ",5", "x"] {
+                    let cell = format!("{}.{}{end}", &digits[..int], &digits[..frac]);
+                    assert_as_bytewise(cell.as_bytes());
+                    assert_as_bytewise(format!("-{cell}").as_bytes());
+                }
+                let cell = format!("{}{}", &digits[..int], &digits[..frac]);
+                assert_as_bytewise(cell.as_bytes());
+            }
+        }
+    }
+
     proptest! {
         #![proptest_config(ProptestConfig::with_cases(20_000))]
+
+        #[test]
+        fn any_prefix_reads_as_one_byte_at_a_time(cell in "-?[0-9]{0,21}(\\.[0-9]{0,23})?([,\t][-0-9.,]{0,12}|[ex+]?)") {
+            assert_as_bytewise(cell.as_bytes());
+        }
+
+        #[test]
+        fn any_nine_decimal_component_reads_as_str_parse(v in -1.0f64..=1.0, decimals in 0usize..=12) {
+            // The cells OpenSense and ubk write, and their neighbours in length.
+            let cell = format!("{v:.decimals$}");
+            let std = cell.parse::<f64>().ok().map(f64::to_bits);
+            prop_assert_eq!(parse(&cell).map(f64::to_bits), std, "{}", cell);
+            let row = format!("{cell},0.5");
+            prop_assert_eq!(
+                fast_prefix(row.as_bytes()).map(|(v, used)| (v.to_bits(), used)),
+                std.map(|b| (b, cell.len()))
+            );
+        }
 
         #[test]
         fn any_float_as_printed_reads_back_as_str_parse(bits in any::<u64>(), decimals in 0usize..=17) {
