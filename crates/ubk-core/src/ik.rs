@@ -217,6 +217,48 @@ impl IkSolution {
     }
 }
 
+/// The joint part of an [`IkSolution`]: everything but the wrists, for a caller that runs
+/// the forward kinematics itself ([`IkSolver::solve_checked`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[non_exhaustive]
+pub struct JointSolution {
+    /// The eleven joint variables.
+    pub joints: JointVariables,
+    /// Per sensor, the angle between the model's and the measured segment orientation,
+    /// rad. Pelvis and torso are exact by construction (0).
+    pub residual_rad: SegmentMap<f64>,
+    /// Per arm: iterations and flags.
+    pub arms: Sides<ArmStatus>,
+    /// Iterations of both arms together.
+    pub iterations: u16,
+}
+
+impl JointSolution {
+    /// Both arms converged.
+    pub fn converged(&self) -> bool {
+        self.arms.right.converged && self.arms.left.converged
+    }
+}
+
+/// A body model that passed [`BodyModel::validate`], for solving many frames with one
+/// model: [`IkSolver::solve_checked`] takes it and skips the per-frame check that
+/// [`IkSolver::solve`] makes.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CheckedModel(BodyModel);
+
+impl CheckedModel {
+    /// `model`, if it is valid ([`BodyModel::validate`]).
+    pub fn new(model: &BodyModel) -> Result<Self, IkError> {
+        model.validate()?;
+        Ok(Self(*model))
+    }
+
+    /// The model.
+    pub fn model(&self) -> &BodyModel {
+        &self.0
+    }
+}
+
 /// The per-frame solver: holds the configuration and the previous solution for warm starts.
 #[derive(Debug, Clone)]
 pub struct IkSolver {
@@ -301,6 +343,22 @@ impl IkSolver {
         self.warm = Some(sol.joints);
         Ok(sol)
     }
+
+    /// [`IkSolver::solve`] for a model checked once ([`CheckedModel`]), without the wrists:
+    /// the same joints, residuals and flags bit for bit, and the same warm start for the
+    /// next frame. For a caller that runs the forward kinematics of the solution itself
+    /// (the host's pipeline: every joint position, not only the wrists).
+    pub fn solve_checked(
+        &mut self,
+        model: &CheckedModel,
+        world_from_sensor: &SegmentMap<Quat>,
+    ) -> Result<JointSolution, IkError> {
+        let start = self.start();
+        let (sol, _) = solve_joints(model.model(), world_from_sensor, &start, &self.config)?;
+        self.before = self.warm;
+        self.warm = Some(sol.joints);
+        Ok(sol)
+    }
 }
 
 /// Solves one frame starting from `initial` (a non-finite `initial` is replaced by the neutral
@@ -312,6 +370,44 @@ pub fn solve_from(
     config: &IkConfig,
 ) -> Result<IkSolution, IkError> {
     model.validate()?;
+    let (sol, measured) = solve_joints(model, world_from_sensor, initial, config)?;
+    // §III.B: the wrists by forward kinematics from the measured torso and the solution.
+    let waist_in_world = measured.world_from_pelvis * model.waist_in_pelvis_m;
+    let wrists = Sides::from_fn(|side| {
+        kinematics::arm_pose(
+            model,
+            side,
+            &waist_in_world,
+            &measured.world_from_torso,
+            &sol.joints.shoulder[side],
+            sol.joints.elbow_rad[side],
+        )
+        .wrist_in_world_m
+    });
+    Ok(IkSolution {
+        joints: sol.joints,
+        residual_rad: sol.residual_rad,
+        arms: sol.arms,
+        iterations: sol.iterations,
+        wrist_in_world_m: wrists,
+    })
+}
+
+/// The measured pelvis and torso orientations a solve used (validated, normalized, through
+/// the mounts).
+struct MeasuredTrunk {
+    world_from_pelvis: Quat,
+    world_from_torso: Quat,
+}
+
+/// [`solve_from`] for a model already validated, without the wrists: the joints and the
+/// measured trunk orientations they were solved from.
+fn solve_joints(
+    model: &BodyModel,
+    world_from_sensor: &SegmentMap<Quat>,
+    initial: &JointVariables,
+    config: &IkConfig,
+) -> Result<(JointSolution, MeasuredTrunk), IkError> {
     let initial = if initial.is_finite() {
         *initial
     } else {
@@ -334,7 +430,6 @@ pub fn solve_from(
     let world_from_pelvis = &seg[Segment::Pelvis.index()];
     let world_from_torso = &seg[Segment::Torso.index()];
     let waist = solve_waist_mat(world_from_pelvis, world_from_torso);
-    let waist_in_world = seg_quat[Segment::Pelvis.index()] * model.waist_in_pelvis_m;
 
     let mut joints = JointVariables {
         waist,
@@ -342,8 +437,9 @@ pub fn solve_from(
     };
     let mut residual_rad = SegmentMap::splat(0.0);
     let mut arms = Sides::<ArmStatus>::default();
-    let mut wrists = Sides::<Vec3>::default();
     let torso_from_world = world_from_torso.transpose();
+    // Once for both arms.
+    let cos_lin = math::cos(config.lin_below_rad);
     for side in Side::ALL {
         let arm = &model.arms[side];
         let a_u = torso_from_world * seg[side.upper_arm().index()];
@@ -355,30 +451,26 @@ pub fn solve_from(
             &initial.shoulder[side],
             initial.elbow_rad[side],
             config,
+            cos_lin,
         );
         joints.shoulder[side] = sol.shoulder;
         joints.elbow_rad[side] = sol.elbow_rad;
         residual_rad[side.upper_arm()] = sol.residual_rad[0];
         residual_rad[side.forearm()] = sol.residual_rad[1];
         arms[side] = sol.status;
-        // §III.B: the wrist by forward kinematics from the measured torso and the solution.
-        wrists[side] = kinematics::arm_pose(
-            model,
-            side,
-            &waist_in_world,
-            &seg_quat[Segment::Torso.index()],
-            &sol.shoulder,
-            sol.elbow_rad,
-        )
-        .wrist_in_world_m;
     }
-    Ok(IkSolution {
-        joints,
-        residual_rad,
-        arms,
-        iterations: arms.right.iterations + arms.left.iterations,
-        wrist_in_world_m: wrists,
-    })
+    Ok((
+        JointSolution {
+            joints,
+            residual_rad,
+            arms,
+            iterations: arms.right.iterations + arms.left.iterations,
+        },
+        MeasuredTrunk {
+            world_from_pelvis: seg_quat[Segment::Pelvis.index()],
+            world_from_torso: seg_quat[Segment::Torso.index()],
+        },
+    ))
 }
 
 /// The waist in closed form, eq. (12): `q_w = log(world_from_pelvisᵀ · world_from_torso)`
@@ -415,6 +507,7 @@ pub fn solve_arm(
         &s0,
         e0,
         config,
+        math::cos(config.lin_below_rad),
     )
 }
 
@@ -502,6 +595,25 @@ fn wrap_angle(a: f64) -> f64 {
     r
 }
 
+/// How an arm's iteration ended.
+enum ArmExit {
+    /// Both residuals below the tolerance at the last evaluated iterate, whose `D_u`, `D_f`
+    /// these are.
+    Residual(Mat3, Mat3),
+    /// A step below the tolerance was taken: the residual angles after it (linear model).
+    Step([f64; 2]),
+    /// The iteration cap, or a step that is not finite: not converged.
+    Stopped,
+}
+
+/// `D_u = f_u⁻¹ A_u = Sᵀ A_u` and `D_f = f_f⁻¹ A_f = Eᵀ (Sᵀ A_f)` (eq. (9)) for
+/// `S = exp(q_s)`, `E = exp(q_e a)`: what the residuals of eq. (10) are read from.
+#[inline(always)]
+fn discrepancies(s: &Mat3, e: &Mat3, a_u: &Mat3, a_f: &Mat3) -> (Mat3, Mat3) {
+    let st = s.transpose();
+    (st * a_u, e.transpose() * (st * a_f))
+}
+
 fn solve_arm_mat(
     arm: &ArmModel,
     a_u: &Mat3,
@@ -509,41 +621,40 @@ fn solve_arm_mat(
     initial_shoulder: &Vec3,
     initial_elbow_rad: f64,
     config: &IkConfig,
+    cos_lin: f64,
 ) -> ArmSolution {
     let axis = arm.elbow_axis_in_upper_arm;
-    let cos_lin = math::cos(config.lin_below_rad);
     let mut q_s = wrap_rotvec(*initial_shoulder);
     let mut q_e = wrap_angle(initial_elbow_rad);
-    // The best evaluated iterate: (cost, q_s, q_e, D_u, D_f).
-    let mut best = (f64::INFINITY, q_s, q_e, Mat3::identity(), Mat3::identity());
+    // The best evaluated iterate: (cost, q_s, q_e). Its `D_u`, `D_f` are not kept: they are
+    // the current ones when the residual tolerance ends the loop, and recomputed (the same
+    // arithmetic, so the same bits) in the rare other case.
+    let mut best = (f64::INFINITY, q_s, q_e);
     let mut iterations: u16 = 0;
-    let mut converged = false;
-    let mut post_step_residual = None;
     let tol_r = config.residual_tolerance_rad;
-    loop {
+    let exit = loop {
         let (s, jr_inv) = so3::exp_and_right_jacobian_inv(&q_s);
         let e = *so3::exp_unit_axis(&axis, q_e).matrix();
-        let st = s.matrix().transpose();
-        let d_u = st * a_u;
-        let d_f = e.transpose() * (st * a_f);
+        let (d_u, d_f) = discrepancies(s.matrix(), &e, a_u, a_f);
         let (r_u, lin_u) = residual(&d_u, cos_lin);
         let (r_f, lin_f) = residual(&d_f, cos_lin);
         let cost = r_u.norm_squared() + r_f.norm_squared();
         if cost < best.0 {
-            best = (cost, q_s, q_e, d_u, d_f);
+            best = (cost, q_s, q_e);
         }
         if cost <= tol_r * tol_r {
-            converged = true;
-            break;
+            // Every earlier cost was above the tolerance: this iterate is the best.
+            best = (cost, q_s, q_e);
+            break ArmExit::Residual(d_u, d_f);
         }
         if iterations >= config.max_iterations {
-            break;
+            break ArmExit::Stopped;
         }
         let (xi, mut d_e) = body_step(&axis, &e, &r_u, &r_f);
         let mut d_s = jr_inv * xi;
         let step = math::sqrt(d_s.norm_squared() + d_e * d_e);
         if !step.is_finite() {
-            break;
+            break ArmExit::Stopped;
         }
         if step > config.max_step_rad {
             let k = config.max_step_rad / step;
@@ -559,20 +670,30 @@ fn solve_arm_mat(
             // Its residual is the linear model's, r − J δq, to O(|δq|²).
             let post_u = r_u - xi;
             let post_f = r_f - (e.transpose() * xi + axis * d_e);
-            converged = true;
-            best = (cost, next_s, next_e, Mat3::identity(), Mat3::identity());
-            post_step_residual = Some([
+            best = (cost, next_s, next_e);
+            break ArmExit::Step([
                 residual_angle(&post_u, lin_u),
                 residual_angle(&post_f, lin_f),
             ]);
-            break;
         }
         q_s = next_s;
         q_e = next_e;
-    }
-    let (_, q_s, q_e, d_u, d_f) = best;
-    let [res_u, res_f] =
-        post_step_residual.unwrap_or_else(|| [so3::angle_mat(&d_u), so3::angle_mat(&d_f)]);
+    };
+    let (_, q_s, q_e) = best;
+    let converged = !matches!(exit, ArmExit::Stopped);
+    let [res_u, res_f] = match exit {
+        ArmExit::Step(residuals) => residuals,
+        ArmExit::Residual(d_u, d_f) => [so3::angle_mat(&d_u), so3::angle_mat(&d_f)],
+        // No iterate was ever better than infinity (a cost that is not finite): as the
+        // identity discrepancies this used to keep.
+        ArmExit::Stopped if best.0 == f64::INFINITY => [0.0, 0.0],
+        ArmExit::Stopped => {
+            let (s, _) = so3::exp_and_right_jacobian_inv(&q_s);
+            let e = *so3::exp_unit_axis(&axis, q_e).matrix();
+            let (d_u, d_f) = discrepancies(s.matrix(), &e, a_u, a_f);
+            [so3::angle_mat(&d_u), so3::angle_mat(&d_f)]
+        }
+    };
     ArmSolution {
         shoulder: q_s,
         elbow_rad: q_e,

@@ -345,3 +345,76 @@ proptest! {
         }
     }
 }
+
+/// Sensor readings of random poses near `q` with noise on every sensor (so the residuals are
+/// not zero and the arms iterate), through random mounts.
+fn noisy_sensors(m: &BodyModel, q: &JointVariables, noise: &[Vec3; 6]) -> SegmentMap<Quat> {
+    let clean = sensors(m, &so3::exp_quat(&Vec3::new(0.1, -0.2, 0.7)), q);
+    SegmentMap::from_fn(|s| clean[s] * so3::exp_quat(&noise[s.index()]))
+}
+
+#[test]
+fn a_checked_model_is_refused_as_solve_refuses_it() {
+    let mut m = model();
+    m.arms.left.elbow_axis_in_upper_arm = Vec3::new(0.0, 2.0, 0.0);
+    let e = CheckedModel::new(&m).unwrap_err();
+    let s = sensors(&model(), &Quat::identity(), &JointVariables::ZERO);
+    assert_eq!(IkSolver::default().solve(&m, &s).unwrap_err(), e);
+    assert!(matches!(e, IkError::InvalidModel(_)));
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(128))]
+
+    #[test]
+    fn solve_checked_is_solve_bit_for_bit_over_a_take(
+        q in anatomical(),
+        mounts in mounts(),
+        noise in proptest::array::uniform6(rotvec(0.0, 0.05)),
+        dq in proptest::array::uniform11(-0.03..0.03f64),
+    ) {
+        // Frames moving along `dq`, so the warm start (and its extrapolation) is exercised.
+        let m = model().with_mounts(mounts);
+        let checked = CheckedModel::new(&m).unwrap();
+        let mut plain = IkSolver::default();
+        let mut fast = IkSolver::default();
+        for k in 0..6 {
+            let mut a = q.to_array();
+            for (x, d) in a.iter_mut().zip(dq) {
+                *x += d * k as f64;
+            }
+            let s = noisy_sensors(&m, &JointVariables::from_array(&a), &noise);
+            let expected = plain.solve(&m, &s).unwrap();
+            let got = fast.solve_checked(&checked, &s).unwrap();
+            prop_assert_eq!(got.joints, expected.joints);
+            prop_assert_eq!(got.residual_rad, expected.residual_rad);
+            prop_assert_eq!(got.arms, expected.arms);
+            prop_assert_eq!(got.iterations, expected.iterations);
+        }
+    }
+
+    #[test]
+    fn a_capped_or_converged_arm_reports_the_residual_of_the_iterate_it_returns(
+        q in anatomical(),
+        noise in proptest::array::uniform6(rotvec(0.0, 0.05)),
+        cap in 0u16..4,
+        side in prop_oneof![Just(Side::Right), Just(Side::Left)],
+    ) {
+        // Without a last short step the residuals are exact angles at the returned iterate
+        // (the best one evaluated, which may be an earlier one when the cap stops the
+        // iteration): recomputed here from the returned variables.
+        let m = model();
+        let s = noisy_sensors(&m, &q, &noise);
+        let config = IkConfig { max_iterations: cap, step_tolerance_rad: 0.0, ..IkConfig::default() };
+        let sol = solve_from(&m, &s, &JointVariables::ZERO, &config).unwrap();
+        let torso = m.world_from_segment(Segment::Torso, &s[Segment::Torso]);
+        let seg = |g: Segment| torso.inverse() * m.world_from_segment(g, &s[g]);
+        let upper = so3::exp_quat(&sol.joints.shoulder[side]);
+        let fore = upper * kinematics::elbow_rotation(&m, side, sol.joints.elbow_rad[side]);
+        let expected = [upper.angle_to(&seg(side.upper_arm())), fore.angle_to(&seg(side.forearm()))];
+        let got = [sol.residual_rad[side.upper_arm()], sol.residual_rad[side.forearm()]];
+        for (g, e) in got.iter().zip(expected) {
+            prop_assert!((g - e).abs() < 1e-9, "{got:?} vs {expected:?}");
+        }
+    }
+}
