@@ -7,7 +7,7 @@
 //! and the per-sensor residuals.
 
 use crate::confidence::{self, FrameQuality};
-use ubk_core::ik::IkSolver;
+use ubk_core::ik::{CheckedModel, IkError, IkSolver};
 use ubk_core::kinematics::{self, BodyPose, JointVariables};
 use ubk_core::model::{BodyModel, Segment, SegmentMap};
 use ubk_core::types::Quat;
@@ -81,6 +81,9 @@ impl Default for SensorStates {
 #[derive(Debug, Clone)]
 pub struct FrameSolver {
     model: BodyModel,
+    /// `model`, checked once for the IK (a model it cannot use refuses every frame, as a
+    /// per-frame check would).
+    checked: Result<CheckedModel, IkError>,
     /// The IK, with its warm start from the previous frames.
     ik: IkSolver,
     /// The last solved joint variables: what a refused frame shows.
@@ -96,6 +99,7 @@ impl FrameSolver {
     pub fn new(model: BodyModel) -> Self {
         Self {
             model,
+            checked: CheckedModel::new(&model),
             ik: IkSolver::default(),
             joints: JointVariables::ZERO,
             alignment: None,
@@ -117,6 +121,7 @@ impl FrameSolver {
     /// Replaces the model (e.g. with calibrated mounts).
     pub fn set_model(&mut self, model: BodyModel) {
         self.model = model;
+        self.checked = CheckedModel::new(&model);
     }
 
     /// Starts the next solve from the neutral pose.
@@ -152,7 +157,13 @@ impl FrameSolver {
         let mut residual_rad = SegmentMap::splat(0.0);
         let mut quality = FrameQuality::default();
         let mut refused = true;
-        match self.ik.solve(&self.model, world_from_sensor) {
+        // The IK's own wrists are not asked for: the forward kinematics below gives every
+        // joint position, the wrists included.
+        let solved = match &self.checked {
+            Ok(model) => self.ik.solve_checked(model, world_from_sensor),
+            Err(e) => Err(*e),
+        };
+        match solved {
             Ok(solution) if solution.joints.is_finite() => {
                 self.joints = solution.joints;
                 residual_rad = solution.residual_rad;
