@@ -12,7 +12,9 @@ use ubk_core::model::{Segment, SegmentMap, Side};
 use ubk_core::types::{Quat, Vec3};
 
 /// Appends `,value` with `decimals`, or `,` (an empty cell, read as missing) when the value
-/// is not presentable or not finite.
+/// is not presentable or not finite. Always inlined: every caller passes constant
+/// decimals, which [`Rows::fixed`] dispatches on.
+#[inline(always)]
 fn cell(row: &mut Rows<'_>, value: f64, decimals: usize, presentable: bool) {
     row.byte(b',');
     if presentable && value.is_finite() {
@@ -54,6 +56,7 @@ pub(super) fn header() -> Vec<String> {
 }
 
 /// Appends the three cells of a position.
+#[inline(always)]
 fn position(row: &mut Rows<'_>, p: &Vec3, presentable: bool) {
     for v in [p.x, p.y, p.z] {
         cell(row, v, 5, presentable);
