@@ -1,7 +1,7 @@
 //! The CSV export: every value ubk solves, one column each, the unit in every name.
 
 use super::grid::Grid;
-use super::hold::{ANGLE_DEPENDS_ON, Point, orientation_depends_on, presentable, validity_cells};
+use super::hold::{ANGLE_MASKS, Point, Presentable, orientation_depends_on, validity_cells};
 use super::text::Rows;
 use super::{
     CLINICAL_FULL_NAMES, ExportError, JOINT_NAMES, clinical_angles_full, continuous_wxyz, report,
@@ -16,9 +16,10 @@ use ubk_core::types::{Quat, Vec3};
 /// decimals, which [`Rows::fixed`] dispatches on.
 #[inline(always)]
 fn cell(row: &mut Rows<'_>, value: f64, decimals: usize, presentable: bool) {
-    row.byte(b',');
     if presentable && value.is_finite() {
-        row.fixed(value, decimals);
+        row.separated_fixed(b',', value, decimals);
+    } else {
+        row.byte(b',');
     }
 }
 
@@ -103,25 +104,29 @@ pub(super) fn write(
     for (i, slot) in grid.slots.iter().enumerate() {
         let f = slot.frame;
         row.fixed(slot.t_secs, 6);
-        let shown = ANGLE_DEPENDS_ON.map(|d| presentable(slot, d));
+        let ok = Presentable::of(slot);
+        let mut shown = [false; 11];
+        for (shown, mask) in shown.iter_mut().zip(ANGLE_MASKS) {
+            *shown = ok.all_of(mask);
+        }
         for (v, shown) in f.joints.to_array().into_iter().zip(shown) {
             cell(&mut row, v, 6, shown);
         }
         for (v, shown) in clinical_angles_full(f).into_iter().zip(shown) {
             cell(&mut row, v, 3, shown);
         }
-        let waist_shown = presentable(slot, Point::Waist.depends_on(Side::Right));
+        let waist_shown = ok.all(Point::Waist.depends_on(Side::Right));
         let waist = point_in_world_m(&f.pose, Point::Waist, Side::Right);
         position(&mut row, &waist, waist_shown);
         for point in Point::SIDED {
             for side in Side::ALL {
                 let p = point_in_world_m(&f.pose, point, side);
-                position(&mut row, &p, presentable(slot, point.depends_on(side)));
+                position(&mut row, &p, ok.all(point.depends_on(side)));
             }
         }
         for s in Segment::ALL {
             let q = continuous_wxyz(&f.pose.world_from_segment[s], &mut last_quat[s]);
-            let shown = presentable(slot, orientation_depends_on(s));
+            let shown = ok.all(orientation_depends_on(s));
             for v in q {
                 cell(&mut row, v, 8, shown);
             }

@@ -106,10 +106,59 @@ impl Point {
 /// True when no segment in `depends_on` has been held longer than [`MAX_HOLD_SECS`] at
 /// `slot`: its values may be presented as data.
 pub(super) fn presentable(slot: &GridFrame<'_>, depends_on: &[Segment]) -> bool {
-    depends_on
-        .iter()
-        .all(|s| slot.held_secs[*s] <= MAX_HOLD_SECS + HOLD_SLACK_SECS)
+    Presentable::of(slot).all(depends_on)
 }
+
+/// Which segments of one slot have not been held longer than [`MAX_HOLD_SECS`], as one bit
+/// per segment: found once per row, then [`presentable`] for each group of cells is a test
+/// of a few bits (a constant mask once inlined with a constant `depends_on`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) struct Presentable(u8);
+
+impl Presentable {
+    /// The segments of `slot` whose values may be presented.
+    pub(super) fn of(slot: &GridFrame<'_>) -> Self {
+        let mut bits = 0u8;
+        for (s, held) in slot.held_secs.iter() {
+            bits |= u8::from(*held <= MAX_HOLD_SECS + HOLD_SLACK_SECS) << s.index();
+        }
+        Self(bits)
+    }
+
+    /// True when every segment of `depends_on` may be presented: [`presentable`].
+    #[inline(always)]
+    pub(super) fn all(self, depends_on: &[Segment]) -> bool {
+        self.all_of(mask_of(depends_on))
+    }
+
+    /// [`Presentable::all`] for the segments of a [`mask_of`].
+    #[inline(always)]
+    pub(super) fn all_of(self, mask: u8) -> bool {
+        self.0 & mask == mask
+    }
+}
+
+/// The segments of `depends_on` as the bits of [`Presentable`].
+pub(super) const fn mask_of(depends_on: &[Segment]) -> u8 {
+    let mut mask = 0u8;
+    let mut i = 0;
+    while i < depends_on.len() {
+        mask |= 1 << depends_on[i].index();
+        i += 1;
+    }
+    mask
+}
+
+/// [`ANGLE_DEPENDS_ON`] as masks ([`mask_of`]).
+pub(super) const ANGLE_MASKS: [u8; 11] = {
+    let mut masks = [0u8; 11];
+    let mut i = 0;
+    while i < 11 {
+        masks[i] = mask_of(ANGLE_DEPENDS_ON[i]);
+        i += 1;
+    }
+    masks
+};
 
 /// Appends the validity cells of `slot` to `row`, each after `separator`: `valid` (every
 /// segment), then one per segment in [`Segment::ALL`] order.
@@ -117,5 +166,76 @@ pub(super) fn validity_cells(row: &mut Rows<'_>, slot: &GridFrame<'_>, separator
     for v in std::iter::once(slot.all_valid()).chain(slot.valid.0) {
         row.byte(separator);
         row.byte(if v { b'1' } else { b'0' });
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::pipeline::BodyFrame;
+    use proptest::prelude::*;
+    use ubk_core::kinematics::{JointVariables, forward};
+    use ubk_core::model::{BodyModel, SegmentMap};
+    use ubk_core::types::Quat;
+
+    /// [`presentable`] as it was, one segment at a time: the reference for the bits.
+    fn presentable_per_segment(slot: &GridFrame<'_>, depends_on: &[Segment]) -> bool {
+        depends_on
+            .iter()
+            .all(|s| slot.held_secs[*s] <= MAX_HOLD_SECS + HOLD_SLACK_SECS)
+    }
+
+    fn held() -> impl Strategy<Value = f64> {
+        prop_oneof![
+            Just(0.0),
+            Just(MAX_HOLD_SECS),
+            Just(MAX_HOLD_SECS + HOLD_SLACK_SECS),
+            Just((MAX_HOLD_SECS + HOLD_SLACK_SECS).next_up()),
+            Just(f64::INFINITY),
+            Just(f64::NAN),
+            0.0..2.0f64,
+        ]
+    }
+
+    proptest! {
+        #[test]
+        fn the_bits_say_what_each_segment_says(
+            held_secs in proptest::array::uniform6(held()),
+            picks in proptest::collection::vec(0usize..6, 0..6),
+        ) {
+            let model = BodyModel::from_height(1.75).unwrap();
+            let joints = JointVariables::ZERO;
+            let frame = BodyFrame {
+                t_secs: 0.0,
+                joints,
+                pose: forward(&model, &Quat::identity(), &joints),
+                residual_rad: SegmentMap::splat(0.0),
+                gaps: SegmentMap::splat(false),
+                mag_disturbed: SegmentMap::splat(false),
+                quality: Default::default(),
+                rest: SegmentMap::splat(false),
+                refused: false,
+            };
+            let slot = GridFrame {
+                t_secs: 0.0,
+                frame: &frame,
+                filled: false,
+                valid: SegmentMap::splat(true),
+                held_secs: SegmentMap(held_secs),
+            };
+            let depends_on: Vec<Segment> = picks.iter().map(|&i| Segment::ALL[i]).collect();
+            prop_assert_eq!(presentable(&slot, &depends_on), presentable_per_segment(&slot, &depends_on));
+            for d in ANGLE_DEPENDS_ON.iter().chain(&RAJAGOPAL_DEPENDS_ON) {
+                prop_assert_eq!(presentable(&slot, d), presentable_per_segment(&slot, d));
+            }
+            let ok = Presentable::of(&slot);
+            for (mask, d) in ANGLE_MASKS.iter().zip(ANGLE_DEPENDS_ON) {
+                prop_assert_eq!(ok.all_of(*mask), presentable_per_segment(&slot, d));
+            }
+            for s in Segment::ALL {
+                let d = orientation_depends_on(s);
+                prop_assert_eq!(presentable(&slot, d), presentable_per_segment(&slot, d));
+            }
+        }
     }
 }

@@ -165,9 +165,9 @@ fn push_scaled(buf: &mut Vec<u8>, mut n: u64, decimals: usize) {
 /// How many bytes [`Rows`] gathers before handing them to its writer.
 const BLOCK_BYTES: usize = 64 * 1024;
 
-/// The room a cell is written into in place ([`fixed_in_place`]): a sign, at most eight
-/// digits before the point, the point and an eight-byte store of the fraction's digits
-/// (18 bytes), rounded up.
+/// The room a cell is written into in place ([`fixed_in_place`]): a separator, a sign, at
+/// most eight digits before the point, the point and an eight-byte store of the fraction's
+/// digits (19 bytes), rounded up.
 const CELL_ROOM: usize = 32;
 
 /// The magnitudes `|value · 10^d|` [`fixed_in_place`] rounds itself: below 2^51, adding
@@ -191,7 +191,14 @@ const ROUNDING_BIAS: f64 = 4_503_599_627_370_496.0;
 /// fixed-offset stores: the sign byte is always stored and only counted when negative, and
 /// the fraction is one eight-byte store.
 #[inline(always)]
-fn fixed_in_place<const D: u32>(room: &mut [u8; CELL_ROOM], value: f64) -> Option<usize> {
+///
+/// With `lead` 1, the number starts at `room[1]` (`room[0]` holds a separator the caller
+/// wrote) and the count includes it.
+fn fixed_in_place<const D: u32>(
+    room: &mut [u8; CELL_ROOM],
+    value: f64,
+    lead: usize,
+) -> Option<usize> {
     const { assert!(D >= 1 && D <= 8) };
     let p = value.abs() * POW10[D as usize];
     // False for NaN and infinities too.
@@ -207,8 +214,8 @@ fn fixed_in_place<const D: u32>(room: &mut [u8; CELL_ROOM], value: f64) -> Optio
     let whole = n / unit;
     // Below 10^D ≤ 10^8.
     let fraction = (n - whole * unit) as u32;
-    room[0] = b'-';
-    let mut at = usize::from(value.is_sign_negative());
+    room[lead] = b'-';
+    let mut at = lead + usize::from(value.is_sign_negative());
     match whole {
         0..=9 => {
             room[at] = b'0' + whole as u8;
@@ -298,17 +305,43 @@ impl<'a> Rows<'a> {
     /// Always inlined: the exports pass constant decimals, so the `match` goes away.
     #[inline(always)]
     pub(super) fn fixed(&mut self, value: f64, decimals: usize) {
-        let used = self.room().and_then(|room| match decimals {
-            3 => fixed_in_place::<3>(room, value),
-            4 => fixed_in_place::<4>(room, value),
-            5 => fixed_in_place::<5>(room, value),
-            6 => fixed_in_place::<6>(room, value),
-            8 => fixed_in_place::<8>(room, value),
-            _ => None,
-        });
+        self.fixed_after(None, value, decimals);
+    }
+
+    /// [`Rows::byte`] then [`Rows::fixed`]: a separator and a number, with one check of the
+    /// room.
+    #[inline(always)]
+    pub(super) fn separated_fixed(&mut self, separator: u8, value: f64, decimals: usize) {
+        self.fixed_after(Some(separator), value, decimals);
+    }
+
+    #[inline(always)]
+    fn fixed_after(&mut self, separator: Option<u8>, value: f64, decimals: usize) {
+        let lead = usize::from(separator.is_some());
+        let used = match self.room() {
+            Some(room) => {
+                if let Some(b) = separator {
+                    room[0] = b;
+                }
+                match decimals {
+                    3 => fixed_in_place::<3>(room, value, lead),
+                    4 => fixed_in_place::<4>(room, value, lead),
+                    5 => fixed_in_place::<5>(room, value, lead),
+                    6 => fixed_in_place::<6>(room, value, lead),
+                    8 => fixed_in_place::<8>(room, value, lead),
+                    _ => None,
+                }
+            }
+            None => None,
+        };
         match used {
             Some(n) => self.at += n,
-            None => self.fixed_general(value, decimals),
+            None => {
+                if let Some(b) = separator {
+                    self.byte(b);
+                }
+                self.fixed_general(value, decimals);
+            }
         }
     }
 
@@ -384,8 +417,13 @@ mod tests {
         let mut out = Vec::new();
         let mut rows = Rows::new(&mut out);
         rows.fixed(value, decimals);
+        rows.separated_fixed(b',', value, decimals);
         let in_place = String::from_utf8(rows.pending().to_vec()).unwrap();
-        assert_eq!(in_place, pushed, "{value:e} with {decimals} decimals");
+        assert_eq!(
+            in_place,
+            format!("{pushed},{pushed}"),
+            "{value:e} with {decimals} decimals"
+        );
         pushed
     }
 
