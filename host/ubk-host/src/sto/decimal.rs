@@ -41,69 +41,88 @@ pub(super) fn fast(bytes: &[u8]) -> Option<f64> {
 /// decimal gives `None`, as in [`fast`]. A row is read in one pass this way, without
 /// cutting it into cells first.
 ///
-/// Where a run of digits starts (the number's first digit, the first after the point), eight
-/// bytes that are all digits are taken at once ([`eight_digits`]); the mantissa, the digit
-/// and decimal counts, and so the result, are those of reading them one by one.
+/// The cell is read as its two runs of digits, before and after the point
+/// ([`digit_run`]); the mantissa, the digit and decimal counts, and so the result, are those
+/// of reading it one byte at a time.
+#[inline]
 pub(super) fn fast_prefix(bytes: &[u8]) -> Option<(f64, usize)> {
     let (negative, start) = match bytes.first() {
         Some(b'-') => (true, 1),
         _ => (false, 0),
     };
-    let mut mantissa: u64 = 0;
-    let mut digits = 0usize;
-    let mut decimals = 0usize;
-    let mut point = false;
-    let mut used = start;
-    // True where a run of digits may start: eight at once are tried there.
-    let mut run_start = true;
-    loop {
-        if run_start {
-            run_start = false;
-            if let Some(value) = bytes
-                .get(used..)
-                .and_then(|rest| rest.first_chunk::<8>())
-                .and_then(|chunk| eight_digits(u64::from_le_bytes(*chunk)))
-            {
-                digits += 8;
-                if digits > MAX_DIGITS {
-                    return None;
-                }
-                // At most 19 digits so far: below 10^19 < 2^64.
-                mantissa = mantissa * 100_000_000 + u64::from(value);
-                if point {
-                    decimals += 8;
-                }
-                used += 8;
-            }
-        }
-        let Some(&b) = bytes.get(used) else {
-            break;
-        };
-        match b {
-            b'0'..=b'9' => {
-                digits += 1;
-                if digits > MAX_DIGITS {
-                    return None;
-                }
-                mantissa = mantissa * 10 + u64::from(b - b'0');
-                if point {
-                    decimals += 1;
-                }
-            }
-            b'.' if !point => {
-                point = true;
-                run_start = true;
-            }
-            b',' | b'\t' => break,
-            _ => return None,
-        }
-        used += 1;
+    let mut run = digit_run(bytes, Run::new(start))?;
+    let mut decimals = 0;
+    if bytes.get(run.end) == Some(&b'.') {
+        let whole_digits = run.digits;
+        run = digit_run(
+            bytes,
+            Run {
+                end: run.end + 1,
+                ..run
+            },
+        )?;
+        decimals = run.digits - whole_digits;
     }
-    if digits == 0 || mantissa > MAX_EXACT {
+    // The cell ends here: at a separator or the end, else it is not a plain decimal (a
+    // second point, an exponent, a space, ...).
+    if !matches!(bytes.get(run.end), None | Some(b',' | b'\t')) {
         return None;
     }
-    let magnitude = mantissa as f64 / *POW10.get(decimals)?;
-    Some((if negative { -magnitude } else { magnitude }, used))
+    if run.digits == 0 || run.mantissa > MAX_EXACT {
+        return None;
+    }
+    let magnitude = run.mantissa as f64 / *POW10.get(decimals)?;
+    Some((if negative { -magnitude } else { magnitude }, run.end))
+}
+
+/// The digits of a cell read so far.
+#[derive(Debug, Clone, Copy)]
+struct Run {
+    /// Their value.
+    mantissa: u64,
+    /// How many (at most [`MAX_DIGITS`]).
+    digits: usize,
+    /// Where the next byte is.
+    end: usize,
+}
+
+impl Run {
+    /// No digit yet, the next byte at `end`.
+    fn new(end: usize) -> Self {
+        Self {
+            mantissa: 0,
+            digits: 0,
+            end,
+        }
+    }
+}
+
+/// `run` extended by the digits from `run.end` on (none, possibly), eight at a time while
+/// eight are there ([`eight_digits`]), then one by one; `None` past [`MAX_DIGITS`].
+#[inline(always)]
+fn digit_run(bytes: &[u8], mut run: Run) -> Option<Run> {
+    while let Some(value) = bytes
+        .get(run.end..)
+        .and_then(|rest| rest.first_chunk::<8>())
+        .and_then(|chunk| eight_digits(u64::from_le_bytes(*chunk)))
+    {
+        run.digits += 8;
+        if run.digits > MAX_DIGITS {
+            return None;
+        }
+        // At most 19 digits so far: below 10^19 < 2^64.
+        run.mantissa = run.mantissa * 100_000_000 + u64::from(value);
+        run.end += 8;
+    }
+    while let Some(&b) = bytes.get(run.end).filter(|b| b.is_ascii_digit()) {
+        run.digits += 1;
+        if run.digits > MAX_DIGITS {
+            return None;
+        }
+        run.mantissa = run.mantissa * 10 + u64::from(b - b'0');
+        run.end += 1;
+    }
+    Some(run)
 }
 
 /// The number written by eight ASCII digits, the first in the low byte of `chunk` (as
