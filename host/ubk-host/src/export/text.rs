@@ -357,7 +357,8 @@ impl<'a> Rows<'a> {
     }
 
     /// Appends `bytes` as they are.
-    fn bytes(&mut self, bytes: &[u8]) {
+    #[inline]
+    pub(super) fn bytes(&mut self, bytes: &[u8]) {
         if self.buf.len() - self.at < bytes.len() + CELL_ROOM {
             self.grow(bytes.len() + CELL_ROOM);
         }
