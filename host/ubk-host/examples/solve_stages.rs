@@ -9,7 +9,9 @@
 //! random script 1 through non-trivial mounts, 1° of white noise, nine decimals), so the
 //! stages cost here what they cost there; no accuracy part, so that a profiler
 //! (`valgrind --tool=callgrind`) can run it on a few thousand frames. With `keep_dir`, the
-//! `.sto` and the CSV are written there and kept (to compare the bytes two builds write).
+//! `.sto`, the CSV and `joints.bin` (every frame's eleven joint variables, the bits of each
+//! `f64` little-endian) are written there and kept, to compare what two builds solve and
+//! write.
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -79,6 +81,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let names = SegmentMap::from_fn(|s| default_sto_column(s).to_string());
     let mut best = [f64::INFINITY; 5];
     let mut memory = Vec::new();
+    let mut joints = Vec::new();
     for _ in 0..3 {
         let t0 = Instant::now();
         let text = std::fs::read_to_string(&sto_path)?;
@@ -93,6 +96,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         memory.clear();
         write_csv(&mut memory, &solved, &mut |_| {})?;
         let t5 = Instant::now();
+        joints = solved
+            .iter()
+            .flat_map(|f| f.joints.to_array())
+            .flat_map(f64::to_le_bytes)
+            .collect();
         let n = solved.len().max(1) as f64;
         let stages = [(t0, t1), (t1, t2), (t2, t3), (t3, t4), (t4, t5)];
         for (b, (a, z)) in best.iter_mut().zip(stages) {
@@ -104,7 +112,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         "µs/frame (best of 3 per stage): read {:.3}  parse {:.3}  solve {:.3}  export {:.3}  sum {:.3}  (CSV into memory {:.3})",
         best[0], best[1], best[2], best[3], total, best[4]
     );
-    if keep.is_none() {
+    if keep.is_some() {
+        std::fs::write(dir.join("joints.bin"), &joints)?;
+    } else {
         let _ = std::fs::remove_dir_all(&dir);
     }
     Ok(())
