@@ -202,7 +202,8 @@ fn fixed_in_place<const D: u32>(
     const { assert!(D >= 1 && D <= 8) };
     let p = value.abs() * POW10[D as usize];
     // False for NaN and infinities too.
-    if !(p < IN_PLACE_LIMIT) {
+    let in_range = p < IN_PLACE_LIMIT;
+    if !in_range {
         return None;
     }
     let biased = p + ROUNDING_BIAS;
