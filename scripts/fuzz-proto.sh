@@ -21,8 +21,11 @@ fi
 # Its own target dir, so fuzz builds (sanitizer flags) never invalidate the host builds.
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$root/target}/fuzz"
 mkdir -p corpus/decoder
-echo "==> fuzz: build the decoder target (nightly, with the sanitizer)"
-cargo +nightly fuzz build decoder
+# No AddressSanitizer: ubk-proto forbids unsafe code, so its decoder cannot make the memory
+# errors ASan finds (panics and overflows are caught without it). Without it the build takes
+# half the CPU (33 s against 66 s, 2026-12-18) and the fuzzer tries more inputs per second.
+echo "==> fuzz: build the decoder target (nightly, coverage-guided, no sanitizer)"
+cargo +nightly fuzz build --sanitizer none decoder
 # scripts/test-all.sh builds this in the background while the host's tests run, and holds
 # the timed run back until its real-time tests are over (a run frozen half way would be cut
 # short: the time limit is wall clock).
@@ -31,5 +34,5 @@ if [ -n "${UBK_FUZZ_RUN_GATE:-}" ]; then
     while [ ! -e "$UBK_FUZZ_RUN_GATE" ]; do sleep 1; done
 fi
 echo "==> fuzz: run for $seconds s"
-cargo +nightly fuzz run decoder corpus/decoder -- \
+cargo +nightly fuzz run --sanitizer none decoder corpus/decoder -- \
     -max_total_time="$seconds" -max_len=4096 -print_final_stats=1

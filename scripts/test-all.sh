@@ -89,9 +89,9 @@ report() {
   printf '  %-72s %8s\n' "total" "$(secs "$total")"
 }
 
-# Jobs that need none of the host's tests (the boards' release builds, the no_std gate, the
-# docs, the fuzzer, ubk-host without the simulator) run as two background jobs at low CPU priority, beside each other and the
-# QEMU test, after the host's real-time tests are done. Each job writes its lines, stamped, to its own log;
+# Jobs that need none of the host's tests (the boards' release builds, the docs, ubk-host
+# without the simulator, the fuzzer) run as two background jobs at low CPU priority, beside
+# the host's test build and tests. Each job writes its lines, stamped, to its own log;
 # bg_wait prints the log and books the job and its "==> " sub-steps in the table. A job runs
 # without the clippy wrapper set below: the firmware, the fuzzer and the docs have their own
 # target directories, and the wrapper would only lint (or rebuild) them a second time.
@@ -229,40 +229,25 @@ export -f gate_wait
 # The jobs start before the host's test build, at idle priority: they use the cores it
 # leaves idle, and are frozen while the real-time tests on ptys run (run beside those, even
 # niced, they made tests/faults.rs lose frames and fail now and then).
-# The no_std gate checks (cargo check) the shared crates alone for the Cortex-M3, with
-# ubk-core's default features off; the boards' release builds compile and link them too.
+# The shared crates' no_std build is the boards' release build: firmware/Cargo.toml takes
+# ubk-core with its default features off (libm only), ubk-proto and ubk-drivers with none,
+# for the Cortex-M3, which is what a separate `cargo check` of them did (20 s of CPU) until
+# 2026-12-18.
 # `ubk bench firmware` runs QEMU under an instruction-counting plugin: its figures are
 # instruction counts, which the job's low priority does not change.
-# The docs go with the firmware: measured, the firmware job took 73 s and the fuzz job with
-# the docs 200 s (fuzz build 54 s, run 61 s, docs 85 s), so the whole run waited on the
-# second job alone. Run after the real-time tests, as they were before 2026-12-18, the two
-# jobs made the clean-clone run 13.8 min (the firmware job 264 s, the fuzz job 219 s, after
-# a 436 s test build).
-bg_start "firmware: boards (format, clippy, release builds, sizes), no_std gate, M3 cost; docs" \
+# ubk-host without its simulator feature: the workspace's builds unify the feature on (the
+# tracker and the CLI turn it on), so only this check builds the library, its tests and
+# examples without ubk-sim. It runs in the docs' target directory, whose dependencies it
+# shares (both are check builds): 40 s of CPU there, 54 s in a directory of its own.
+# The jobs' CPU, measured alone (2026-12-18): boards 38 s, docs 174 s, the fuzz build 33 s
+# and its run 60 s. Nearly all of it runs after the test build, which leaves the cores
+# idle only in its last minute.
+bg_start "firmware: boards (format, clippy, release builds, sizes), M3 cost; docs; ubk-host without the simulator" \
   bash -c '
     set -euo pipefail
     bash firmware/scripts/ci.sh boards
-    echo "==> no_std gate: the shared crates for the Cortex-M3"
-    CARGO_TARGET_DIR="$1/no-std-gate" cargo check --locked -p ubk-core \
-      --no-default-features --features libm --target thumbv7m-none-eabi
-    CARGO_TARGET_DIR="$1/no-std-gate" cargo check --locked -p ubk-proto -p ubk-drivers \
-      --target thumbv7m-none-eabi
     echo "==> docs: cargo doc, warnings are errors"
     RUSTDOCFLAGS="-D warnings" CARGO_TARGET_DIR="$1/ci-doc" cargo doc --workspace --no-deps --locked
-    echo "==> firmware: waits for the host test build (the M3 cost runs its ubk)"
-    gate_wait "$2/test-build-done"
-    UBK_BIN="$1/debug/ubk" bash firmware/scripts/ci.sh bench
-  ' _ "$target_dir" "$gates"
-# ubk-host without its simulator feature goes with the fuzzer: the workspace's builds above
-# unify the feature on (the tracker and the CLI turn it on), so only this one builds the
-# library, its tests and examples without ubk-sim; checked (clippy), not built, in its own
-# target directory: 53 s of CPU (76 s wall, niced, with the machine's load at 3–4). Measured
-# before it, the fuzz job ended 68 s before the firmware's (123 s and 191 s), so the run
-# need not wait for it.
-bg_start "fuzz (ubk-proto decoder, 60 s, nightly); ubk-host without the simulator" \
-  bash -c '
-    set -euo pipefail
-    UBK_FUZZ_RUN_GATE="$2/realtime-done" bash scripts/fuzz-proto.sh 60
     echo "==> ubk-host without the simulator feature: no ubk-sim among its dependencies, clippy"
     tree=$(cargo tree --locked -p ubk-host -e normal --no-default-features)
     if grep -q "ubk-sim" <<<"$tree"; then
@@ -270,8 +255,16 @@ bg_start "fuzz (ubk-proto decoder, 60 s, nightly); ubk-host without the simulato
       echo "$tree" >&2
       exit 1
     fi
-    CARGO_TARGET_DIR="$1/no-simulator" cargo clippy --locked -p ubk-host \
+    CARGO_TARGET_DIR="$1/ci-doc" cargo clippy --locked -p ubk-host \
       --no-default-features --all-targets -- -D warnings
+    echo "==> firmware: waits for the host test build (the M3 cost runs its ubk)"
+    gate_wait "$2/test-build-done"
+    UBK_BIN="$1/debug/ubk" bash firmware/scripts/ci.sh bench
+  ' _ "$target_dir" "$gates"
+bg_start "fuzz (ubk-proto decoder, 60 s, nightly)" \
+  bash -c '
+    set -euo pipefail
+    UBK_FUZZ_RUN_GATE="$2/realtime-done" bash scripts/fuzz-proto.sh 60
   ' _ "$target_dir" "$gates"
 
 step "clippy and the test build (host workspace, warnings are errors)"
