@@ -76,7 +76,7 @@
 //! Our own implementation of the idea (after Laidig, Lehmann, Bégin and Seel 2019, who
 //! treat two-axis joints in general).
 
-use super::hinge::{HingeError, MIN_PAIRS, dominant_eigenvector, tangent_basis};
+use super::hinge::{HingeAxes, HingeError, MIN_PAIRS, dominant_eigenvector, tangent_basis};
 use crate::math;
 use crate::so3;
 use crate::types::{Mat3, Quat, Vec3};
@@ -128,6 +128,24 @@ impl TwoDofAxes {
     /// estimate: [`TwoDofAxes::turned_share`] at least [`MIN_PRONATION_SHARE`].
     pub fn pronation_observed(&self) -> bool {
         self.turned_share() >= MIN_PRONATION_SHARE
+    }
+
+    /// The one-axis joint a hinge model (one without pronation) takes from this fit: the
+    /// flexion axis in A, and `axis_in_b`, the caller's choice of it in B (the flexion axis
+    /// seen from B turns with the pronation angle), signed so that
+    /// `a_from_b · axis_in_b` is near `flexion_in_a`. The quality figure is this fit's
+    /// [`TwoDofAxes::residual_ratio`], the samples its own, and the on-axis figure the RMS
+    /// flexion rate (rad/s, as for the rate form of [`super::hinge`]): the one-axis
+    /// estimate's own figures would count the pronation as off-axis motion, and it may have
+    /// refused the take for it.
+    pub fn flexion_hinge(&self, axis_in_b: Vec3) -> HingeAxes {
+        HingeAxes {
+            axis_in_a: self.flexion_in_a,
+            axis_in_b,
+            samples: self.samples,
+            on_axis_rms_rad: self.flexion_rms_rad_s,
+            off_axis_ratio: self.residual_ratio,
+        }
     }
 }
 
