@@ -31,10 +31,10 @@ mod raw_rates;
 
 pub use functional::{
     AxisSource, ElbowHeading, ElbowReport, FunctionalOutcome, HeadingKept,
-    MAX_ELBOW_HEADING_CORRECTION_RAD, apply_elbow_axes, describe_elbow, describe_elbow_from,
-    describe_heading, elbow_axes, elbow_axes_with_rates, functional_calibration,
-    functional_calibration_with_rates, functional_elbows, functional_elbows_with_gaps,
-    functional_elbows_with_rates, without_gaps,
+    MAX_ELBOW_HEADING_CORRECTION_RAD, Pronation, apply_elbow_axes, describe_elbow,
+    describe_elbow_from, describe_heading, elbow_axes, elbow_axes_with_rates,
+    functional_calibration, functional_calibration_with_rates, functional_elbows,
+    functional_elbows_with_gaps, functional_elbows_with_rates, without_gaps,
 };
 pub use raw_rates::{MAX_RATE_PAIRS, RateSample, SegmentRates, paired_rates, raw_rates};
 use ubk_core::calib::{self, Heading, StaticPose};

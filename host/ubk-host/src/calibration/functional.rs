@@ -41,12 +41,56 @@
 //! gyros for every arm whose two boards recorded them, and falls back on the orientations
 //! where the gyro estimate fails (too little motion, not a hinge); [`AxisSource`] says which
 //! was used.
+//!
+//! # A forearm that turns too
+//!
+//! A real forearm pronates and supinates while the elbow bends: the forearm's sensor turns
+//! with the radius about the forearm's long axis as well, and the one-axis estimate tilts
+//! towards that axis (by 5–10° for ±20–45° of turn in the tests below) or, for a larger
+//! turn, refuses the take as not a hinge. So the orientation form also runs the two-axis fit
+//! ([`ubk_core::calib::two_dof`]: flexion axis fixed in the upper-arm sensor, pronation axis
+//! fixed in the forearm sensor) on the same gap-free frames, and where its residuals say the
+//! forearm turned ([`TwoDofAxes::pronation_observed`]) the flexion axis is the fit's; the
+//! report then gives the pronation axis ([`Pronation`]). Where they say it did not, the
+//! one-axis estimate is used as it was, to the bit.
+//!
+//! The fit needs the relative rate at each sample. A central difference of neighbouring
+//! frames would read the orientations' per-sample noise as rate (1° of white noise at
+//! 100 Hz is about 1.2 rad/s, as much as the elbow's motion): each rate is the difference
+//! of the relative rotations [`RATE_HALF_BASELINE_FRAMES`] frames before and after its
+//! sample, only where every frame between is gap-free. The noise then falls sixteen-fold
+//! while the difference's error stays second order in the baseline (the two ends are
+//! symmetric about the sample); at 1° of noise, ±10 frames at 100 Hz give the same axes,
+//! ±5 leave a residual the fit refuses, ±25 bend the flexion axis more (0.8° against 0.4°, worst case).
+//! The frames here carry no times, so the baseline is in frames, as the one-axis
+//! accumulator's lags are, and the rates are scaled by a nominal
+//! [`NOMINAL_FRAME_PERIOD_SECS`]: the fit does not depend on the rates' scale, but for the
+//! 0.05 rad/s below which it skips a sample, which a period off by two moves to 0.025 or
+//! 0.1 rad/s, both far below an elbow's motion.
+//!
+//! The body model's elbow is a hinge and has no pronation, so the forearm sensor's axis
+//! (`axis_in_b`, which turns its mount) must be the flexion axis as the forearm sensor sees
+//! it at the pronation the model calls zero: the static pose's, which its mounts hold. The
+//! flexion axis seen from B lies on the cone about the pronation axis at the angle between
+//! the two; the take alone places it on that cone only at the take's mean pronation (the
+//! azimuth of `Σ a_from_bᵀ · j_a`), which is what [`elbow_axes`] gives, as the one-axis form
+//! takes its axis at the take's mean relative rotation. A subject who bends the elbow
+//! mid-prone puts that mean tens of degrees from the pose's, and through the mounts half of
+//! that would tilt the model's axis. So the functional step, which knows the mounts, turns
+//! that axis about the pronation axis to where it lies nearest the upper-arm sensor's
+//! flexion axis through the two static mounts: the pronation the mounts were calibrated at.
+//! A turn about the pronation axis is the one thing the take cannot tell the mounts; the two
+//! sensors' disagreement then measures the rest of the static pose's error, as for a hinge.
+//! The one-axis form's axis in B is not kept: it is its tilted axis in A carried across.
+//! Where the one-axis form says the joint moved too little, so it is for the fit, and the
+//! arm keeps the model's axis.
 
 use super::CalibrationOutcome;
 use super::raw_rates::{SegmentRates, paired_rates};
 use ubk_core::calib::hinge::{
     HingeAxes, HingeError, RelativeAxisAccumulator, axes_from_rates, pair_signs,
 };
+use ubk_core::calib::two_dof::{TwoDofAxes, relative_rate_in_a, two_dof_axes};
 use ubk_core::calib::{self, ElbowAxisCalibration, Heading};
 use ubk_core::model::{BodyModel, Segment, SegmentMap, Side, Sides};
 use ubk_core::types::{Quat, Vec3};
@@ -85,6 +129,10 @@ pub struct ElbowReport {
     pub axes: HingeAxes,
     /// The axis in the upper-arm frame and the turned mounts.
     pub calibration: ElbowAxisCalibration,
+    /// The forearm's turn about its long axis, when the two-axis fit saw one and `axes`
+    /// came from it (module docs); `None` for a hinge-only take, and for axes from the
+    /// gyros.
+    pub pronation: Option<Pronation>,
 }
 
 /// Why the functional step kept the static calibration's heading.
@@ -135,23 +183,212 @@ pub struct FunctionalOutcome {
     pub sources: Sides<AxisSource>,
 }
 
-/// Each elbow's hinge axes in its two sensors' frames from a take's orientations, skipping
-/// an arm's frames where either of its sensors has a gap (a held or extrapolated reading
-/// against a moving one reads as elbow motion that never happened). The axes do not depend
-/// on the mounts.
-pub fn elbow_axes<'a>(
+/// What the two-axis fit of one arm saw of the forearm's turn about its long axis (module
+/// docs), when it turned enough to tell.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Pronation {
+    /// The pronation axis (the forearm's long axis), unit, in the forearm sensor's frame.
+    /// Its sign is arbitrary.
+    pub axis_in_forearm_sensor: Vec3,
+    /// The angle between the flexion and the pronation axis, rad, from 0 to π/2 (the lines';
+    /// an elbow's are about 80–90° apart). It does not change as the elbow bends.
+    pub between_axes_rad: f64,
+    /// The share of the relative rate that the turn explains beyond noise
+    /// ([`TwoDofAxes::turned_share`]).
+    pub turned_share: f64,
+    /// The two-axis fit's quality figure ([`TwoDofAxes::residual_ratio`]: 0 is an ideal
+    /// two-axis joint).
+    pub residual_ratio: f64,
+    /// The samples the two-axis fit rests on.
+    pub samples: usize,
+    /// The angle between the one-axis estimate's axis and the flexion axis, both in the
+    /// upper-arm sensor's frame, rad: how far the turn tilted it; or why the one-axis
+    /// estimate gave no axis.
+    pub one_axis_tilt_rad: Result<f64, HingeError>,
+}
+
+/// Half the baseline of the relative rates for the two-axis fit, frames: each rate is the
+/// central difference of the relative rotations this many frames before and after its
+/// sample (module docs: 0.16 s at 100 Hz, 0.08 s at 200 Hz).
+const RATE_HALF_BASELINE_FRAMES: usize = 16;
+
+/// The frame period the relative rates are scaled by, s. The frames here carry no times
+/// (module docs); the two-axis fit does not depend on the rates' scale but for its
+/// stillness cut.
+const NOMINAL_FRAME_PERIOD_SECS: f64 = 0.01;
+
+/// One arm's relative rotations `a_from_b` over the frames where neither sensor has a gap,
+/// each with its frame's number (so that a rate's difference never spans a gap).
+#[derive(Debug, Clone, Default)]
+struct RelativeTrack {
+    frame: Vec<usize>,
+    a_from_b: Vec<Quat>,
+}
+
+impl RelativeTrack {
+    /// Adds frame `frame`'s two orientations; a non-finite relative rotation is skipped
+    /// (as the one-axis accumulator skips it), which ends the gap-free run there.
+    fn push(&mut self, frame: usize, world_from_a: &Quat, world_from_b: &Quat) {
+        let a_from_b = world_from_a.inverse() * world_from_b;
+        if a_from_b.coords.iter().all(|c| c.is_finite()) {
+            self.frame.push(frame);
+            self.a_from_b.push(a_from_b);
+        }
+    }
+
+    /// The relative rotations with a rate, and the rates in A (rad/s): every sample whose
+    /// frames [`RATE_HALF_BASELINE_FRAMES`] before and after are in the track with every
+    /// frame between.
+    fn rates(&self, k: usize) -> (Vec<Quat>, Vec<Vec3>) {
+        let dt_secs = 2.0 * k as f64 * NOMINAL_FRAME_PERIOD_SECS;
+        let mut at = Vec::new();
+        let mut omega = Vec::new();
+        for i in k..self.a_from_b.len().saturating_sub(k) {
+            // Frame numbers rise strictly: 2k frames apart means none is missing between.
+            if self.frame[i + k] - self.frame[i - k] != 2 * k {
+                continue;
+            }
+            at.push(self.a_from_b[i]);
+            omega.push(relative_rate_in_a(
+                &self.a_from_b[i - k],
+                &self.a_from_b[i + k],
+                dt_secs,
+            ));
+        }
+        (at, omega)
+    }
+
+    /// The flexion axis seen from B at the take's mean pronation (module docs): on the cone
+    /// of the directions `between_rad` from the pronation axis `pronation_in_b`, at the
+    /// azimuth about it of the mean view `Σ a_from_bᵀ · flexion_in_a`. The mean itself lies
+    /// inside the cone (the views spread round it); its part along the axis says on which
+    /// side of the cone's apex. `None` when the views spread all round (the mean's part off
+    /// the axis shorter than a tenth).
+    fn axis_in_b(
+        &self,
+        flexion_in_a: &Vec3,
+        pronation_in_b: &Vec3,
+        between_rad: f64,
+    ) -> Option<Vec3> {
+        let n = self.a_from_b.len().max(1) as f64;
+        let mean = self
+            .a_from_b
+            .iter()
+            .map(|r| r.inverse() * flexion_in_a)
+            .sum::<Vec3>()
+            / n;
+        let along = mean.dot(pronation_in_b);
+        let off = mean - pronation_in_b * along;
+        if off.norm().is_nan() || off.norm() < 0.1 {
+            return None;
+        }
+        let along_sign = if along < 0.0 { -1.0 } else { 1.0 };
+        Some(
+            pronation_in_b * (along_sign * between_rad.cos()) + off.normalize() * between_rad.sin(),
+        )
+    }
+}
+
+/// One arm's orientation form (module docs): the one-axis estimate `one_axis` as it is,
+/// unless the two-axis fit on `track` says the forearm turned; then the flexion axis from
+/// that fit, and what it saw of the turn.
+fn orientation_axes(
+    one_axis: Result<HingeAxes, HingeError>,
+    track: &RelativeTrack,
+) -> (Result<HingeAxes, HingeError>, Option<Pronation>) {
+    // Too little motion for the one-axis form is too little for two axes as well: the
+    // flexion axis would rest on a few degrees of bending (and the message says bend more).
+    if matches!(one_axis, Err(HingeError::TooLittleMotion { .. })) {
+        return (one_axis, None);
+    }
+    let (at, omega) = track.rates(RATE_HALF_BASELINE_FRAMES);
+    let Ok(mut two) = two_dof_axes(&at, &omega) else {
+        return (one_axis, None);
+    };
+    if !two.pronation_observed() {
+        return (one_axis, None);
+    }
+    // The fit's signs are arbitrary: the one-axis estimate's, for reports that compare.
+    if let Ok(h) = &one_axis
+        && two.flexion_in_a.dot(&h.axis_in_a) < 0.0
+    {
+        two.flexion_in_a = -two.flexion_in_a;
+    }
+    let between_axes_rad = between_axes(&two, &at);
+    let Some(axis_in_b) = track.axis_in_b(&two.flexion_in_a, &two.pronation_in_b, between_axes_rad)
+    else {
+        return (one_axis, None);
+    };
+    let pronation = Pronation {
+        axis_in_forearm_sensor: two.pronation_in_b,
+        between_axes_rad,
+        turned_share: two.turned_share(),
+        residual_ratio: two.residual_ratio,
+        samples: two.samples,
+        one_axis_tilt_rad: one_axis.map(|h| line_angle(&h.axis_in_a, &two.flexion_in_a)),
+    };
+    (Ok(two.flexion_hinge(axis_in_b)), Some(pronation))
+}
+
+/// The angle between the two-axis fit's lines, rad: from the mean over the samples of
+/// `j_a · (a_from_b · j_b)`, which the flexion does not change (it turns about `j_a`).
+fn between_axes(two: &TwoDofAxes, a_from_b: &[Quat]) -> f64 {
+    let n = a_from_b.len().max(1) as f64;
+    let cos = a_from_b
+        .iter()
+        .map(|r| two.flexion_in_a.dot(&(r * two.pronation_in_b)))
+        .sum::<f64>()
+        / n;
+    let cos = cos.abs().min(1.0);
+    f64::atan2((1.0 - cos * cos).max(0.0).sqrt(), cos)
+}
+
+/// Each arm's hinge axes, or why none.
+type ArmAxes = Sides<Result<HingeAxes, HingeError>>;
+
+/// Each arm's gap-free orientation pairs (upper arm's, forearm's).
+type Inclinations = Sides<(Vec<Quat>, Vec<Quat>)>;
+
+/// Each arm's axes from the orientations (one-axis accumulator, two-axis fit where the
+/// forearm turned), what the fit saw of the turn, and, with `keep_inclinations`, each
+/// arm's gap-free orientation pairs for the gyro axes' signs.
+fn from_orientations<'a>(
     frames: impl IntoIterator<Item = (&'a SegmentMap<Quat>, &'a SegmentMap<bool>)>,
-) -> Sides<Result<HingeAxes, HingeError>> {
+    keep_inclinations: bool,
+) -> (ArmAxes, Sides<Option<Pronation>>, Inclinations) {
     let mut acc = Sides::from_fn(|_| RelativeAxisAccumulator::new());
-    for (f, gaps) in frames {
+    let mut tracks = Sides::from_fn(|_| RelativeTrack::default());
+    let mut inclinations: Inclinations = Sides::from_fn(|_| (Vec::new(), Vec::new()));
+    for (k, (f, gaps)) in frames.into_iter().enumerate() {
         for side in Side::ALL {
             let (ua, fa) = (side.upper_arm(), side.forearm());
             if !(gaps[ua] || gaps[fa]) {
                 acc[side].push(&f[ua], &f[fa]);
+                tracks[side].push(k, &f[ua], &f[fa]);
+                if keep_inclinations {
+                    inclinations[side].0.push(f[ua]);
+                    inclinations[side].1.push(f[fa]);
+                }
             }
         }
     }
-    Sides::from_fn(|side| acc[side].estimate())
+    let mut axes = Sides::from_fn(|side| acc[side].estimate());
+    let mut pronation = Sides::from_fn(|_| None);
+    for side in Side::ALL {
+        (axes[side], pronation[side]) = orientation_axes(axes[side], &tracks[side]);
+    }
+    (axes, pronation, inclinations)
+}
+
+/// Each elbow's hinge axes in its two sensors' frames from a take's orientations, skipping
+/// an arm's frames where either of its sensors has a gap (a held or extrapolated reading
+/// against a moving one reads as elbow motion that never happened). Where the forearm also
+/// turned about its long axis, the flexion axis is the two-axis fit's (module docs). The
+/// axes do not depend on the mounts.
+pub fn elbow_axes<'a>(
+    frames: impl IntoIterator<Item = (&'a SegmentMap<Quat>, &'a SegmentMap<bool>)>,
+) -> Sides<Result<HingeAxes, HingeError>> {
+    from_orientations(frames, false).0
 }
 
 /// [`elbow_axes`], preferring each arm's raw gyros where `rates` has them for both of its
@@ -161,26 +398,20 @@ pub fn elbow_axes_with_rates<'a>(
     frames: impl IntoIterator<Item = (&'a SegmentMap<Quat>, &'a SegmentMap<bool>)>,
     rates: Option<&SegmentRates>,
 ) -> (Sides<Result<HingeAxes, HingeError>>, Sides<AxisSource>) {
-    let mut acc = Sides::from_fn(|_| RelativeAxisAccumulator::new());
-    // Each arm's gap-free orientation pairs, for the gyro axes' signs.
-    let mut inclinations: Sides<(Vec<Quat>, Vec<Quat>)> =
-        Sides::from_fn(|_| (Vec::new(), Vec::new()));
-    for (f, gaps) in frames {
-        for side in Side::ALL {
-            let (ua, fa) = (side.upper_arm(), side.forearm());
-            if !(gaps[ua] || gaps[fa]) {
-                acc[side].push(&f[ua], &f[fa]);
-                if rates.is_some() {
-                    inclinations[side].0.push(f[ua]);
-                    inclinations[side].1.push(f[fa]);
-                }
-            }
-        }
-    }
-    let mut axes = Sides::from_fn(|side| acc[side].estimate());
+    let (axes, sources, _) = estimate(frames, rates);
+    (axes, sources)
+}
+
+/// [`elbow_axes_with_rates`] with what the two-axis fit saw of each forearm's turn where
+/// the axes came from it.
+fn estimate<'a>(
+    frames: impl IntoIterator<Item = (&'a SegmentMap<Quat>, &'a SegmentMap<bool>)>,
+    rates: Option<&SegmentRates>,
+) -> (ArmAxes, Sides<AxisSource>, Sides<Option<Pronation>>) {
+    let (mut axes, mut pronation, inclinations) = from_orientations(frames, rates.is_some());
     let mut sources = Sides::from_fn(|_| AxisSource::Orientations);
     let Some(rates) = rates else {
-        return (axes, sources);
+        return (axes, sources, pronation);
     };
     for side in Side::ALL {
         let (ua, fa) = (&rates[side.upper_arm()], &rates[side.forearm()]);
@@ -201,11 +432,13 @@ pub fn elbow_axes_with_rates<'a>(
                     orientation_form_rad,
                 };
                 axes[side] = Ok(gyro);
+                // The gyro form is a one-axis fit: no two-axis figures go with its axes.
+                pronation[side] = None;
             }
             Err(e) => sources[side] = AxisSource::OrientationsAfterGyros(e),
         }
     }
-    (axes, sources)
+    (axes, sources, pronation)
 }
 
 /// The angle between the lines of two unit vectors (their signs ignored), rad.
@@ -220,9 +453,26 @@ pub fn apply_elbow_axes(
     model: &BodyModel,
     axes: &Sides<Result<HingeAxes, HingeError>>,
 ) -> (BodyModel, Sides<Result<ElbowReport, HingeError>>) {
+    apply_with_pronation(model, axes, &Sides::from_fn(|_| None))
+}
+
+/// [`apply_elbow_axes`], each report with what the two-axis fit saw of the forearm's turn.
+fn apply_with_pronation(
+    model: &BodyModel,
+    axes: &Sides<Result<HingeAxes, HingeError>>,
+    pronation: &Sides<Option<Pronation>>,
+) -> (BodyModel, Sides<Result<ElbowReport, HingeError>>) {
     let mut out = *model;
     let reports = Sides::from_fn(|side| {
-        let axes = axes[side]?;
+        let mut axes = axes[side]?;
+        if let Some(p) = &pronation[side] {
+            axes.axis_in_b = at_pose_pronation(
+                &axes,
+                &p.axis_in_forearm_sensor,
+                &model.segment_from_sensor[side.upper_arm()],
+                &model.segment_from_sensor[side.forearm()],
+            );
+        }
         let c = calib::functional_elbow(model, side, &model.segment_from_sensor, &axes);
         out.arms[side].elbow_axis_in_upper_arm = c.axis_in_upper_arm;
         out.segment_from_sensor[side.upper_arm()] = c.upper_arm_from_sensor;
@@ -230,9 +480,31 @@ pub fn apply_elbow_axes(
         Ok(ElbowReport {
             axes,
             calibration: c,
+            pronation: pronation[side],
         })
     });
     (out, reports)
+}
+
+/// The flexion axis seen from the forearm sensor at the static pose's pronation (module
+/// docs): `axes.axis_in_b` (seen at the take's mean pronation) turned about the pronation
+/// axis `pronation_in_b` to where it lies nearest the upper-arm sensor's flexion axis, both
+/// through their static-pose mounts. Turning `w` by `γ` about unit `j` gives
+/// `(w·j) j + cos γ · w⊥ + sin γ · j × w⊥`, whose dot product with the upper-arm sensor's
+/// axis `u` (in B) is largest at `γ = atan2((j × w⊥) · u, w⊥ · u)`.
+fn at_pose_pronation(
+    axes: &HingeAxes,
+    pronation_in_b: &Vec3,
+    upper_arm_from_sensor: &Quat,
+    forearm_from_sensor: &Quat,
+) -> Vec3 {
+    let u = forearm_from_sensor.inverse() * (upper_arm_from_sensor * axes.axis_in_a);
+    let w = axes.axis_in_b;
+    let along = pronation_in_b * pronation_in_b.dot(&w);
+    let perp = w - along;
+    let across = pronation_in_b.cross(&perp);
+    let gamma = f64::atan2(across.dot(&u), perp.dot(&u));
+    along + perp * gamma.cos() + across * gamma.sin()
 }
 
 /// The functional step for both elbows: estimates each elbow's hinge axis from the take's
@@ -263,7 +535,8 @@ pub fn functional_elbows_with_gaps<'a>(
     model: &BodyModel,
     frames: impl IntoIterator<Item = (&'a SegmentMap<Quat>, &'a SegmentMap<bool>)>,
 ) -> (BodyModel, Sides<Result<ElbowReport, HingeError>>) {
-    apply_elbow_axes(model, &elbow_axes(frames))
+    let (model, reports, _) = functional_elbows_with_rates(model, frames, None);
+    (model, reports)
 }
 
 /// [`functional_elbows_with_gaps`] preferring the raw gyros of `rates`
@@ -277,8 +550,8 @@ pub fn functional_elbows_with_rates<'a>(
     Sides<Result<ElbowReport, HingeError>>,
     Sides<AxisSource>,
 ) {
-    let (axes, sources) = elbow_axes_with_rates(frames, rates);
-    let (model, reports) = apply_elbow_axes(model, &axes);
+    let (axes, sources, pronation) = estimate(frames, rates);
+    let (model, reports) = apply_with_pronation(model, &axes, &pronation);
     (model, reports, sources)
 }
 
@@ -301,8 +574,8 @@ pub fn functional_calibration_with_rates<'a>(
     frames: impl IntoIterator<Item = (&'a SegmentMap<Quat>, &'a SegmentMap<bool>)>,
     rates: Option<&SegmentRates>,
 ) -> FunctionalOutcome {
-    let (axes, sources) = elbow_axes_with_rates(frames, rates);
-    let (first, elbows) = apply_elbow_axes(model, &axes);
+    let (axes, sources, pronation) = estimate(frames, rates);
+    let (first, elbows) = apply_with_pronation(model, &axes, &pronation);
     let kept = |why| FunctionalOutcome {
         model: first,
         elbows,
@@ -347,7 +620,11 @@ pub fn functional_calibration_with_rates<'a>(
     ) else {
         return kept(HeadingKept::NoMounts);
     };
-    let (model, elbows) = apply_elbow_axes(&model.with_mounts(mounts.segment_from_sensor), &axes);
+    let (model, elbows) = apply_with_pronation(
+        &model.with_mounts(mounts.segment_from_sensor),
+        &axes,
+        &pronation,
+    );
     FunctionalOutcome {
         model,
         elbows,
@@ -429,9 +706,31 @@ fn axis_text(a: &Vec3) -> String {
     format!("({:.3}, {:.3}, {:.3})", a.x, a.y, a.z)
 }
 
+/// The report's part on a forearm that turned ([`describe_elbow_from`]).
+fn pronation_text(p: &Pronation) -> String {
+    let one_axis = match &p.one_axis_tilt_rad {
+        Ok(tilt) => format!("was {:.1}° off it", tilt.to_degrees()),
+        // Its advice (keep the other axes still) is not needed: the fit handles the turn.
+        Err(HingeError::NotAHinge { off_axis_ratio }) => {
+            format!("refused the take as not a hinge, off-axis ratio {off_axis_ratio:.2}")
+        }
+        Err(e) => format!("gave none: {e}"),
+    };
+    format!(
+        "; the forearm turned about its long axis too (turned share {:.2}), so the flexion axis \
+         is the two-axis fit's (the one-axis estimate {one_axis}): pronation axis in the \
+         forearm sensor {}, {:.1}° from the flexion axis",
+        p.turned_share,
+        axis_text(&p.axis_in_forearm_sensor),
+        p.between_axes_rad.to_degrees()
+    )
+}
+
 /// One line on one arm's functional step with where its axes came from, as `ubk solve`
 /// reports it: the axis in the upper-arm frame and in both sensors' frames, the change from
-/// the model's, the two sensors' agreement, the quality figure, and the source.
+/// the model's, the two sensors' agreement, the quality figure, and the source; and, when the
+/// forearm turned about its long axis too ([`ElbowReport::pronation`]), the pronation axis in
+/// the forearm sensor's frame, its angle from the flexion axis and the turned share.
 pub fn describe_elbow_from(
     side: Side,
     report: &Result<ElbowReport, HingeError>,
@@ -461,15 +760,35 @@ pub fn describe_elbow_from(
                     orientation_form_rad: None,
                 } => " (the orientations gave no estimate)".to_string(),
             };
+            let (quality, turned) = match &r.pronation {
+                None => (
+                    format!(
+                        "off-axis ratio {:.2} over {} {counted} (0 is an ideal hinge)",
+                        r.axes.off_axis_ratio, r.axes.samples
+                    ),
+                    String::new(),
+                ),
+                Some(p) => (
+                    format!(
+                        "two-axis residual ratio {:.2} over {} samples (0 is an ideal elbow \
+                         and forearm)",
+                        p.residual_ratio, p.samples
+                    ),
+                    pronation_text(p),
+                ),
+            };
+            let at_mean = if r.pronation.is_some() {
+                " (at the static pose's pronation)"
+            } else {
+                ""
+            };
             format!(
                 "{arm} elbow axis in the upper arm {}, {:.1}° from the model's; the two sensors \
-                 agree within {:.1}°; off-axis ratio {:.2} over {} {counted} (0 is an ideal \
-                 hinge); {from}: in the upper-arm sensor {}, in the forearm sensor {}{why}",
+                 agree within {:.1}°; {quality}; {from}: in the upper-arm sensor {}, in the \
+                 forearm sensor {}{at_mean}{why}{turned}",
                 axis_text(&r.calibration.axis_in_upper_arm),
                 r.calibration.change_rad.to_degrees(),
                 r.calibration.disagreement_rad.to_degrees(),
-                r.axes.off_axis_ratio,
-                r.axes.samples,
                 axis_text(&r.axes.axis_in_a),
                 axis_text(&r.axes.axis_in_b),
             )
@@ -767,5 +1086,200 @@ mod tests {
             describe_elbow(Side::Left, &reports.left),
             describe_elbow_from(Side::Left, &reports.left, &AxisSource::Orientations)
         );
+    }
+
+    /// The forearm's long axis in its segment frame: towards the wrist.
+    fn long_axis(model: &BodyModel, side: Side) -> Vec3 {
+        model.arms[side].wrist_in_forearm_m.normalize()
+    }
+
+    /// A subject with carrying angles and random mounts (`seed`).
+    fn random_subject(seed: u64) -> BodyModel {
+        let (truth, _) = subject([0.0, 0.0]);
+        let mut rng = ubk_sim::rng::Lcg(seed);
+        truth.with_mounts(SegmentMap::from_fn(|_| rng.rotation(2.0)))
+    }
+
+    /// 15 s at 100 Hz: the upper arms swing, the elbows bend 0–120° and each forearm turns
+    /// about its long axis by `pronation_rad` (amplitude) at another frequency; every
+    /// sensor's orientation carries `noise_rms_rad` of white noise per sample.
+    fn pronating_take(
+        truth: &BodyModel,
+        pronation_rad: f64,
+        noise_rms_rad: f64,
+        seed: u64,
+    ) -> Vec<SegmentMap<Quat>> {
+        let facing = so3::exp_quat(&Vec3::new(0.0, 0.0, HEADING_RAD));
+        let mut rng = ubk_sim::rng::Lcg(seed);
+        (0..1500)
+            .map(|k| {
+                let t = k as f64 * 0.01;
+                let mut q = JointVariables::ZERO;
+                q.shoulder.right = Vec3::new(-0.3 * (0.6 * t).sin(), -0.4 * (0.4 * t).sin(), 0.2);
+                q.shoulder.left = Vec3::new(0.3 * (0.5 * t).sin(), -0.3 * (0.7 * t).sin(), -0.1);
+                q.elbow_rad.right = 60f64.to_radians() * (1.0 - (1.5 * t).cos());
+                q.elbow_rad.left = 60f64.to_radians() * (1.0 - (1.1 * t + 0.5).cos());
+                let pose = forward(truth, &facing, &q);
+                let mut f = pose.world_from_sensor(truth);
+                for (side, w) in [(Side::Right, 0.9), (Side::Left, 1.7)] {
+                    let fa = side.forearm();
+                    let beta = pronation_rad * (w * t + 0.3).sin();
+                    f[fa] = pose.world_from_segment[fa]
+                        * so3::exp_quat(&(long_axis(truth, side) * beta))
+                        * truth.segment_from_sensor[fa];
+                }
+                SegmentMap::from_fn(|s| f[s] * rng.rotation(noise_rms_rad))
+            })
+            .collect()
+    }
+
+    /// The true flexion axis in the upper-arm sensor and pronation axis in the forearm
+    /// sensor of `side`.
+    fn true_two_axes(truth: &BodyModel, side: Side) -> (Vec3, Vec3) {
+        (
+            truth.segment_from_sensor[side.upper_arm()].inverse()
+                * truth.arms[side].elbow_axis_in_upper_arm,
+            truth.segment_from_sensor[side.forearm()].inverse() * long_axis(truth, side),
+        )
+    }
+
+    #[test]
+    fn a_forearm_that_turns_gets_its_flexion_axis_from_the_two_axis_fit() {
+        let mut worst = [0.0f64; 4];
+        let (mut tilted, mut refused, mut least_tilt_deg) = (0, 0, f64::INFINITY);
+        for seed in 0..3u64 {
+            let truth = random_subject(100 + seed);
+            for noise_deg in [0.5, 1.0] {
+                for pronation_deg in [30.0, 60.0f64] {
+                    let frames = pronating_take(
+                        &truth,
+                        pronation_deg.to_radians(),
+                        f64::to_radians(noise_deg),
+                        seed,
+                    );
+                    let (_, reports, _) =
+                        functional_elbows_with_rates(&truth, without_gaps(&frames), None);
+                    for side in Side::ALL {
+                        let (ja, jb) = true_two_axes(&truth, side);
+                        let what = format!("seed {seed}, {noise_deg}°, ±{pronation_deg}° {side:?}");
+                        let Ok(r) = &reports[side] else {
+                            panic!("{what}: {:?}", reports[side]);
+                        };
+                        let Some(p) = r.pronation else {
+                            panic!("{what}: no pronation seen: {r:?}");
+                        };
+                        // Through the true mounts, the new elbow axis is the true one: the
+                        // forearm sensor's view of it at the take's mean pronation too.
+                        worst[0] = worst[0].max(line_error(&r.axes.axis_in_a, &ja));
+                        worst[1] = worst[1].max(line_error(
+                            &r.calibration.axis_in_upper_arm,
+                            &truth.arms[side].elbow_axis_in_upper_arm,
+                        ));
+                        worst[2] = worst[2].max(line_error(&p.axis_in_forearm_sensor, &jb));
+                        let between = line_error(&truth.arms[side].elbow_axis_in_upper_arm, &{
+                            long_axis(&truth, side)
+                        });
+                        worst[3] = worst[3].max((p.between_axes_rad.to_degrees() - between).abs());
+                        // The one-axis estimate: off by more than 4°, or refused as not a hinge.
+                        match p.one_axis_tilt_rad {
+                            Ok(tilt) => {
+                                assert!(tilt.to_degrees() > 4.0, "{what}: {}", tilt.to_degrees());
+                                tilted += 1;
+                                least_tilt_deg = least_tilt_deg.min(tilt.to_degrees());
+                            }
+                            Err(HingeError::NotAHinge { .. }) => refused += 1,
+                            Err(e) => panic!("{what}: one-axis {e:?}"),
+                        }
+                        let line = describe_elbow(side, &reports[side]);
+                        assert!(
+                            line.contains("the forearm turned about its long axis too")
+                                && line.contains("pronation axis in the forearm sensor (")
+                                && line.contains("(at the static pose's pronation)"),
+                            "{line}"
+                        );
+                    }
+                }
+            }
+        }
+        // Measured: the one-axis estimate 5.0° off at least where it gave an axis; the
+        // worst flexion axis 0.42°, elbow axis 0.41°, pronation axis 1.0°, angle 0.96°.
+        eprintln!("one-axis: {tilted} tilted by at least {least_tilt_deg:.1}°, {refused} refused");
+        assert!(tilted > 0 && refused > 0, "{tilted} {refused}");
+        let [flexion, elbow, pronation, between] = worst;
+        eprintln!(
+            "worst: flexion {flexion:.2}°, elbow {elbow:.2}°, pronation {pronation:.2}°, between {between:.2}°"
+        );
+        assert!(flexion < 1.0, "{flexion}°");
+        assert!(elbow < 1.0, "{elbow}°");
+        assert!(pronation < 2.0, "{pronation}°");
+        assert!(between < 2.0, "{between}°");
+    }
+
+    /// Today's orientation form, as the functional step ran it before the two-axis fit.
+    fn one_axis_only(frames: &[SegmentMap<Quat>]) -> Sides<Result<HingeAxes, HingeError>> {
+        let mut acc = Sides::from_fn(|_| RelativeAxisAccumulator::new());
+        for f in frames {
+            for side in Side::ALL {
+                acc[side].push(&f[side.upper_arm()], &f[side.forearm()]);
+            }
+        }
+        Sides::from_fn(|side| acc[side].estimate())
+    }
+
+    #[test]
+    fn a_hinge_only_take_gives_the_one_axis_result_to_the_bit_and_no_pronation() {
+        let (exact, _) = subject([0.0, 0.0]);
+        let (_, noise_free) = take(&exact, 0.0);
+        let noisy_subject = random_subject(7);
+        let noisy = pronating_take(&noisy_subject, 0.0, 1f64.to_radians(), 3);
+        for (truth, frames) in [(&exact, &noise_free), (&noisy_subject, &noisy)] {
+            let today = one_axis_only(frames);
+            assert!(today.right.is_ok() && today.left.is_ok(), "{today:?}");
+            assert_eq!(elbow_axes(without_gaps(frames)), today);
+            let (_, reports, _) = functional_elbows_with_rates(truth, without_gaps(frames), None);
+            let (_, before) = apply_elbow_axes(truth, &today);
+            assert_eq!(reports, before);
+            for side in Side::ALL {
+                let r = reports[side].as_ref().map_err(|e| e.to_string());
+                assert!(r.is_ok_and(|r| r.pronation.is_none()));
+                let line = describe_elbow(side, &reports[side]);
+                assert!(
+                    !line.contains("pronation") && !line.contains("turned"),
+                    "{line}"
+                );
+                assert!(line.contains("(0 is an ideal hinge)"), "{line}");
+            }
+        }
+    }
+
+    #[test]
+    fn a_rate_never_spans_a_gap() {
+        let truth = random_subject(11);
+        let frames = pronating_take(&truth, 0.8, 0.0, 1);
+        let gaps: Vec<SegmentMap<bool>> = (0..frames.len())
+            .map(|k| SegmentMap::from_fn(|s| s == Segment::ForearmR && k % 100 == 0))
+            .collect();
+        let mut track = RelativeTrack::default();
+        for (k, (f, g)) in frames.iter().zip(&gaps).enumerate() {
+            if !g[Segment::ForearmR] {
+                track.push(k, &f[Segment::UpperArmR], &f[Segment::ForearmR]);
+            }
+        }
+        let k = RATE_HALF_BASELINE_FRAMES;
+        let (at, _) = track.rates(k);
+        // Every 100th frame missing: of each 99 frames between two gaps, the 2k at the ends
+        // have no rate.
+        assert_eq!(at.len(), (frames.len() / 100) * (99 - 2 * k));
+        // And the arm with gaps still gets its axes from the two-axis fit.
+        let (_, reports, _) =
+            functional_elbows_with_rates(&truth, frames.iter().zip(gaps.iter()), None);
+        let Ok(r) = &reports.right else {
+            panic!("{:?}", reports.right);
+        };
+        assert!(r.pronation.is_some());
+        let (ja, _) = true_two_axes(&truth, Side::Right);
+        // Noise-free, the central differences' second-order error alone: 0.28°.
+        let error = line_error(&r.axes.axis_in_a, &ja);
+        assert!(error < 0.5, "{error}° {r:?}");
     }
 }
