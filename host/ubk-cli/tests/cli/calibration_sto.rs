@@ -60,6 +60,17 @@ fn joints_at(t: f64) -> JointVariables {
 /// Writes the `.sto` (OpenSim y-up ground, the subject facing +X) with `noise_deg` rms of
 /// orientation noise per sample.
 fn write_sto(path: &Path, model: &BodyModel, noise_deg: f64) {
+    write_sto_pronating(path, model, noise_deg, 0.0);
+}
+
+/// The forearm's long axis in its segment frame: towards the wrist.
+fn long_axis(model: &BodyModel, side: Side) -> Vec3 {
+    model.arms[side].wrist_in_forearm_m.normalize()
+}
+
+/// [`write_sto`] with each forearm also turning about its long axis (pronation and
+/// supination) by up to `pronation_deg` after the still start, at a frequency of its own.
+fn write_sto_pronating(path: &Path, model: &BodyModel, noise_deg: f64, pronation_deg: f64) {
     let columns: Vec<&str> = Segment::ALL
         .iter()
         .map(|s| ubk_host::sto::default_sto_column(*s))
@@ -74,7 +85,16 @@ fn write_sto(path: &Path, model: &BodyModel, noise_deg: f64) {
     let n = (TAKE_SECS * RATE_HZ) as usize;
     for k in 0..n {
         let t = k as f64 / RATE_HZ;
-        let pose = forward(model, &Quat::identity(), &joints_at(t)).world_from_sensor(model);
+        let body = forward(model, &Quat::identity(), &joints_at(t));
+        let mut pose = body.world_from_sensor(model);
+        let m = (t - STILL_SECS).max(0.0);
+        for (side, w) in [(Side::Right, 0.7), (Side::Left, 1.6)] {
+            let fa = side.forearm();
+            let beta = pronation_deg.to_radians() * (w * m).sin();
+            pose[fa] = body.world_from_segment[fa]
+                * so3::exp_quat(&(long_axis(model, side) * beta))
+                * model.segment_from_sensor[fa];
+        }
         text.push_str(&format!("{t:.2}"));
         for s in Segment::ALL {
             let q = opensim_from_ubk * pose[s] * rng.rotation(noise_deg.to_radians());
@@ -162,6 +182,8 @@ fn check(noise_deg: f64) {
     assert!(report.contains("calibration: ok"), "{report}");
     assert!(report.contains("functional: right elbow axis"), "{report}");
     assert!(report.contains("functional: left elbow axis"), "{report}");
+    // A hinge-only take: no two-axis part in the report.
+    assert!(!report.contains("pronation"), "{report}");
     assert!(saved.exists());
     let (elbow, wrist) = errors(&calibrated_out, &truth);
     eprintln!(
@@ -191,6 +213,40 @@ fn an_sto_with_two_degrees_of_noise_calibrates_to_within_ten_percent() {
 #[test]
 fn an_sto_with_five_degrees_of_noise_calibrates_to_within_ten_percent() {
     check(5.0);
+}
+
+#[test]
+fn a_pronating_forearm_in_an_sto_gets_the_functional_steps_pronation_line() {
+    let dir = workdir("pronating");
+    let truth = truth_model();
+    let input = dir.join("take.sto");
+    write_sto_pronating(&input, &truth, 1.0, 60.0);
+    let out = dir.join("out.csv");
+    let report = solve(&input, &out, &["--calibrate", "0,2"]);
+    for (arm, side) in [("right", Side::Right), ("left", Side::Left)] {
+        let line = report
+            .lines()
+            .find(|l| l.contains(&format!("functional: {arm} elbow axis")))
+            .unwrap_or_else(|| panic!("no {arm} line: {report}"));
+        // The elbow axis the step found, against the true one.
+        let found: Vec<f64> = line
+            .split_once("elbow axis in the upper arm (")
+            .and_then(|(_, rest)| rest.split_once(')'))
+            .map(|(v, _)| v.split(", ").filter_map(|x| x.parse().ok()).collect())
+            .unwrap_or_default();
+        assert_eq!(found.len(), 3, "{line}");
+        let found = Vec3::new(found[0], found[1], found[2]);
+        let want = truth.arms[side].elbow_axis_in_upper_arm;
+        let error_deg = found.angle(&want).to_degrees();
+        assert!(error_deg < 1.0, "{arm}: {error_deg}° {line}");
+        assert!(
+            line.contains("the forearm turned about its long axis too")
+                && line.contains("pronation axis in the forearm sensor (")
+                && line.contains("° from the flexion axis"),
+            "{line}"
+        );
+    }
+    assert!(out.exists());
 }
 
 #[test]
