@@ -86,7 +86,7 @@
 //! arm keeps the model's axis.
 
 use super::CalibrationOutcome;
-use super::raw_rates::{SegmentRates, paired_rates};
+use super::raw_rates::{MAX_RATE_PAIRS, SegmentRates, paired_rates};
 use ubk_core::calib::hinge::{
     HingeAxes, HingeError, RelativeAxisAccumulator, axes_from_rates, pair_signs,
 };
@@ -237,13 +237,16 @@ impl RelativeTrack {
     }
 
     /// The relative rotations with a rate, and the rates in A (rad/s): every sample whose
-    /// frames [`RATE_HALF_BASELINE_FRAMES`] before and after are in the track with every
-    /// frame between.
+    /// frames `k` before and after are in the track with every frame between, at most
+    /// [`MAX_RATE_PAIRS`] of them, evenly spaced over the take (the fit's cost is linear in
+    /// them, as the rate form's, and a long take says no more about two fixed axes).
     fn rates(&self, k: usize) -> (Vec<Quat>, Vec<Vec3>) {
+        let with_rate = self.a_from_b.len().saturating_sub(2 * k);
+        let step = with_rate.div_ceil(MAX_RATE_PAIRS).max(1);
         let dt_secs = 2.0 * k as f64 * NOMINAL_FRAME_PERIOD_SECS;
         let mut at = Vec::new();
         let mut omega = Vec::new();
-        for i in k..self.a_from_b.len().saturating_sub(k) {
+        for i in (k..self.a_from_b.len().saturating_sub(k)).step_by(step) {
             // Frame numbers rise strictly: 2k frames apart means none is missing between.
             if self.frame[i + k] - self.frame[i - k] != 2 * k {
                 continue;
@@ -1250,6 +1253,27 @@ mod tests {
                 assert!(line.contains("(0 is an ideal hinge)"), "{line}");
             }
         }
+    }
+
+    #[test]
+    fn a_long_take_is_thinned_for_the_two_axis_fit() {
+        let mut track = RelativeTrack::default();
+        let n = 3 * MAX_RATE_PAIRS;
+        for k in 0..n {
+            let turned = so3::exp_quat(&Vec3::new(0.0, 0.01 * k as f64, 0.0));
+            track.push(k, &Quat::identity(), &turned);
+        }
+        let (at, omega) = track.rates(RATE_HALF_BASELINE_FRAMES);
+        assert!(at.len() <= MAX_RATE_PAIRS && at.len() > MAX_RATE_PAIRS / 2);
+        assert_eq!(at.len(), omega.len());
+        // Evenly spaced over the whole take, not its start: the last one within the
+        // baseline and a step (3 frames here) of the last frame.
+        let from_last = at[at.len() - 1].angle_to(&track.a_from_b[n - 1]);
+        let within = 0.01 * (RATE_HALF_BASELINE_FRAMES + 3) as f64 + 1e-9;
+        assert!(from_last < within, "{from_last}");
+        // The rate is the turn over the baseline, over the baseline's nominal time.
+        let want = 0.01 / NOMINAL_FRAME_PERIOD_SECS;
+        assert!((omega[0].y - want).abs() < 1e-9, "{:?}", omega[0]);
     }
 
     #[test]
