@@ -46,8 +46,8 @@
 //!
 //! A real forearm pronates and supinates while the elbow bends: the forearm's sensor turns
 //! with the radius about the forearm's long axis as well, and the one-axis estimate tilts
-//! towards that axis (by 5–10° for ±20–45° of turn in the tests below) or, for a larger
-//! turn, refuses the take as not a hinge. So the orientation form also runs the two-axis fit
+//! towards that axis (by 5–10° for ±20–45° of turn, simulated with 1° of noise) or, for a
+//! larger turn, refuses the take as not a hinge. So the orientation form also runs the two-axis fit
 //! ([`ubk_core::calib::two_dof`]: flexion axis fixed in the upper-arm sensor, pronation axis
 //! fixed in the forearm sensor) on the same gap-free frames, and where its residuals say the
 //! forearm turned ([`TwoDofAxes::pronation_observed`]) the flexion axis is the fit's; the
@@ -60,10 +60,12 @@
 //! of the relative rotations [`RATE_HALF_BASELINE_FRAMES`] frames before and after its
 //! sample, only where every frame between is gap-free. The noise then falls sixteen-fold
 //! while the difference's error stays second order in the baseline (the two ends are
-//! symmetric about the sample); at 1° of noise, ±10 frames at 100 Hz give the same axes,
-//! ±5 leave a residual the fit refuses, ±25 bend the flexion axis more (0.8° against 0.4°, worst case).
-//! The frames here carry no times, so the baseline is in frames, as the one-axis
-//! accumulator's lags are, and the rates are scaled by a nominal
+//! symmetric about the sample). At 1° of noise and 100 Hz, ±10 frames give much the same
+//! axes, ±5 leave a residual the fit refuses, ±25 bend the flexion axis more (0.8° against
+//! 0.4°, the worst of the simulated takes). A long take's rates are thinned to
+//! [`MAX_RATE_PAIRS`], as the gyros' are. The frames here carry no times, so the baseline
+//! is in frames, as the one-axis accumulator's lags are, and the rates are scaled by a
+//! nominal
 //! [`NOMINAL_FRAME_PERIOD_SECS`]: the fit does not depend on the rates' scale, but for the
 //! 0.05 rad/s below which it skips a sample, which a period off by two moves to 0.025 or
 //! 0.1 rad/s, both far below an elbow's motion.
