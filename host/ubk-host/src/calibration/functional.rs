@@ -116,6 +116,9 @@ pub enum AxisSource {
     OrientationsWithoutRawGyros,
     /// The fused orientations, because the estimate from the gyros failed (this is why).
     OrientationsAfterGyros(HingeError),
+    /// The fused orientations' two-axis fit: the forearm turned about its long axis too, and
+    /// the gyro form, a one-axis fit, would tilt the flexion axis towards the forearm's.
+    OrientationsForearmTurned,
     /// The two boards' raw gyros, signs paired by the inclinations.
     Gyros {
         /// The angle between this axis and the orientation form's, in the upper-arm
@@ -422,6 +425,10 @@ fn estimate<'a>(
         let (ua, fa) = (&rates[side.upper_arm()], &rates[side.forearm()]);
         if ua.is_empty() || fa.is_empty() {
             sources[side] = AxisSource::OrientationsWithoutRawGyros;
+            continue;
+        }
+        if pronation[side].is_some() {
+            sources[side] = AxisSource::OrientationsForearmTurned;
             continue;
         }
         let (wa, wb) = paired_rates(ua, fa);
@@ -755,6 +762,9 @@ pub fn describe_elbow_from(
                         .to_string()
                 }
                 AxisSource::OrientationsAfterGyros(e) => format!(" (the gyros gave no axis: {e})"),
+                AxisSource::OrientationsForearmTurned => " (not from the gyros: their one-axis \
+                     fit cannot tell the forearm's turn from the elbow's)"
+                    .to_string(),
                 AxisSource::Gyros {
                     orientation_form_rad: Some(a),
                 } => format!(
@@ -1146,6 +1156,37 @@ mod tests {
                 * truth.arms[side].elbow_axis_in_upper_arm,
             truth.segment_from_sensor[side.forearm()].inverse() * long_axis(truth, side),
         )
+    }
+
+    #[test]
+    fn a_forearm_that_turns_keeps_the_two_axis_fit_over_the_one_axis_gyro_form() {
+        let truth = random_subject(100);
+        let frames = pronating_take(&truth, 60f64.to_radians(), 0.5f64.to_radians(), 0);
+        let rates = rates_of(&frames);
+        let (_, reports, sources) =
+            functional_elbows_with_rates(&truth, without_gaps(&frames), Some(&rates));
+        for side in Side::ALL {
+            assert_eq!(
+                sources[side],
+                AxisSource::OrientationsForearmTurned,
+                "{side:?}"
+            );
+            let Ok(r) = &reports[side] else {
+                panic!("{side:?}: {:?}", reports[side]);
+            };
+            assert!(r.pronation.is_some(), "{side:?}: {r:?}");
+            let (ja, _) = true_two_axes(&truth, side);
+            assert!(line_error(&r.axes.axis_in_a, &ja) < 1.0, "{side:?}: {r:?}");
+            let line = describe_elbow_from(side, &reports[side], &sources[side]);
+            assert!(line.contains("not from the gyros"), "{line}");
+        }
+        // The one-axis gyro form on the same rates: tilted by the forearm's turn.
+        let (wa, wb) = paired_rates(&rates[Segment::UpperArmR], &rates[Segment::ForearmR]);
+        let (ja, _) = true_two_axes(&truth, Side::Right);
+        match axes_from_rates(&wa, &wb) {
+            Ok(g) => assert!(line_error(&g.axis_in_a, &ja) > 2.0, "{g:?}"),
+            Err(_) => {} // refused outright: no better
+        }
     }
 
     #[test]
