@@ -1180,12 +1180,12 @@ mod tests {
             let line = describe_elbow_from(side, &reports[side], &sources[side]);
             assert!(line.contains("not from the gyros"), "{line}");
         }
-        // The one-axis gyro form on the same rates: tilted by the forearm's turn.
+        // The one-axis gyro form on the same rates is tilted by the forearm's turn (or
+        // refuses the take outright: no better).
         let (wa, wb) = paired_rates(&rates[Segment::UpperArmR], &rates[Segment::ForearmR]);
         let (ja, _) = true_two_axes(&truth, Side::Right);
-        match axes_from_rates(&wa, &wb) {
-            Ok(g) => assert!(line_error(&g.axis_in_a, &ja) > 2.0, "{g:?}"),
-            Err(_) => {} // refused outright: no better
+        if let Ok(g) = axes_from_rates(&wa, &wb) {
+            assert!(line_error(&g.axis_in_a, &ja) > 2.0, "{g:?}");
         }
     }
 
