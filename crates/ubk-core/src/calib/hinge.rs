@@ -212,7 +212,7 @@ pub(crate) fn dominant_eigenvector(m: &Mat3) -> Vec3 {
 }
 
 /// Two unit vectors spanning the plane perpendicular to unit `j`.
-pub(crate) fn tangent_basis(j: &Vec3) -> (Vec3, Vec3) {
+fn tangent_basis(j: &Vec3) -> (Vec3, Vec3) {
     let seed = if math::abs(j.x) < 0.6 {
         Vec3::x()
     } else {
@@ -239,31 +239,57 @@ fn rate_cost(omega_a: &[Vec3], omega_b: &[Vec3], ja: &Vec3, jb: &Vec3) -> (f64, 
 }
 
 /// Gauss–Newton from one start; returns the axes and their cost.
-fn rates_from(
-    omega_a: &[Vec3],
-    omega_b: &[Vec3],
-    mut ja: Vec3,
-    mut jb: Vec3,
-) -> (Vec3, Vec3, f64, usize) {
-    let (mut cost, mut n) = rate_cost(omega_a, omega_b, &ja, &jb);
-    for _ in 0..50 {
-        let (a1, a2) = tangent_basis(&ja);
-        let (b1, b2) = tangent_basis(&jb);
+fn rates_from(omega_a: &[Vec3], omega_b: &[Vec3], ja: Vec3, jb: Vec3) -> (Vec3, Vec3, f64, usize) {
+    let start = rate_cost(omega_a, omega_b, &ja, &jb);
+    let normal_equations = |ja: &Vec3, jb: &Vec3, [a1, a2, b1, b2]: [&Vec3; 4]| {
         let mut jtj = nalgebra::Matrix4::<f64>::zeros();
         let mut jte = nalgebra::Vector4::<f64>::zeros();
         for (wa, wb) in omega_a.iter().zip(omega_b) {
-            let (ca, cb) = (wa.cross(&ja), wb.cross(&jb));
+            let (ca, cb) = (wa.cross(ja), wb.cross(jb));
             let (pa, pb) = (ca.norm(), cb.norm());
             if !(pa.is_finite() && pb.is_finite()) || pa < MIN_RATE_RAD_S || pb < MIN_RATE_RAD_S {
                 continue;
             }
             let ga = ca.cross(wa) / pa;
             let gb = -cb.cross(wb) / pb;
-            let row = nalgebra::Vector4::new(ga.dot(&a1), ga.dot(&a2), gb.dot(&b1), gb.dot(&b2));
+            let row = nalgebra::Vector4::new(ga.dot(a1), ga.dot(a2), gb.dot(b1), gb.dot(b2));
             jtj += row * row.transpose();
             jte += row * (pa - pb);
         }
-        // Levenberg damping keeps the step sane where the data leave a direction unobserved.
+        (jtj, jte)
+    };
+    let cost = |ja: &Vec3, jb: &Vec3| Some(rate_cost(omega_a, omega_b, ja, jb));
+    refine_two_axes(
+        (ja, jb, start.0, start.1),
+        normal_equations,
+        cost,
+        |_, _| true,
+    )
+}
+
+/// Gauss–Newton on two unit axes from `start` (the axes, their cost and the samples it
+/// counts), shared by the rate form here and the two-axis elbow
+/// ([`super::two_dof`]): each step solves the normal equations `(JᵀJ + λI) δ = −Jᵀe` in the
+/// two axes' tangent planes (re-centred at every step, `normal_equations` given the axes
+/// and the tangent bases `[a₁, a₂, b₁, b₂]`), Levenberg damping `λ` keeping a direction the
+/// data leave unobserved still, and halves the step until `cost` falls (and `accept(new,
+/// old samples)` holds: a fit must not pass for better by counting fewer samples). Stops
+/// when no step improves the cost by a relative 1e-10, or after 50 steps.
+pub(crate) fn refine_two_axes(
+    start: (Vec3, Vec3, f64, usize),
+    normal_equations: impl Fn(
+        &Vec3,
+        &Vec3,
+        [&Vec3; 4],
+    ) -> (nalgebra::Matrix4<f64>, nalgebra::Vector4<f64>),
+    cost: impl Fn(&Vec3, &Vec3) -> Option<(f64, usize)>,
+    accept: impl Fn(usize, usize) -> bool,
+) -> (Vec3, Vec3, f64, usize) {
+    let (mut ja, mut jb, mut c, mut n) = start;
+    for _ in 0..50 {
+        let (a1, a2) = tangent_basis(&ja);
+        let (b1, b2) = tangent_basis(&jb);
+        let (jtj, jte) = normal_equations(&ja, &jb, [&a1, &a2, &b1, &b2]);
         let damped = jtj + nalgebra::Matrix4::identity() * (1e-9 + 1e-6 * jtj.trace());
         let Some(chol) = damped.cholesky() else {
             break;
@@ -274,14 +300,15 @@ fn rates_from(
         for _ in 0..8 {
             let na = (ja + (a1 * step[0] + a2 * step[1]) * scale).normalize();
             let nb = (jb + (b1 * step[2] + b2 * step[3]) * scale).normalize();
-            let (c, k) = rate_cost(omega_a, omega_b, &na, &nb);
-            if c < cost {
-                let rel = (cost - c) / cost.max(1e-300);
+            if let Some((nc, k)) = cost(&na, &nb)
+                && nc < c
+                && accept(k, n)
+            {
+                improved = (c - nc) / c.max(1e-300) > 1e-10;
                 ja = na;
                 jb = nb;
-                cost = c;
+                c = nc;
                 n = k;
-                improved = rel > 1e-10;
                 break;
             }
             scale *= 0.5;
@@ -290,7 +317,7 @@ fn rates_from(
             break;
         }
     }
-    (ja, jb, cost, n)
+    (ja, jb, c, n)
 }
 
 /// The hinge axis in both sensors' frames from their angular rates (rad/s, each in its own

@@ -76,7 +76,7 @@
 //! Our own implementation of the idea (after Laidig, Lehmann, Bégin and Seel 2019, who
 //! treat two-axis joints in general).
 
-use super::hinge::{HingeAxes, HingeError, MIN_PAIRS, dominant_eigenvector, tangent_basis};
+use super::hinge::{HingeAxes, HingeError, MIN_PAIRS, dominant_eigenvector, refine_two_axes};
 use crate::math;
 use crate::so3;
 use crate::types::{Mat3, Quat, Vec3};
@@ -218,58 +218,36 @@ fn cost(a_from_b: &[Quat], omega: &[Vec3], ja: &Vec3, jb: &Vec3) -> Option<(f64,
 /// One start's result: the two axes, the cost and the samples it counts.
 type Fit = (Vec3, Vec3, f64, usize);
 
-/// Gauss–Newton from one start: the axes and their cost.
-fn solve_from(a_from_b: &[Quat], omega: &[Vec3], mut ja: Vec3, mut jb: Vec3) -> Option<Fit> {
-    let (mut c, mut n) = cost(a_from_b, omega, &ja, &jb)?;
-    for _ in 0..50 {
-        let (a1, a2) = tangent_basis(&ja);
-        let (b1, b2) = tangent_basis(&jb);
+/// Gauss–Newton from one start: the axes and their cost. Damping keeps the unobserved
+/// direction (the pronation axis of a pure hinge) still; skipping samples must not pass for a
+/// better fit.
+fn solve_from(a_from_b: &[Quat], omega: &[Vec3], ja: Vec3, jb: Vec3) -> Option<Fit> {
+    let (c, n) = cost(a_from_b, omega, &ja, &jb)?;
+    let normal_equations = |ja: &Vec3, jb: &Vec3, [a1, a2, b1, b2]: [&Vec3; 4]| {
         let mut jtj = nalgebra::Matrix4::<f64>::zeros();
         let mut jte = nalgebra::Vector4::<f64>::zeros();
         for (r, w) in a_from_b.iter().zip(omega) {
-            let Some((e, normal, len)) = residual(r, w, &ja, &jb) else {
+            let Some((e, normal, len)) = residual(r, w, ja, jb) else {
                 continue;
             };
             // The rate's part in the plane: what a change of the normal's direction sees.
             let wp = (w - normal * e) / len;
             let ga = (r * jb).cross(&wp);
-            let gb = r.inverse() * wp.cross(&ja);
-            let row = nalgebra::Vector4::new(ga.dot(&a1), ga.dot(&a2), gb.dot(&b1), gb.dot(&b2));
+            let gb = r.inverse() * wp.cross(ja);
+            let row = nalgebra::Vector4::new(ga.dot(a1), ga.dot(a2), gb.dot(b1), gb.dot(b2));
             if row.iter().all(|v| v.is_finite()) {
                 jtj += row * row.transpose();
                 jte += row * e;
             }
         }
-        // Damping keeps the unobserved direction (the pronation axis of a pure hinge) still.
-        let damped = jtj + nalgebra::Matrix4::identity() * (1e-9 + 1e-6 * jtj.trace());
-        let Some(chol) = damped.cholesky() else {
-            break;
-        };
-        let step = chol.solve(&(-jte));
-        let mut scale = 1.0;
-        let mut improved = false;
-        for _ in 0..8 {
-            let na = (ja + (a1 * step[0] + a2 * step[1]) * scale).normalize();
-            let nb = (jb + (b1 * step[2] + b2 * step[3]) * scale).normalize();
-            // Skipping samples must not pass for a better fit.
-            if let Some((nc, k)) = cost(a_from_b, omega, &na, &nb)
-                && nc < c
-                && 2 * k >= n
-            {
-                improved = (c - nc) / c.max(1e-300) > 1e-10;
-                ja = na;
-                jb = nb;
-                c = nc;
-                n = k;
-                break;
-            }
-            scale *= 0.5;
-        }
-        if !improved {
-            break;
-        }
-    }
-    Some((ja, jb, c, n))
+        (jtj, jte)
+    };
+    Some(refine_two_axes(
+        (ja, jb, c, n),
+        normal_equations,
+        |ja: &Vec3, jb: &Vec3| cost(a_from_b, omega, ja, jb),
+        |new, old| 2 * new >= old,
+    ))
 }
 
 /// The sums of `‖ω‖²`, `α̇²` and `β̇²` over the usable samples: `ω = α̇ j_a + β̇ v` with
