@@ -117,7 +117,8 @@ pub enum AxisSource {
     /// The fused orientations, because the estimate from the gyros failed (this is why).
     OrientationsAfterGyros(HingeError),
     /// The fused orientations' two-axis fit: the forearm turned about its long axis too, and
-    /// the gyro form, a one-axis fit, would tilt the flexion axis towards the forearm's.
+    /// the gyro form, a one-axis fit, refused the take or fitted it poorly (its turn tilts
+    /// that form's axis).
     OrientationsForearmTurned,
     /// The two boards' raw gyros, signs paired by the inclinations.
     Gyros {
@@ -427,12 +428,17 @@ fn estimate<'a>(
             sources[side] = AxisSource::OrientationsWithoutRawGyros;
             continue;
         }
-        if pronation[side].is_some() {
-            sources[side] = AxisSource::OrientationsForearmTurned;
-            continue;
-        }
         let (wa, wb) = paired_rates(ua, fa);
+        // A forearm that turned breaks the gyro form's one-axis model (its off-axis ratio
+        // rises, or it refuses the take), while a heading drifting between the two boards,
+        // which the gyro form is for, leaves it a clean hinge but can pass for a turn in
+        // the orientations' two-axis fit: the fit's turn counts only where the gyros agree.
+        let turned = pronation[side].is_some();
         match axes_from_rates(&wa, &wb) {
+            Ok(gyro) if turned && gyro.off_axis_ratio > GYRO_FORM_TURNED_RATIO => {
+                sources[side] = AxisSource::OrientationsForearmTurned;
+            }
+            Err(_) if turned => sources[side] = AxisSource::OrientationsForearmTurned,
             Ok(mut gyro) => {
                 let (qa, qb) = &inclinations[side];
                 pair_signs(&mut gyro, qa, qb);
@@ -452,6 +458,13 @@ fn estimate<'a>(
     }
     (axes, sources, pronation)
 }
+
+/// A gyro-form fit with an off-axis ratio above this, where the orientations' two-axis fit
+/// saw the forearm turn, gives way to the two-axis fit. Measured: 0.09 on the simulator's
+/// recordings of a pure hinge (gyro noise and 2 % scale errors), 5e-6 for noise-free rates
+/// under a drifting heading; a forearm turning ±30–60° is refused (above
+/// [`ubk_core::calib::hinge::MAX_OFF_AXIS_RATIO`]).
+const GYRO_FORM_TURNED_RATIO: f64 = 0.25;
 
 /// The angle between the lines of two unit vectors (their signs ignored), rad.
 fn line_angle(a: &Vec3, b: &Vec3) -> f64 {
