@@ -53,7 +53,7 @@ pub struct Args {
 const RATE_HZ: f64 = 100.0;
 
 /// Non-trivial sensor mounts, as a calibration would find them.
-fn mounts() -> SegmentMap<Quat> {
+pub fn mounts() -> SegmentMap<Quat> {
     SegmentMap::from_fn(|s| {
         let i = s.index() as f64;
         so3::exp_quat(&Vec3::new(0.3 * i - 0.7, 0.5 - 0.2 * i, 0.9 * (i - 2.5)))
@@ -276,8 +276,9 @@ fn accuracy(truth: &Truth, noise: Noise, model: &BodyModel, seed: u64) -> Row {
     }
 }
 
-/// A 100 Hz `.sto` of `frames` rows (y up) of the random script with 1° of white noise.
-fn sto_text(model: &BodyModel, frames: usize) -> String {
+/// A 100 Hz `.sto` of `frames` rows (y up) of the random script with 1° of white noise, through
+/// `model`'s mounts: what `ubk bench solve` times (and `examples/solve_stages.rs` too).
+pub fn sto_text(model: &BodyModel, frames: usize) -> String {
     let truth = script_truth(MotionScript::Random { seed: 1 }, frames);
     let mut rng = SimRng::new(5);
     let y_from_z = so3::exp_quat(&Vec3::new(-std::f64::consts::FRAC_PI_2, 0.0, 0.0));

@@ -2,10 +2,10 @@
 //! parsing it, solving every row per frame on one thread, writing the CSV export.
 //!
 //! ```text
-//! cargo run --release -p ubk-host --example solve_stages [frames] [keep_dir]
+//! cargo run --release -p ubk-eval --example solve_stages [frames] [keep_dir]
 //! ```
 //!
-//! The `.sto` is the bench's own (`ubk-eval`'s `bench_solve::sto_text`: the simulator's
+//! The `.sto` is the bench's own ([`ubk_eval::bench_solve::sto_text`]: the simulator's
 //! random script 1 through non-trivial mounts, 1° of white noise, nine decimals), so the
 //! stages cost here what they cost there; no accuracy part, so that a profiler
 //! (`valgrind --tool=callgrind`) can run it on a few thousand frames. With `keep_dir`, the
@@ -15,52 +15,11 @@
 
 use std::path::PathBuf;
 use std::time::Instant;
-use ubk_core::kinematics::forward;
-use ubk_core::model::{BodyModel, Segment, SegmentMap};
-use ubk_core::so3;
-use ubk_core::types::{Quat, Vec3};
+use ubk_core::model::{BodyModel, SegmentMap};
+use ubk_eval::bench_solve::{mounts, sto_text};
 use ubk_host::export::{export_file, write_csv};
 use ubk_host::offline::solve_rows;
 use ubk_host::sto::{UpAxis, default_sto_column, read_sto};
-use ubk_sim::motion::{Motion, MotionScript};
-use ubk_sim::rng::SimRng;
-
-/// The bench's non-trivial sensor mounts.
-fn mounts() -> SegmentMap<Quat> {
-    SegmentMap::from_fn(|s| {
-        let i = s.index() as f64;
-        so3::exp_quat(&Vec3::new(0.3 * i - 0.7, 0.5 - 0.2 * i, 0.9 * (i - 2.5)))
-    })
-}
-
-/// The bench's `.sto`: `frames` rows at 100 Hz (y up) of the random script with 1° of noise.
-fn sto_text(model: &BodyModel, frames: usize) -> String {
-    let motion = Motion::new(MotionScript::Random { seed: 1 });
-    let mut rng = SimRng::new(5);
-    let y_from_z = so3::exp_quat(&Vec3::new(-std::f64::consts::FRAC_PI_2, 0.0, 0.0));
-    let columns: Vec<&str> = Segment::ALL
-        .iter()
-        .map(|s| default_sto_column(*s))
-        .collect();
-    let mut text = format!(
-        "DataRate=100.000000\nDataType=Quaternion\nversion=3\nOpenSimVersion=4.4\nendheader\ntime\t{}\n",
-        columns.join("\t")
-    );
-    for k in 0..frames {
-        let t = k as f64 / 100.0;
-        let p = motion.pose_at(t);
-        let pose = forward(model, &p.world_from_pelvis, &p.joints);
-        text.push_str(&format!("{t:.5}"));
-        for s in Segment::ALL {
-            let w = y_from_z
-                * model.world_from_sensor(s, &pose.world_from_segment[s])
-                * so3::exp_quat(&rng.normal3(1f64.to_radians()));
-            text.push_str(&format!("\t{:.9},{:.9},{:.9},{:.9}", w.w, w.i, w.j, w.k));
-        }
-        text.push('\n');
-    }
-    text
-}
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut args = std::env::args().skip(1);
