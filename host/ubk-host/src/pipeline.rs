@@ -43,6 +43,29 @@ pub struct BodyFrame {
 }
 
 impl BodyFrame {
+    /// The frame of a pose stated exactly (a fixed test pose, a scripted frame): `joints` at
+    /// `t_secs` with the pelvis at `world_from_pelvis`, its forward kinematics through
+    /// `model`, no residual and nothing flagged. The quality is the default one (it is not
+    /// measured).
+    pub fn exact(
+        t_secs: f64,
+        model: &BodyModel,
+        world_from_pelvis: &Quat,
+        joints: &JointVariables,
+    ) -> Self {
+        Self {
+            t_secs,
+            joints: *joints,
+            pose: kinematics::forward(model, world_from_pelvis, joints),
+            residual_rad: SegmentMap::splat(0.0),
+            gaps: SegmentMap::splat(false),
+            mag_disturbed: SegmentMap::splat(false),
+            quality: FrameQuality::default(),
+            rest: SegmentMap::splat(false),
+            refused: false,
+        }
+    }
+
     /// Every segment's orientation `world_from_segment` (from the solved pose).
     pub fn world_from_segment(&self) -> &SegmentMap<Quat> {
         &self.pose.world_from_segment

@@ -81,22 +81,12 @@ pub fn swap_assignments(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use ubk_core::kinematics::{self, JointVariables};
+    use ubk_core::kinematics::JointVariables;
     use ubk_core::model::BodyModel;
 
     fn frame(q: &JointVariables) -> BodyFrame {
         let model = BodyModel::from_height(1.75).unwrap();
-        BodyFrame {
-            t_secs: 0.0,
-            joints: *q,
-            pose: kinematics::forward(&model, &Quat::identity(), q),
-            residual_rad: SegmentMap::splat(0.0),
-            gaps: SegmentMap::splat(false),
-            mag_disturbed: SegmentMap::splat(false),
-            quality: Default::default(),
-            rest: SegmentMap::splat(false),
-            refused: false,
-        }
+        BodyFrame::exact(0.0, &model, &Quat::identity(), q)
     }
 
     #[test]

@@ -420,21 +420,10 @@ mod tests {
     use crate::camera::{OrbitCamera, ViewPreset};
     use egui::{Pos2, Rect};
     use glam::Mat4;
-    use ubk_core::kinematics::{self, JointVariables};
-    use ubk_core::model::SegmentMap;
+    use ubk_core::kinematics::JointVariables;
 
     fn frame_with(model: &BodyModel, joints: JointVariables) -> BodyFrame {
-        BodyFrame {
-            t_secs: 0.0,
-            joints,
-            pose: kinematics::forward(model, &Quat::identity(), &joints),
-            residual_rad: SegmentMap::splat(0.0),
-            gaps: SegmentMap::splat(false),
-            mag_disturbed: SegmentMap::splat(false),
-            quality: Default::default(),
-            rest: SegmentMap::splat(false),
-            refused: false,
-        }
+        BodyFrame::exact(0.0, model, &Quat::identity(), &joints)
     }
 
     fn frame(model: &BodyModel) -> BodyFrame {

@@ -93,7 +93,6 @@ impl StreamSwitch {
 mod tests {
     use super::*;
     use std::time::{Duration, Instant};
-    use ubk_core::model::SegmentMap;
     use ubk_core::types::Quat;
 
     #[test]
@@ -125,17 +124,7 @@ mod tests {
         s.set_on(true, &model, 1.75);
         assert!(s.is_on(), "{:?}", s.error);
         let joints = ubk_core::kinematics::JointVariables::ZERO;
-        let frame = BodyFrame {
-            t_secs: 1.0,
-            joints,
-            pose: ubk_core::kinematics::forward(&model, &Quat::identity(), &joints),
-            residual_rad: SegmentMap::splat(0.0),
-            gaps: SegmentMap::splat(false),
-            mag_disturbed: SegmentMap::splat(false),
-            quality: Default::default(),
-            rest: SegmentMap::splat(false),
-            refused: false,
-        };
+        let frame = BodyFrame::exact(1.0, &model, &Quat::identity(), &joints);
         s.publish(&frame, true);
         let mut buf = [0u8; 2048];
         let (n, _) = socket.recv_from(&mut buf).expect("a datagram");

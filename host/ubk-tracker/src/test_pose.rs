@@ -3,8 +3,8 @@
 
 use crate::camera::{OrbitCamera, ViewPreset};
 use crate::session::BodyFrame;
-use ubk_core::kinematics::{self, JointVariables};
-use ubk_core::model::{BodyModel, SegmentMap, Sides};
+use ubk_core::kinematics::JointVariables;
+use ubk_core::model::{BodyModel, Sides};
 use ubk_core::types::{Quat, Vec3};
 
 /// A named static pose.
@@ -55,17 +55,7 @@ impl TestPose {
     /// One body frame of the pose, pelvis upright.
     pub fn frame(self, model: &BodyModel) -> BodyFrame {
         let joints = self.joints();
-        BodyFrame {
-            t_secs: 0.0,
-            joints,
-            pose: kinematics::forward(model, &Quat::identity(), &joints),
-            residual_rad: SegmentMap::splat(0.0),
-            gaps: SegmentMap::splat(false),
-            mag_disturbed: SegmentMap::splat(false),
-            quality: Default::default(),
-            rest: SegmentMap::splat(false),
-            refused: false,
-        }
+        BodyFrame::exact(0.0, model, &Quat::identity(), &joints)
     }
 
     /// The camera the pose is checked from: in front of the subject, close enough that

@@ -177,7 +177,7 @@ mod tests {
     use super::*;
     use crate::pipeline::BodyFrame;
     use proptest::prelude::*;
-    use ubk_core::kinematics::{JointVariables, forward};
+    use ubk_core::kinematics::JointVariables;
     use ubk_core::model::{BodyModel, SegmentMap};
     use ubk_core::types::Quat;
 
@@ -208,17 +208,7 @@ mod tests {
         ) {
             let model = BodyModel::from_height(1.75).unwrap();
             let joints = JointVariables::ZERO;
-            let frame = BodyFrame {
-                t_secs: 0.0,
-                joints,
-                pose: forward(&model, &Quat::identity(), &joints),
-                residual_rad: SegmentMap::splat(0.0),
-                gaps: SegmentMap::splat(false),
-                mag_disturbed: SegmentMap::splat(false),
-                quality: Default::default(),
-                rest: SegmentMap::splat(false),
-                refused: false,
-            };
+            let frame = BodyFrame::exact(0.0, &model, &Quat::identity(), &joints);
             let slot = GridFrame {
                 t_secs: 0.0,
                 frame: &frame,

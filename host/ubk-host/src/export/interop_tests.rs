@@ -5,7 +5,7 @@ use super::opensim::*;
 use super::*;
 use crate::sto::{UpAxis, read_sto};
 use core::f64::consts::FRAC_PI_2;
-use ubk_core::kinematics::{JointVariables, forward};
+use ubk_core::kinematics::JointVariables;
 use ubk_core::model::{SegmentMap, Sides};
 use ubk_core::so3;
 use ubk_core::types::Quat;
@@ -19,17 +19,7 @@ fn model() -> BodyModel {
 
 /// A frame at `t_secs` of `joints` with the pelvis at `world_from_pelvis`.
 fn frame_of(t_secs: f64, world_from_pelvis: &Quat, joints: &JointVariables) -> BodyFrame {
-    BodyFrame {
-        t_secs,
-        joints: *joints,
-        pose: forward(&model(), world_from_pelvis, joints),
-        residual_rad: SegmentMap::splat(0.0),
-        gaps: SegmentMap::splat(false),
-        mag_disturbed: SegmentMap::splat(false),
-        quality: Default::default(),
-        rest: SegmentMap::splat(false),
-        refused: false,
-    }
+    BodyFrame::exact(t_secs, &model(), world_from_pelvis, joints)
 }
 
 /// Every 20 ms of `script`'s ground truth, as solved frames.

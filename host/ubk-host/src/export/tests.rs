@@ -1,6 +1,6 @@
 use super::*;
 use std::path::PathBuf;
-use ubk_core::kinematics::{JointVariables, forward};
+use ubk_core::kinematics::JointVariables;
 use ubk_core::model::SegmentMap;
 use ubk_core::so3;
 use ubk_core::types::Quat;
@@ -17,17 +17,7 @@ fn frame(t_secs: f64, elbow_rad: f64) -> BodyFrame {
     joints.elbow_rad.right = elbow_rad;
     joints.elbow_rad.left = 0.3;
     joints.waist = Vec3::new(0.1, 0.0, 0.0);
-    BodyFrame {
-        t_secs,
-        joints,
-        pose: forward(&model(), &Quat::identity(), &joints),
-        residual_rad: SegmentMap::splat(0.0),
-        gaps: SegmentMap::splat(false),
-        mag_disturbed: SegmentMap::splat(false),
-        quality: Default::default(),
-        rest: SegmentMap::splat(false),
-        refused: false,
-    }
+    BodyFrame::exact(t_secs, &model(), &Quat::identity(), &joints)
 }
 
 /// `count` frames at 200 Hz from `t0_secs`.

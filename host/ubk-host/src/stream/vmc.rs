@@ -318,21 +318,11 @@ pub(super) fn bundle(content: Vec<OscPacket>) -> OscPacket {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use ubk_core::kinematics::{JointVariables, forward};
+    use ubk_core::kinematics::JointVariables;
 
     fn frame(world_from_pelvis: Quat, joints: JointVariables) -> BodyFrame {
         let model = BodyModel::default();
-        BodyFrame {
-            t_secs: 1.25,
-            joints,
-            pose: forward(&model, &world_from_pelvis, &joints),
-            residual_rad: SegmentMap::splat(0.0),
-            gaps: SegmentMap::splat(false),
-            mag_disturbed: SegmentMap::splat(false),
-            quality: Default::default(),
-            rest: SegmentMap::splat(false),
-            refused: false,
-        }
+        BodyFrame::exact(1.25, &model, &world_from_pelvis, &joints)
     }
 
     fn close(a: &[f64], b: &[f64], tol: f64) -> bool {

@@ -207,17 +207,7 @@ fn plain_osc_carries_every_joint_by_name() {
     let mut joints = ubk_core::kinematics::JointVariables::ZERO;
     joints.elbow_rad.right = 1.0;
     joints.shoulder.left = ubk_core::types::Vec3::new(0.2, -0.3, 0.1);
-    let frame = BodyFrame {
-        t_secs: 2.5,
-        joints,
-        pose: ubk_core::kinematics::forward(&model, &Quat::identity(), &joints),
-        residual_rad: SegmentMap::splat(0.0),
-        gaps: SegmentMap::splat(false),
-        mag_disturbed: SegmentMap::splat(false),
-        quality: Default::default(),
-        rest: SegmentMap::splat(false),
-        refused: false,
-    };
+    let frame = BodyFrame::exact(2.5, &model, &Quat::identity(), &joints);
     sender.publish(frame);
     let start = Instant::now();
     while sender.stats().sent == 0 && start.elapsed() < Duration::from_secs(5) {
