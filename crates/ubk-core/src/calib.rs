@@ -38,6 +38,8 @@
 //! mounts minimally so that each sensor's axis lands on it.
 
 pub mod hinge;
+#[cfg(test)]
+mod test_support;
 pub mod two_dof;
 
 use crate::kinematics::{JointVariables, forward};

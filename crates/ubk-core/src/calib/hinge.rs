@@ -320,19 +320,25 @@ pub(crate) fn refine_two_axes(
     (ja, jb, c, n)
 }
 
-/// The hinge axis in both sensors' frames from their angular rates (rad/s, each in its own
-/// sensor frame, sample by sample), Seel's form (module docs). The axes' signs are
-/// arbitrary: pair them with [`pair_signs`]. The quality figure is the RMS residual over the
-/// RMS perpendicular rate.
-pub fn axes_from_rates(omega_a: &[Vec3], omega_b: &[Vec3]) -> Result<HingeAxes, HingeError> {
-    let starts = [
+/// The axes the two-axis Gauss–Newton fits start from: the three coordinate axes and three
+/// diagonals, so that one start lies within 55° of any axis (as a line: the sign is free).
+pub(crate) fn start_axes() -> [Vec3; 6] {
+    [
         Vec3::x(),
         Vec3::y(),
         Vec3::z(),
         Vec3::new(1.0, 1.0, 1.0).normalize(),
         Vec3::new(1.0, -1.0, 1.0).normalize(),
         Vec3::new(-1.0, 1.0, 1.0).normalize(),
-    ];
+    ]
+}
+
+/// The hinge axis in both sensors' frames from their angular rates (rad/s, each in its own
+/// sensor frame, sample by sample), Seel's form (module docs). The axes' signs are
+/// arbitrary: pair them with [`pair_signs`]. The quality figure is the RMS residual over the
+/// RMS perpendicular rate.
+pub fn axes_from_rates(omega_a: &[Vec3], omega_b: &[Vec3]) -> Result<HingeAxes, HingeError> {
+    let starts = start_axes();
     let mut best: Option<(Vec3, Vec3, f64, usize)> = None;
     for sa in starts {
         for sb in starts {
@@ -406,36 +412,9 @@ pub fn hinge_angle_rad(a_from_b: &Quat, a_from_b_at_zero: &Quat, axis_in_a: &Vec
 
 #[cfg(test)]
 mod tests {
+    use super::super::test_support::{Lcg, axis, rotation};
     use super::*;
     use proptest::prelude::*;
-
-    /// A deterministic pseudo-random stream (tests only).
-    struct Lcg(u64);
-    impl Lcg {
-        fn uniform(&mut self) -> f64 {
-            self.0 = self
-                .0
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            ((self.0 >> 11) as f64) / ((1u64 << 53) as f64)
-        }
-        fn normal(&mut self) -> f64 {
-            let (u1, u2) = (self.uniform().max(1e-12), self.uniform());
-            (-2.0 * u1.ln()).sqrt() * (2.0 * core::f64::consts::PI * u2).cos()
-        }
-        fn normal3(&mut self, sigma: f64) -> Vec3 {
-            Vec3::new(self.normal(), self.normal(), self.normal()) * sigma
-        }
-    }
-
-    fn unit(v: [f64; 3]) -> Vec3 {
-        let v = Vec3::new(v[0], v[1], v[2]);
-        if v.norm() < 1e-3 {
-            Vec3::x()
-        } else {
-            v.normalize()
-        }
-    }
 
     /// A hinge with axis `j_a` in sensor A (B's mount chosen so that `j_b` is its axis):
     /// A wanders in the world, B turns about the hinge. Returns orientations and body rates.
@@ -486,12 +465,10 @@ mod tests {
         #![proptest_config(ProptestConfig::with_cases(24))]
         #[test]
         fn orientations_recover_a_random_axis_with_noise(
-            j in proptest::array::uniform3(-1.0..1.0f64),
-            m in proptest::array::uniform3(-2.0..2.0f64),
+            j_a in axis(),
+            a_from_b0 in rotation(),
             seed in 0..1000u64,
         ) {
-            let j_a = unit(j);
-            let a_from_b0 = so3::exp_quat(&Vec3::new(m[0], m[1], m[2]));
             // 3° of white noise per axis per sample: about 5° in total.
             let (qa, qb, _, _) = hinge_motion(&j_a, &a_from_b0, seed, 3f64.to_radians(), 2000, 0.01);
             let mut acc = RelativeAxisAccumulator::new();
@@ -509,12 +486,10 @@ mod tests {
 
         #[test]
         fn rates_recover_a_random_axis_with_noise(
-            j in proptest::array::uniform3(-1.0..1.0f64),
-            m in proptest::array::uniform3(-2.0..2.0f64),
+            j_a in axis(),
+            a_from_b0 in rotation(),
             seed in 0..1000u64,
         ) {
-            let j_a = unit(j);
-            let a_from_b0 = so3::exp_quat(&Vec3::new(m[0], m[1], m[2]));
             let (qa, qb, wa, wb) = hinge_motion(&j_a, &a_from_b0, seed, 0.02, 2000, 0.01);
             let mut est = axes_from_rates(&wa, &wb).unwrap();
             pair_signs(&mut est, &qa, &qb);

@@ -76,7 +76,9 @@
 //! Our own implementation of the idea (after Laidig, Lehmann, Bégin and Seel 2019, who
 //! treat two-axis joints in general).
 
-use super::hinge::{HingeAxes, HingeError, MIN_PAIRS, dominant_eigenvector, refine_two_axes};
+use super::hinge::{
+    HingeAxes, HingeError, MIN_PAIRS, dominant_eigenvector, refine_two_axes, start_axes,
+};
 use crate::math;
 use crate::so3;
 use crate::types::{Mat3, Quat, Vec3};
@@ -280,14 +282,7 @@ pub fn two_dof_axes(a_from_b: &[Quat], omega_in_a: &[Vec3]) -> Result<TwoDofAxes
     let Some((hinge_axis, hinge_ratio)) = hinge_fit(omega_in_a) else {
         return Err(TwoDofError::Hinge(HingeError::TooLittleMotion { pairs: 0 }));
     };
-    let starts = [
-        Vec3::x(),
-        Vec3::y(),
-        Vec3::z(),
-        Vec3::new(1.0, 1.0, 1.0).normalize(),
-        Vec3::new(1.0, -1.0, 1.0).normalize(),
-        Vec3::new(-1.0, 1.0, 1.0).normalize(),
-    ];
+    let starts = start_axes();
     const STARTS_A: usize = 4;
     let mut results: [Option<Fit>; STARTS_A * 6] = [None; STARTS_A * 6];
     let starts_a: [Vec3; STARTS_A] = [hinge_axis, Vec3::x(), Vec3::y(), Vec3::z()];
@@ -381,17 +376,9 @@ impl core::error::Error for TwoDofError {}
 
 #[cfg(test)]
 mod tests {
+    use super::super::test_support::{axis, rotation};
     use super::*;
     use proptest::prelude::*;
-
-    fn unit(v: [f64; 3]) -> Vec3 {
-        let v = Vec3::new(v[0], v[1], v[2]);
-        if v.norm() < 1e-3 {
-            Vec3::x()
-        } else {
-            v.normalize()
-        }
-    }
 
     fn line_error_deg(a: &Vec3, b: &Vec3) -> f64 {
         math::atan2(a.cross(b).norm(), a.dot(b).abs()).to_degrees()
@@ -441,13 +428,11 @@ mod tests {
         #![proptest_config(ProptestConfig::with_cases(16))]
         #[test]
         fn random_axes_and_motion_with_noise_give_both_axes(
-            a in proptest::array::uniform3(-1.0..1.0f64),
-            b in proptest::array::uniform3(-1.0..1.0f64),
-            m in proptest::array::uniform3(-2.0..2.0f64),
+            ja in axis(),
+            jb in axis(),
+            c in rotation(),
             seed in 0..1000u64,
         ) {
-            let (ja, jb) = (unit(a), unit(b));
-            let c = so3::exp_quat(&Vec3::new(m[0], m[1], m[2]));
             // Two axes within 30° of each other are nearly one: not a two-axis joint.
             prop_assume!(line_error_deg(&ja, &(c * jb)) > 35.0);
             let (r, w) = motion(&ja, &jb, &c, 0.8, 0.05f64.to_radians(), seed);
@@ -464,12 +449,10 @@ mod tests {
 
         #[test]
         fn a_pure_hinge_gives_the_one_axis_forms_flexion_axis(
-            a in proptest::array::uniform3(-1.0..1.0f64),
-            m in proptest::array::uniform3(-2.0..2.0f64),
+            ja in axis(),
+            c in rotation(),
             seed in 0..1000u64,
         ) {
-            let ja = unit(a);
-            let c = so3::exp_quat(&Vec3::new(m[0], m[1], m[2]));
             let (r, w) = motion(&ja, &Vec3::x(), &c, 0.0, 0.05f64.to_radians(), seed);
             let est = two_dof_axes(&r, &w).unwrap();
             let (hinge_axis, _) = hinge_fit(&w).unwrap();
