@@ -240,8 +240,8 @@ export -f gate_wait
 # examples without ubk-sim. It runs in the docs' target directory, whose dependencies it
 # shares (both are check builds): 40 s of CPU there, 54 s in a directory of its own.
 # The jobs' CPU, measured alone (2026-12-18): boards 38 s, docs 174 s, the fuzz build 33 s
-# and its run 60 s. Nearly all of it runs after the test build, which leaves the cores
-# idle only in its last minute.
+# and its run 60 s. Nearly all of it runs after the test build, which keeps both cores busy
+# (beside it, the boards' 38 s of CPU took 421 s of wall clock).
 bg_start "firmware: boards (format, clippy, release builds, sizes), M3 cost; docs; ubk-host without the simulator" \
   bash -c '
     set -euo pipefail
