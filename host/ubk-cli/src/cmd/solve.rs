@@ -598,9 +598,16 @@ fn secs(x: f64) -> String {
     }
 }
 
-/// The calibration window must lie inside the take's span (seconds, first to last).
+/// A window edge this close outside the take's first or last frame still counts as inside,
+/// seconds: a recording's first frame comes a few milliseconds after 0, and `--calibrate
+/// 0,2` means "from the start". (The calibration uses the frames inside the window.) Any
+/// real miss is larger, and shows in the message's two decimals.
+const WINDOW_EDGE_TOLERANCE_SECS: f64 = 0.05;
+
+/// The calibration window must lie inside the take's span (seconds, first to last), within
+/// [`WINDOW_EDGE_TOLERANCE_SECS`].
 fn check_window((start, end): (f64, f64), (first, last): (f64, f64)) -> anyhow::Result<()> {
-    if start >= first && end <= last {
+    if start >= first - WINDOW_EDGE_TOLERANCE_SECS && end <= last + WINDOW_EDGE_TOLERANCE_SECS {
         return Ok(());
     }
     let how = if end < first || start > last {
@@ -749,6 +756,11 @@ mod tests {
         let e = check_window((12.0, 12.75), (0.0, 12.4)).unwrap_err();
         assert!(e.to_string().contains("12.0–12.75 s is not inside"), "{e}");
         assert!(check_window((-0.5, 1.0), (0.0, 12.4)).is_err());
+        // A recording's first frame a few milliseconds after 0: `--calibrate 0,1.5` is the
+        // start of the take (it was refused as "not inside the take (0.00–15.03 s)").
+        assert!(check_window((0.0, 1.5), (0.004, 15.03)).is_ok());
+        assert!(check_window((13.5, 15.05), (0.004, 15.03)).is_ok());
+        assert!(check_window((0.0, 1.5), (0.2, 15.03)).is_err());
     }
 
     #[test]
