@@ -6,6 +6,11 @@
 //! (`.take.csv.1234-0.tmp`), created exclusively so that it never clobbers anything. On any
 //! error it is removed and the destination, if it existed, is left byte for byte as it was.
 //! The new file gets the default permissions of a new file, not the old file's.
+//!
+//! The sync before the rename waits for every byte to reach the disk. On Linux the
+//! writeback of each block starts as soon as the block is written ([`writeback`]), so the
+//! disk writes while the export formats the next rows and the final sync waits only for the
+//! last block; the sync itself, and so the guarantee, is unchanged.
 
 use super::ExportError;
 use std::fs::{File, OpenOptions};
@@ -56,15 +61,17 @@ fn finish(
     dest: &Path,
     body: impl FnOnce(&mut dyn Write) -> Result<(), ExportError>,
 ) -> Result<(), ExportError> {
-    let mut out = BufWriter::new(file);
+    let mut out = BufWriter::new(writeback::Early::new(file));
     body(&mut out)?;
-    let file = out.into_inner().map_err(|e| e.into_error())?;
+    let file = out.into_inner().map_err(|e| e.into_error())?.into_inner();
     // On disk before the rename: a crash must leave the old file or the complete new one.
     file.sync_all()?;
     drop(file);
     std::fs::rename(temp, dest)?;
     Ok(())
 }
+
+mod writeback;
 
 /// Names `dest` in a pathless I/O error.
 fn with_path(dest: &Path, e: ExportError) -> ExportError {
