@@ -189,11 +189,12 @@ const ROUNDING_BIAS: f64 = 4_503_599_627_370_496.0;
 /// to even), in its low bits; `p − r` is exact (Sterbenz), so `|p − r| = 1/2` finds every
 /// tie, left to the general path as there. Written into a buffer of known room with
 /// fixed-offset stores: the sign byte is always stored and only counted when negative, and
-/// the fraction is one eight-byte store.
-#[inline(always)]
+/// the fraction is one eight-byte store (for up to six decimals and a one-digit whole part,
+/// the whole digit, the point and the fraction together).
 ///
 /// With `lead` 1, the number starts at `room[1]` (`room[0]` holds a separator the caller
 /// wrote) and the count includes it.
+#[inline(always)]
 fn fixed_in_place<const D: u32>(
     room: &mut [u8; CELL_ROOM],
     value: f64,
@@ -212,11 +213,21 @@ fn fixed_in_place<const D: u32>(
     }
     let n = biased.to_bits() - ROUNDING_BIAS.to_bits();
     let unit = 10u64.pow(D);
+    room[lead] = b'-';
+    let at = lead + usize::from(value.is_sign_negative());
+    if D <= 6 && n < 10 * unit {
+        // A whole part of one digit (most cells: radians, metres, confidences): its digit
+        // and the fraction's D are n's last D + 1 digits, one split for all of them, the
+        // point put in after the first byte (D + 2 ≤ 8 bytes).
+        let word = eight_digits(n as u32) >> (8 * (7 - D));
+        let word = (word & 0xFF) | u64::from(b'.') << 8 | (word & !0xFF) << 8;
+        room[at..at + 8].copy_from_slice(&word.to_le_bytes());
+        return Some(at + D as usize + 2);
+    }
     let whole = n / unit;
     // Below 10^D ≤ 10^8.
     let fraction = (n - whole * unit) as u32;
-    room[lead] = b'-';
-    let mut at = lead + usize::from(value.is_sign_negative());
+    let mut at = at;
     match whole {
         0..=9 => {
             room[at] = b'0' + whole as u8;
