@@ -37,6 +37,15 @@
 //! ξ  = (b₁ − (a·b₁) a)/2 + α a,   δq_e = 2 b₂ − a·b₁,   δq_s = J_r(q_s)⁻¹ ξ
 //! ```
 //!
+//! The solver works in unit quaternions (the inputs' own form): with `s = exp(q_s)`,
+//! `e = exp(q_e a)` and `a_u`, `a_f` the measured orientations, `D_u = s̄ a_u`, and `r_u`
+//! is read from it as `lin`'s `vee((D − Dᵀ)/2) = 2 w v` of `D = (w, v)` (cos θ = w² − |v|²
+//! chooses `lin` or the log). For the forearm the step needs `E r_f`, not `r_f`, and
+//! `E r_f` is the residual of `E D_f Eᵀ = s̄ a_f ē` (the same angle, the axis turned by
+//! `E`), which the solver therefore evaluates instead of `D_f = ē s̄ a_f`; `a · r_f` is
+//! `a · E r_f` because `E a = a`. `δq_s = J_r(q_s)⁻¹ ξ` is applied without forming the matrix
+//! ([`so3::RightJacobianInv`]).
+//!
 //! The shoulder's exponential coordinates are kept in `|q_s| ≤ π` (an equivalent vector is
 //! taken when an iterate leaves that ball), where `J_r⁻¹` is bounded. Near `|q_s| = π` the
 //! coordinates themselves are ambiguous (`q_s` and `q_s − 2π q̂_s` are the same rotation):
@@ -75,7 +84,7 @@ use crate::kinematics::{self, JointVariables};
 use crate::math;
 use crate::model::{ArmModel, BodyModel, ModelError, Segment, SegmentMap, Side, Sides};
 use crate::so3;
-use crate::types::{Mat3, Quat, RotMat, Vec3};
+use crate::types::{Quat, RotMat, Vec3};
 use core::f64::consts::PI;
 use core::fmt;
 
@@ -413,23 +422,19 @@ fn solve_joints(
     } else {
         JointVariables::ZERO
     };
-    // world_from_segment = world_from_sensor · sensor_from_segment, as matrices.
-    // The quaternions too: the wrist's forward kinematics is `kinematics::arm_pose`'s.
-    let mut seg_quat = [Quat::identity(); Segment::COUNT];
-    let mut seg = [Mat3::identity(); Segment::COUNT];
+    // world_from_segment = world_from_sensor · sensor_from_segment.
+    let mut seg = [Quat::identity(); Segment::COUNT];
     for s in Segment::ALL {
         let q = so3::validate_quat(
             world_from_sensor[s].quaternion(),
             config.quat_norm_tolerance,
         )
         .map_err(|_| IkError::InvalidOrientation { segment: s })?;
-        let w = q * model.segment_from_sensor[s].inverse();
-        seg_quat[s.index()] = w;
-        seg[s.index()] = *w.to_rotation_matrix().matrix();
+        seg[s.index()] = q * model.segment_from_sensor[s].inverse();
     }
-    let world_from_pelvis = &seg[Segment::Pelvis.index()];
-    let world_from_torso = &seg[Segment::Torso.index()];
-    let waist = solve_waist_mat(world_from_pelvis, world_from_torso);
+    let world_from_pelvis = seg[Segment::Pelvis.index()];
+    let world_from_torso = seg[Segment::Torso.index()];
+    let waist = solve_waist(&world_from_pelvis, &world_from_torso);
 
     let mut joints = JointVariables {
         waist,
@@ -437,14 +442,14 @@ fn solve_joints(
     };
     let mut residual_rad = SegmentMap::splat(0.0);
     let mut arms = Sides::<ArmStatus>::default();
-    let torso_from_world = world_from_torso.transpose();
+    let torso_from_world = world_from_torso.inverse();
     // Once for both arms.
     let cos_lin = math::cos(config.lin_below_rad);
     for side in Side::ALL {
         let arm = &model.arms[side];
         let a_u = torso_from_world * seg[side.upper_arm().index()];
         let a_f = torso_from_world * seg[side.forearm().index()];
-        let sol = solve_arm_mat(
+        let sol = solve_arm_quat(
             arm,
             &a_u,
             &a_f,
@@ -467,8 +472,8 @@ fn solve_joints(
             iterations: arms.right.iterations + arms.left.iterations,
         },
         MeasuredTrunk {
-            world_from_pelvis: seg_quat[Segment::Pelvis.index()],
-            world_from_torso: seg_quat[Segment::Torso.index()],
+            world_from_pelvis,
+            world_from_torso,
         },
     ))
 }
@@ -479,13 +484,10 @@ pub fn solve_waist(world_from_pelvis: &Quat, world_from_torso: &Quat) -> Vec3 {
     so3::log_quat(&(world_from_pelvis.inverse() * world_from_torso))
 }
 
-fn solve_waist_mat(world_from_pelvis: &Mat3, world_from_torso: &Mat3) -> Vec3 {
-    so3::log_mat(&(world_from_pelvis.transpose() * world_from_torso))
-}
-
 /// Solves one arm, eq. (11), from the measured `torso_from_upper_arm` and
 /// `torso_from_forearm` (segment orientations relative to the measured torso), starting at
-/// `(q_s, q_e)`. Never NaN for rotation inputs; see the module docs for the step.
+/// `(q_s, q_e)`. Never NaN for rotation inputs; see the module docs for the step. (The
+/// solver works on quaternions: the matrices are converted first.)
 pub fn solve_arm(
     arm: &ArmModel,
     torso_from_upper_arm: &RotMat,
@@ -500,10 +502,10 @@ pub fn solve_arm(
         } else {
             (Vec3::zeros(), 0.0)
         };
-    solve_arm_mat(
+    solve_arm_quat(
         arm,
-        torso_from_upper_arm.matrix(),
-        torso_from_forearm.matrix(),
+        &Quat::from_rotation_matrix(torso_from_upper_arm),
+        &Quat::from_rotation_matrix(torso_from_forearm),
         &s0,
         e0,
         config,
@@ -525,16 +527,19 @@ pub fn arm_jacobian(elbow_axis: &Vec3, q_s: &Vec3, q_e: f64) -> nalgebra::Matrix
     j
 }
 
-/// The residual of eq. (9)–(10) for `D = f⁻¹ A`: `lin` (in vee order) while the angle is below
-/// the threshold whose cosine is `cos_lin`, the exact log beyond. The second value is true for
-/// `lin` (norm = sin θ), false for the log (norm = θ).
+/// The residual of eq. (9)–(10) for the discrepancy `D = f⁻¹ A` as a unit quaternion
+/// `(w, v)`: `lin` (in vee order, `vee((D − Dᵀ)/2) = 2 w v`) while the angle is below the
+/// threshold whose cosine is `cos_lin`, the exact log beyond. The second value is true for
+/// `lin` (norm = sin θ), false for the log (norm = θ). Both are the same for `−D`.
 #[inline(always)]
-fn residual(d: &Mat3, cos_lin: f64) -> (Vec3, bool) {
-    let cos_theta = 0.5 * (d[(0, 0)] + d[(1, 1)] + d[(2, 2)] - 1.0);
+fn residual(d: &Quat, cos_lin: f64) -> (Vec3, bool) {
+    let (w, v) = (d.w, d.imag());
+    // cos θ = 2w² − 1 = w² − |v|² for a unit quaternion.
+    let cos_theta = w * w - v.norm_squared();
     if cos_theta >= cos_lin {
-        (so3::vee_skew(d), true)
+        (v * (2.0 * w), true)
     } else {
-        (so3::log_mat(d), false)
+        (so3::log_quat(d), false)
     }
 }
 
@@ -554,16 +559,24 @@ fn residual_angle(r: &Vec3, is_lin: bool) -> f64 {
 /// The least-squares step `J⁺ [r_u; r_f]` of eq. (11), in closed form (module docs), given
 /// `E = exp(q_e a)` and `J_r(q_s)⁻¹` (the solver inlines it; tests check it against an SVD).
 #[cfg(test)]
-fn least_squares_step(axis: &Vec3, e: &Mat3, jr_inv: &Mat3, r_u: &Vec3, r_f: &Vec3) -> (Vec3, f64) {
-    let (xi, d_e) = body_step(axis, e, r_u, r_f);
+fn least_squares_step(
+    axis: &Vec3,
+    e: &crate::types::Mat3,
+    jr_inv: &crate::types::Mat3,
+    r_u: &Vec3,
+    r_f: &Vec3,
+) -> (Vec3, f64) {
+    let (xi, d_e) = body_step(axis, r_u, &(e * r_f));
     (jr_inv * xi, d_e)
 }
 
-/// The step in the shoulder's body coordinates `ξ = J_r(q_s) δq_s`, and `δq_e`.
+/// The step in the shoulder's body coordinates `ξ = J_r(q_s) δq_s`, and `δq_e`, from `r_u`
+/// and `e_r_f = E r_f` (module docs: the solver evaluates `E r_f` directly).
 #[inline(always)]
-fn body_step(axis: &Vec3, e: &Mat3, r_u: &Vec3, r_f: &Vec3) -> (Vec3, f64) {
-    let b1 = r_u + e * r_f;
-    let b2 = axis.dot(r_f);
+fn body_step(axis: &Vec3, r_u: &Vec3, e_r_f: &Vec3) -> (Vec3, f64) {
+    let b1 = r_u + e_r_f;
+    // a · r_f = a · E r_f, since E a = a.
+    let b2 = axis.dot(e_r_f);
     let ab1 = axis.dot(&b1);
     let alpha = ab1 - b2;
     let xi = (b1 - axis * ab1) * 0.5 + axis * alpha;
@@ -573,7 +586,12 @@ fn body_step(axis: &Vec3, e: &Mat3, r_u: &Vec3, r_f: &Vec3) -> (Vec3, f64) {
 /// Wraps a rotation vector into `|w| ≤ π` (same rotation).
 #[inline]
 fn wrap_rotvec(w: Vec3) -> Vec3 {
-    let n = w.norm();
+    // The square first: no square root for the usual iterate inside the ball.
+    let n_sq = w.norm_squared();
+    if n_sq <= PI * PI {
+        return w;
+    }
+    let n = math::sqrt(n_sq);
     if n > PI { w * (1.0 - 2.0 * PI / n) } else { w }
 }
 
@@ -597,27 +615,43 @@ fn wrap_angle(a: f64) -> f64 {
 
 /// How an arm's iteration ended.
 enum ArmExit {
-    /// Both residuals below the tolerance at the last evaluated iterate, whose `D_u`, `D_f`
-    /// these are.
-    Residual(Mat3, Mat3),
+    /// Both residuals below the tolerance at the last evaluated iterate, whose discrepancies
+    /// ([`discrepancies`]) these are.
+    Residual(Quat, Quat),
     /// A step below the tolerance was taken: the residual angles after it (linear model).
     Step([f64; 2]),
     /// The iteration cap, or a step that is not finite: not converged.
     Stopped,
 }
 
-/// `D_u = f_u⁻¹ A_u = Sᵀ A_u` and `D_f = f_f⁻¹ A_f = Eᵀ (Sᵀ A_f)` (eq. (9)) for
-/// `S = exp(q_s)`, `E = exp(q_e a)`: what the residuals of eq. (10) are read from.
+/// The elbow's rotation `e = exp(q_e a)` for the unit hinge axis `a`.
 #[inline(always)]
-fn discrepancies(s: &Mat3, e: &Mat3, a_u: &Mat3, a_f: &Mat3) -> (Mat3, Mat3) {
-    let st = s.transpose();
-    (st * a_u, e.transpose() * (st * a_f))
+fn elbow_quat(axis: &Vec3, q_e: f64) -> Quat {
+    let (s, c) = math::sin_cos(0.5 * q_e);
+    Quat::new_unchecked(nalgebra::Quaternion::new(
+        c,
+        s * axis.x,
+        s * axis.y,
+        s * axis.z,
+    ))
 }
 
-fn solve_arm_mat(
+/// `D_u = f_u⁻¹ A_u = s̄ a_u` and the forearm's discrepancy turned by the elbow,
+/// `E D_f Eᵀ = s̄ a_f ē` (`D_f = f_f⁻¹ A_f = ē s̄ a_f`, eq. (9)), for `s = exp(q_s)`,
+/// `e = exp(q_e a)`: what the residuals of eq. (10) are read from (module docs).
+#[inline(always)]
+fn discrepancies(s: &Quat, e: &Quat, a_u: &Quat, a_f: &Quat) -> (Quat, Quat) {
+    let s_bar = s.inverse();
+    (s_bar * a_u, s_bar * a_f * e.inverse())
+}
+
+/// Solves one arm from the measured `a_u = torso_from_upper_arm` and
+/// `a_f = torso_from_forearm` (unit quaternions), starting at finite `(q_s, q_e)`;
+/// `cos_lin = cos(config.lin_below_rad)`.
+fn solve_arm_quat(
     arm: &ArmModel,
-    a_u: &Mat3,
-    a_f: &Mat3,
+    a_u: &Quat,
+    a_f: &Quat,
     initial_shoulder: &Vec3,
     initial_elbow_rad: f64,
     config: &IkConfig,
@@ -626,32 +660,33 @@ fn solve_arm_mat(
     let axis = arm.elbow_axis_in_upper_arm;
     let mut q_s = wrap_rotvec(*initial_shoulder);
     let mut q_e = wrap_angle(initial_elbow_rad);
-    // The best evaluated iterate: (cost, q_s, q_e). Its `D_u`, `D_f` are not kept: they are
+    // The best evaluated iterate: (cost, q_s, q_e). Its discrepancies are not kept: they are
     // the current ones when the residual tolerance ends the loop, and recomputed (the same
     // arithmetic, so the same bits) in the rare other case.
     let mut best = (f64::INFINITY, q_s, q_e);
     let mut iterations: u16 = 0;
     let tol_r = config.residual_tolerance_rad;
     let exit = loop {
-        let (s, jr_inv) = so3::exp_and_right_jacobian_inv(&q_s);
-        let e = *so3::exp_unit_axis(&axis, q_e).matrix();
-        let (d_u, d_f) = discrepancies(s.matrix(), &e, a_u, a_f);
+        let (s, jr_inv) = so3::exp_quat_and_right_jacobian_inv(&q_s);
+        let e = elbow_quat(&axis, q_e);
+        let (d_u, d_f_turned) = discrepancies(&s, &e, a_u, a_f);
         let (r_u, lin_u) = residual(&d_u, cos_lin);
-        let (r_f, lin_f) = residual(&d_f, cos_lin);
-        let cost = r_u.norm_squared() + r_f.norm_squared();
+        // E r_f (module docs): |E r_f| = |r_f|, so the cost is the same.
+        let (e_r_f, lin_f) = residual(&d_f_turned, cos_lin);
+        let cost = r_u.norm_squared() + e_r_f.norm_squared();
         if cost < best.0 {
             best = (cost, q_s, q_e);
         }
         if cost <= tol_r * tol_r {
             // Every earlier cost was above the tolerance: this iterate is the best.
             best = (cost, q_s, q_e);
-            break ArmExit::Residual(d_u, d_f);
+            break ArmExit::Residual(d_u, d_f_turned);
         }
         if iterations >= config.max_iterations {
             break ArmExit::Stopped;
         }
-        let (xi, mut d_e) = body_step(&axis, &e, &r_u, &r_f);
-        let mut d_s = jr_inv * xi;
+        let (xi, mut d_e) = body_step(&axis, &r_u, &e_r_f);
+        let mut d_s = jr_inv.apply(&xi);
         let step = math::sqrt(d_s.norm_squared() + d_e * d_e);
         if !step.is_finite() {
             break ArmExit::Stopped;
@@ -667,9 +702,10 @@ fn solve_arm_mat(
         if d_s.amax().max(math::abs(d_e)) <= config.step_tolerance_rad {
             // Newton converges quadratically: after a step this short the remaining error is
             // of the order of its square, so take it and stop without another evaluation.
-            // Its residual is the linear model's, r − J δq, to O(|δq|²).
+            // Its residual is the linear model's, r − J δq, to O(|δq|²); the forearm's
+            // turned by E, which keeps its norm: E (r_f − Eᵀ ξ − a δq_e) = E r_f − ξ − a δq_e.
             let post_u = r_u - xi;
-            let post_f = r_f - (e.transpose() * xi + axis * d_e);
+            let post_f = e_r_f - xi - axis * d_e;
             best = (cost, next_s, next_e);
             break ArmExit::Step([
                 residual_angle(&post_u, lin_u),
@@ -683,15 +719,15 @@ fn solve_arm_mat(
     let converged = !matches!(exit, ArmExit::Stopped);
     let [res_u, res_f] = match exit {
         ArmExit::Step(residuals) => residuals,
-        ArmExit::Residual(d_u, d_f) => [so3::angle_mat(&d_u), so3::angle_mat(&d_f)],
+        ArmExit::Residual(d_u, d_f) => [so3::angle_quat(&d_u), so3::angle_quat(&d_f)],
         // No iterate was ever better than infinity (a cost that is not finite): as the
         // identity discrepancies this used to keep.
         ArmExit::Stopped if best.0 == f64::INFINITY => [0.0, 0.0],
         ArmExit::Stopped => {
-            let (s, _) = so3::exp_and_right_jacobian_inv(&q_s);
-            let e = *so3::exp_unit_axis(&axis, q_e).matrix();
-            let (d_u, d_f) = discrepancies(s.matrix(), &e, a_u, a_f);
-            [so3::angle_mat(&d_u), so3::angle_mat(&d_f)]
+            let s = so3::exp_quat(&q_s);
+            let e = elbow_quat(&axis, q_e);
+            let (d_u, d_f) = discrepancies(&s, &e, a_u, a_f);
+            [so3::angle_quat(&d_u), so3::angle_quat(&d_f)]
         }
     };
     ArmSolution {

@@ -251,15 +251,61 @@ pub fn exp_and_right_jacobian_inv(omega: &Vec3) -> (RotMat, Mat3) {
 /// The exponential map as a unit quaternion: `(cos(θ/2), sin(θ/2) ω/θ)`.
 #[inline]
 pub fn exp_quat(omega: &Vec3) -> Quat {
+    exp_quat_and_right_jacobian_inv(omega).0
+}
+
+/// `exp(ω)` as a unit quaternion and the inverse right Jacobian `J_r⁻¹(ω)` as an operator,
+/// from one `sin_cos`: the quaternion form of [`exp_and_right_jacobian_inv`], for a Newton
+/// step on `exp(ω)` (the IK, eq. (11)). The quaternion is [`exp_quat`]'s bit for bit; the
+/// operator applies [`right_jacobian_inv`]'s matrix to rounding.
+#[inline(always)]
+pub fn exp_quat_and_right_jacobian_inv(omega: &Vec3) -> (Quat, RightJacobianInv) {
     let theta_sq = omega.norm_squared();
-    let (w, k) = if theta_sq < SMALL_ANGLE_RAD * SMALL_ANGLE_RAD {
-        (1.0 - theta_sq / 8.0, 0.5 - theta_sq / 48.0)
+    // The quaternion's (cos(θ/2), sin(θ/2)/θ) and J_r⁻¹'s coefficient, as in `coeffs` (whose
+    // comment says why the same threshold holds for all three).
+    let (w, k, jr_inv) = if theta_sq < SMALL_ANGLE_RAD * SMALL_ANGLE_RAD {
+        (
+            1.0 - theta_sq / 8.0,
+            0.5 - theta_sq / 48.0,
+            1.0 / 12.0 + theta_sq / 720.0,
+        )
     } else {
         let theta = math::sqrt(theta_sq);
         let (s, c) = math::sin_cos(0.5 * theta);
-        (c, s / theta)
+        let jr_inv = if theta < JR_INV_MAX_THETA_RAD {
+            1.0 / theta_sq - c / (2.0 * theta * s)
+        } else {
+            jr_inv_saturated()
+        };
+        (c, s / theta, jr_inv)
     };
-    Quat::new_unchecked(Quaternion::new(w, k * omega.x, k * omega.y, k * omega.z))
+    (
+        Quat::new_unchecked(Quaternion::new(w, k * omega.x, k * omega.y, k * omega.z)),
+        RightJacobianInv {
+            omega: *omega,
+            theta_sq,
+            coeff: jr_inv,
+        },
+    )
+}
+
+/// The inverse right Jacobian `J_r⁻¹(ω) = I + ½[ω]× + c [ω]×²` of one `ω`, kept as `ω` and
+/// its coefficient `c` (from [`exp_quat_and_right_jacobian_inv`]), to apply it to a vector
+/// without forming the matrix.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RightJacobianInv {
+    omega: Vec3,
+    theta_sq: f64,
+    coeff: f64,
+}
+
+impl RightJacobianInv {
+    /// `J_r⁻¹(ω) v = v + ½ ω × v + c (ω (ω·v) − |ω|² v)`, using `[ω]×² = ωωᵀ − |ω|² I`.
+    #[inline(always)]
+    pub fn apply(&self, v: &Vec3) -> Vec3 {
+        let w = &self.omega;
+        v + w.cross(v) * 0.5 + (w * w.dot(v) - v * self.theta_sq) * self.coeff
+    }
 }
 
 /// The logarithm map of a rotation matrix: the rotation vector `ω` with `|ω| ≤ π` and
@@ -356,6 +402,16 @@ pub fn angle_from_sin_cos(sin_theta: f64, cos_theta: f64) -> f64 {
     } else {
         math::atan2(s, cos_theta)
     }
+}
+
+/// The rotation angle θ ∈ [0, π] of a unit quaternion `q = (w, v)` (either sign), from the
+/// sine and cosine of θ as [`angle_mat`] reads them from a matrix: `sin θ = 2|w||v|`,
+/// `cos θ = w² − |v|²` (no `atan2` for small angles, see [`angle_from_sin_cos`]).
+#[inline]
+pub fn angle_quat(q: &Quat) -> f64 {
+    let (w, v) = (q.w, q.imag());
+    let v_sq = v.norm_squared();
+    angle_from_sin_cos(2.0 * math::abs(w) * math::sqrt(v_sq), w * w - v_sq)
 }
 
 /// The right Jacobian of SO(3), `J_r(ω) = I − (1 − cos θ)/θ² [ω]× + (θ − sin θ)/θ³ [ω]×²`
@@ -503,3 +559,75 @@ pub fn mat_to_quat(r: &RotMat) -> Quat {
 
 #[cfg(test)]
 mod tests;
+
+/// The quaternion forms the IK uses ([`exp_quat_and_right_jacobian_inv`], [`angle_quat`]),
+/// against the matrix forms they replace.
+#[cfg(test)]
+mod quat_form_tests {
+    use super::*;
+    use core::f64::consts::PI;
+    use proptest::prelude::*;
+
+    /// A rotation vector with a random direction and a length log-uniform in
+    /// `[10^lo, 10^hi]`.
+    fn rotvec(lo: f64, hi: f64) -> impl Strategy<Value = Vec3> {
+        (-1.0..1.0f64, -1.0..1.0f64, -1.0..1.0f64, lo..hi).prop_filter_map(
+            "axis",
+            |(x, y, z, e)| {
+                let a = Vec3::new(x, y, z);
+                let n = a.norm();
+                (n > 1e-3).then(|| a * (10f64.powf(e) / n))
+            },
+        )
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(512))]
+
+        #[test]
+        fn the_fused_quaternion_form_is_exp_and_the_inverse_jacobian(
+            // Both sides of SMALL_ANGLE_RAD, and up to 2π (the pole of J_r⁻¹ is beyond).
+            w in prop_oneof![rotvec(-9.0, -3.0), rotvec(-3.0, 0.79)],
+            v in (-1.0..1.0f64, -1.0..1.0f64, -1.0..1.0f64),
+        ) {
+            let v = Vec3::new(v.0, v.1, v.2);
+            let (q, jr_inv) = exp_quat_and_right_jacobian_inv(&w);
+            prop_assert_eq!(q, exp_quat(&w));
+            let m = exp(&w);
+            let diff = q.to_rotation_matrix().matrix() - m.matrix();
+            prop_assert!(diff.iter().all(|d| d.abs() < 4.0 * f64::EPSILON), "{}", diff);
+            let expected = right_jacobian_inv(&w) * v;
+            // |J_r⁻¹| grows to ~θ near 2π: allow rounding relative to it.
+            let tol = 16.0 * f64::EPSILON * (1.0 + w.norm_squared()) * (1.0 + v.norm());
+            prop_assert!((jr_inv.apply(&v) - expected).norm() < tol,
+                "{} vs {}", jr_inv.apply(&v), expected);
+        }
+
+        #[test]
+        fn the_quaternion_angle_is_the_matrix_angle(
+            w in prop_oneof![rotvec(-9.0, -3.0), rotvec(-3.0, 0.497)],
+        ) {
+            // 10^0.497 < π: |w| is then the angle itself.
+            let q = exp_quat(&w);
+            let minus_q = Quat::new_unchecked(-q.into_inner());
+            let theta = w.norm();
+            for a in [angle_quat(&q), angle_quat(&minus_q)] {
+                let tol = 8.0 * f64::EPSILON * (1.0 + theta);
+                prop_assert!((a - angle(&exp(&w))).abs() < tol, "{a} vs {}", angle(&exp(&w)));
+                prop_assert!((a - theta).abs() < tol, "{a} vs {theta}");
+            }
+        }
+    }
+
+    #[test]
+    fn the_quaternion_forms_are_finite_at_and_beyond_two_pi() {
+        let v = Vec3::new(0.3, -0.4, 0.5);
+        for t in [PI, 2.0 * PI - 1e-7, 2.0 * PI, 7.0, 1e6] {
+            let w = Vec3::new(0.6, 0.0, 0.8) * t;
+            let (q, jr_inv) = exp_quat_and_right_jacobian_inv(&w);
+            assert!(jr_inv.apply(&v).iter().all(|x| x.is_finite()), "{t}");
+            assert!(angle_quat(&q).is_finite() && angle_quat(&q) <= PI, "{t}");
+        }
+        assert_eq!(angle_quat(&Quat::identity()), 0.0);
+    }
+}

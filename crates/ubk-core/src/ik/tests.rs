@@ -1,6 +1,7 @@
 use super::*;
 use crate::kinematics::forward;
 use proptest::prelude::*;
+use proptest::strategy::ValueTree;
 
 fn model() -> BodyModel {
     BodyModel::from_height(1.75).unwrap()
@@ -415,6 +416,274 @@ proptest! {
         let got = [sol.residual_rad[side.upper_arm()], sol.residual_rad[side.forearm()]];
         for (g, e) in got.iter().zip(expected) {
             prop_assert!((g - e).abs() < 1e-9, "{got:?} vs {expected:?}");
+        }
+    }
+}
+
+/// Per-sensor orientation noise of 1°–5° in random directions.
+fn noise_1_to_5_deg() -> impl Strategy<Value = [Vec3; 6]> {
+    proptest::array::uniform6(rotvec(1f64.to_radians(), 5f64.to_radians()))
+}
+
+/// A noisy frame of a random pose through random mounts, and a start: the neutral pose
+/// (cold) or the truth moved by up to 0.05 rad per variable (warm, as from the previous
+/// frame).
+#[allow(clippy::type_complexity)]
+fn noisy_frame() -> impl Strategy<Value = (BodyModel, SegmentMap<Quat>, JointVariables)> {
+    (
+        anatomical(),
+        rotvec(0.0, 3.1),
+        mounts(),
+        noise_1_to_5_deg(),
+        proptest::array::uniform11(-0.05..0.05f64),
+        any::<bool>(),
+    )
+        .prop_map(|(q, pelvis, mounts, noise, dq, cold)| {
+            let m = model().with_mounts(mounts);
+            let clean = sensors(&m, &so3::exp_quat(&pelvis), &q);
+            let s = SegmentMap::from_fn(|g| clean[g] * so3::exp_quat(&noise[g.index()]));
+            let mut start = q.to_array();
+            for (v, d) in start.iter_mut().zip(dq) {
+                *v += d;
+            }
+            let start = if cold {
+                JointVariables::ZERO
+            } else {
+                JointVariables::from_array(&start)
+            };
+            (m, s, start)
+        })
+}
+
+/// The quaternion solver's and the matrix reference's solutions of one frame.
+fn both_solvers(
+    m: &BodyModel,
+    s: &SegmentMap<Quat>,
+    start: &JointVariables,
+) -> (JointSolution, JointSolution) {
+    let config = IkConfig::default();
+    let (new, _) = solve_joints(m, s, start, &config).unwrap();
+    let old = reference::solve_joints(m, s, start, &config).unwrap();
+    (new, old)
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(512))]
+
+    #[test]
+    fn the_quaternion_solver_agrees_with_the_matrix_reference((m, s, start) in noisy_frame()) {
+        let (new, old) = both_solvers(&m, &s, &start);
+        prop_assert!(variable_error(&new.joints, &old.joints) < 1e-9,
+            "{:?} vs {:?}", new.joints, old.joints);
+        for ((seg, a), (_, b)) in new.residual_rad.iter().zip(old.residual_rad.iter()) {
+            prop_assert!((a - b).abs() < 1e-9, "{seg}: {a} vs {b}");
+        }
+        for side in Side::ALL {
+            let (a, b) = (new.arms[side], old.arms[side]);
+            prop_assert_eq!(a.converged, b.converged);
+            prop_assert_eq!(a.elbow_straight, b.elbow_straight);
+            prop_assert_eq!(a.shoulder_near_pi, b.shoulder_near_pi);
+            // A step at the step tolerance can end one solver's iteration and not the
+            // other's: rarely (the next test counts how rarely), and by one step.
+            prop_assert!(a.iterations.abs_diff(b.iterations) <= 1, "{:?} vs {:?}", a, b);
+        }
+    }
+}
+
+#[test]
+fn the_iteration_counts_are_the_references_in_all_but_a_tiny_fraction() {
+    // A fixed sample (deterministic runner), so the count is reproducible.
+    let mut runner = proptest::test_runner::TestRunner::deterministic();
+    let frames = noisy_frame();
+    let (mut arms, mut differ) = (0u32, 0u32);
+    for _ in 0..2000 {
+        let (m, s, start) = frames.new_tree(&mut runner).unwrap().current();
+        let (new, old) = both_solvers(&m, &s, &start);
+        for side in Side::ALL {
+            arms += 1;
+            differ += u32::from(new.arms[side].iterations != old.arms[side].iterations);
+        }
+    }
+    assert!(differ * 200 <= arms, "{differ} of {arms} arms");
+    eprintln!("iteration counts differ in {differ} of {arms} arms");
+}
+
+/// The matrix implementation the quaternion solver replaced, kept as the reference it must
+/// agree with to rounding: `solve_joints` and `solve_arm_mat` as they were (3×3 matrices for
+/// the inputs, the discrepancies `D_u = Sᵀ A_u`, `D_f = Eᵀ Sᵀ A_f`, `J_r⁻¹` formed).
+mod reference {
+    use super::*;
+    use crate::types::Mat3;
+
+    /// The old `solve_joints`: the joints and the residuals, flags and iterations.
+    pub(super) fn solve_joints(
+        model: &BodyModel,
+        world_from_sensor: &SegmentMap<Quat>,
+        initial: &JointVariables,
+        config: &IkConfig,
+    ) -> Result<JointSolution, IkError> {
+        let initial = if initial.is_finite() {
+            *initial
+        } else {
+            JointVariables::ZERO
+        };
+        let mut seg = [Mat3::identity(); Segment::COUNT];
+        for s in Segment::ALL {
+            let q = so3::validate_quat(
+                world_from_sensor[s].quaternion(),
+                config.quat_norm_tolerance,
+            )
+            .map_err(|_| IkError::InvalidOrientation { segment: s })?;
+            let w = q * model.segment_from_sensor[s].inverse();
+            seg[s.index()] = *w.to_rotation_matrix().matrix();
+        }
+        let world_from_pelvis = &seg[Segment::Pelvis.index()];
+        let world_from_torso = &seg[Segment::Torso.index()];
+        let waist = so3::log_mat(&(world_from_pelvis.transpose() * world_from_torso));
+        let mut joints = JointVariables {
+            waist,
+            ..JointVariables::ZERO
+        };
+        let mut residual_rad = SegmentMap::splat(0.0);
+        let mut arms = Sides::<ArmStatus>::default();
+        let torso_from_world = world_from_torso.transpose();
+        let cos_lin = math::cos(config.lin_below_rad);
+        for side in Side::ALL {
+            let a_u = torso_from_world * seg[side.upper_arm().index()];
+            let a_f = torso_from_world * seg[side.forearm().index()];
+            let sol = solve_arm_mat(
+                &model.arms[side],
+                &a_u,
+                &a_f,
+                &initial.shoulder[side],
+                initial.elbow_rad[side],
+                config,
+                cos_lin,
+            );
+            joints.shoulder[side] = sol.shoulder;
+            joints.elbow_rad[side] = sol.elbow_rad;
+            residual_rad[side.upper_arm()] = sol.residual_rad[0];
+            residual_rad[side.forearm()] = sol.residual_rad[1];
+            arms[side] = sol.status;
+        }
+        Ok(JointSolution {
+            joints,
+            residual_rad,
+            arms,
+            iterations: arms.right.iterations + arms.left.iterations,
+        })
+    }
+
+    fn residual(d: &Mat3, cos_lin: f64) -> (Vec3, bool) {
+        let cos_theta = 0.5 * (d[(0, 0)] + d[(1, 1)] + d[(2, 2)] - 1.0);
+        if cos_theta >= cos_lin {
+            (so3::vee_skew(d), true)
+        } else {
+            (so3::log_mat(d), false)
+        }
+    }
+
+    fn body_step(axis: &Vec3, e: &Mat3, r_u: &Vec3, r_f: &Vec3) -> (Vec3, f64) {
+        let b1 = r_u + e * r_f;
+        let b2 = axis.dot(r_f);
+        let ab1 = axis.dot(&b1);
+        let alpha = ab1 - b2;
+        let xi = (b1 - axis * ab1) * 0.5 + axis * alpha;
+        (xi, 2.0 * b2 - ab1)
+    }
+
+    enum Exit {
+        Residual(Mat3, Mat3),
+        Step([f64; 2]),
+        Stopped,
+    }
+
+    fn discrepancies(s: &Mat3, e: &Mat3, a_u: &Mat3, a_f: &Mat3) -> (Mat3, Mat3) {
+        let st = s.transpose();
+        (st * a_u, e.transpose() * (st * a_f))
+    }
+
+    fn solve_arm_mat(
+        arm: &ArmModel,
+        a_u: &Mat3,
+        a_f: &Mat3,
+        initial_shoulder: &Vec3,
+        initial_elbow_rad: f64,
+        config: &IkConfig,
+        cos_lin: f64,
+    ) -> ArmSolution {
+        let axis = arm.elbow_axis_in_upper_arm;
+        let mut q_s = wrap_rotvec(*initial_shoulder);
+        let mut q_e = wrap_angle(initial_elbow_rad);
+        let mut best = (f64::INFINITY, q_s, q_e);
+        let mut iterations: u16 = 0;
+        let tol_r = config.residual_tolerance_rad;
+        let exit = loop {
+            let (s, jr_inv) = so3::exp_and_right_jacobian_inv(&q_s);
+            let e = *so3::exp_unit_axis(&axis, q_e).matrix();
+            let (d_u, d_f) = discrepancies(s.matrix(), &e, a_u, a_f);
+            let (r_u, lin_u) = residual(&d_u, cos_lin);
+            let (r_f, lin_f) = residual(&d_f, cos_lin);
+            let cost = r_u.norm_squared() + r_f.norm_squared();
+            if cost < best.0 {
+                best = (cost, q_s, q_e);
+            }
+            if cost <= tol_r * tol_r {
+                best = (cost, q_s, q_e);
+                break Exit::Residual(d_u, d_f);
+            }
+            if iterations >= config.max_iterations {
+                break Exit::Stopped;
+            }
+            let (xi, mut d_e) = body_step(&axis, &e, &r_u, &r_f);
+            let mut d_s = jr_inv * xi;
+            let step = math::sqrt(d_s.norm_squared() + d_e * d_e);
+            if !step.is_finite() {
+                break Exit::Stopped;
+            }
+            if step > config.max_step_rad {
+                let k = config.max_step_rad / step;
+                d_s *= k;
+                d_e *= k;
+            }
+            let next_s = wrap_rotvec(q_s + d_s);
+            let next_e = wrap_angle(q_e + d_e);
+            iterations += 1;
+            if d_s.amax().max(math::abs(d_e)) <= config.step_tolerance_rad {
+                let post_u = r_u - xi;
+                let post_f = r_f - (e.transpose() * xi + axis * d_e);
+                best = (cost, next_s, next_e);
+                break Exit::Step([
+                    residual_angle(&post_u, lin_u),
+                    residual_angle(&post_f, lin_f),
+                ]);
+            }
+            q_s = next_s;
+            q_e = next_e;
+        };
+        let (_, q_s, q_e) = best;
+        let converged = !matches!(exit, Exit::Stopped);
+        let [res_u, res_f] = match exit {
+            Exit::Step(residuals) => residuals,
+            Exit::Residual(d_u, d_f) => [so3::angle_mat(&d_u), so3::angle_mat(&d_f)],
+            Exit::Stopped if best.0 == f64::INFINITY => [0.0, 0.0],
+            Exit::Stopped => {
+                let (s, _) = so3::exp_and_right_jacobian_inv(&q_s);
+                let e = *so3::exp_unit_axis(&axis, q_e).matrix();
+                let (d_u, d_f) = discrepancies(s.matrix(), &e, a_u, a_f);
+                [so3::angle_mat(&d_u), so3::angle_mat(&d_f)]
+            }
+        };
+        ArmSolution {
+            shoulder: q_s,
+            elbow_rad: q_e,
+            residual_rad: [res_u, res_f],
+            status: ArmStatus {
+                iterations,
+                converged,
+                elbow_straight: math::abs(q_e) < config.elbow_straight_below_rad,
+                shoulder_near_pi: q_s.norm() > PI - config.near_pi_margin_rad,
+            },
         }
     }
 }
