@@ -44,7 +44,10 @@
 //! `E r_f` is the residual of `E D_f Eᵀ = s̄ a_f ē` (the same angle, the axis turned by
 //! `E`), which the solver therefore evaluates instead of `D_f = ē s̄ a_f`; `a · r_f` is
 //! `a · E r_f` because `E a = a`. `δq_s = J_r(q_s)⁻¹ ξ` is applied without forming the matrix
-//! ([`so3::RightJacobianInv`]).
+//! ([`so3::RightJacobianInv`]). Once near the solution the iterates move by short steps, so
+//! the half angles' sines and cosines of `|q_s|` and `q_e` are carried from one iterate to the
+//! next ([`so3::SinCosMemo`]) rather than computed afresh; that, like the quaternion
+//! products, changes the iterates by rounding only.
 //!
 //! The shoulder's exponential coordinates are kept in `|q_s| ≤ π` (an equivalent vector is
 //! taken when an iterate leaves that ball), where `J_r⁻¹` is bounded. Near `|q_s| = π` the
@@ -624,25 +627,39 @@ enum ArmExit {
     Stopped,
 }
 
-/// The elbow's rotation `e = exp(q_e a)` for the unit hinge axis `a`.
-#[inline(always)]
-fn elbow_quat(axis: &Vec3, q_e: f64) -> Quat {
-    let (s, c) = math::sin_cos(0.5 * q_e);
-    Quat::new_unchecked(nalgebra::Quaternion::new(
-        c,
-        s * axis.x,
-        s * axis.y,
-        s * axis.z,
-    ))
+/// The measured `a_f = torso_from_forearm` and `a_f ⊗ (0, a)` (`a` the unit hinge axis), once
+/// per arm solve: for `e = exp(q_e a) = (cos(q_e/2), sin(q_e/2) a)`,
+/// `a_f ē = cos(q_e/2) a_f − sin(q_e/2) a_f (0, a)`, two scalings instead of a product.
+struct Forearm {
+    a_f: nalgebra::Quaternion<f64>,
+    a_f_axis: nalgebra::Quaternion<f64>,
+}
+
+impl Forearm {
+    fn new(a_f: &Quat, axis: &Vec3) -> Self {
+        let pure_axis = nalgebra::Quaternion::from_imag(*axis);
+        Self {
+            a_f: *a_f.quaternion(),
+            a_f_axis: a_f.quaternion() * pure_axis,
+        }
+    }
+
+    /// `a_f ē` for the elbow's half-angle `(sin(q_e/2), cos(q_e/2))`.
+    #[inline(always)]
+    fn times_elbow_inverse(&self, (sin, cos): (f64, f64)) -> nalgebra::Quaternion<f64> {
+        self.a_f * cos - self.a_f_axis * sin
+    }
 }
 
 /// `D_u = f_u⁻¹ A_u = s̄ a_u` and the forearm's discrepancy turned by the elbow,
-/// `E D_f Eᵀ = s̄ a_f ē` (`D_f = f_f⁻¹ A_f = ē s̄ a_f`, eq. (9)), for `s = exp(q_s)`,
-/// `e = exp(q_e a)`: what the residuals of eq. (10) are read from (module docs).
+/// `E D_f Eᵀ = s̄ a_f ē` (`D_f = f_f⁻¹ A_f = ē s̄ a_f`, eq. (9)), for `s = exp(q_s)` and the
+/// elbow's half-angle sine and cosine: what the residuals of eq. (10) are read from (module
+/// docs).
 #[inline(always)]
-fn discrepancies(s: &Quat, e: &Quat, a_u: &Quat, a_f: &Quat) -> (Quat, Quat) {
+fn discrepancies(s: &Quat, elbow_half: (f64, f64), a_u: &Quat, forearm: &Forearm) -> (Quat, Quat) {
     let s_bar = s.inverse();
-    (s_bar * a_u, s_bar * a_f * e.inverse())
+    let d_f = s_bar.quaternion() * forearm.times_elbow_inverse(elbow_half);
+    (s_bar * a_u, Quat::new_unchecked(d_f))
 }
 
 /// Solves one arm from the measured `a_u = torso_from_upper_arm` and
@@ -658,28 +675,31 @@ fn solve_arm_quat(
     cos_lin: f64,
 ) -> ArmSolution {
     let axis = arm.elbow_axis_in_upper_arm;
+    let forearm = Forearm::new(a_f, &axis);
     let mut q_s = wrap_rotvec(*initial_shoulder);
     let mut q_e = wrap_angle(initial_elbow_rad);
-    // The best evaluated iterate: (cost, q_s, q_e). Its discrepancies are not kept: they are
-    // the current ones when the residual tolerance ends the loop, and recomputed (the same
-    // arithmetic, so the same bits) in the rare other case.
-    let mut best = (f64::INFINITY, q_s, q_e);
+    // The iterates move by short steps once near the solution: their half angles' sines and
+    // cosines are updated from the last ones instead of computed afresh.
+    let (mut shoulder_memo, mut elbow_memo) = (so3::SinCosMemo::EMPTY, so3::SinCosMemo::EMPTY);
+    // The best evaluated iterate: (cost, q_s, q_e, exp(q_s), the elbow's half-angle sine and
+    // cosine), for the discrepancies of the rare exit that needs them again.
+    let mut best = (f64::INFINITY, q_s, q_e, Quat::identity(), (0.0, 1.0));
     let mut iterations: u16 = 0;
     let tol_r = config.residual_tolerance_rad;
     let exit = loop {
-        let (s, jr_inv) = so3::exp_quat_and_right_jacobian_inv(&q_s);
-        let e = elbow_quat(&axis, q_e);
-        let (d_u, d_f_turned) = discrepancies(&s, &e, a_u, a_f);
+        let (s, jr_inv) = so3::exp_quat_and_right_jacobian_inv_near(&q_s, &mut shoulder_memo);
+        let elbow_half = elbow_memo.sin_cos(0.5 * q_e);
+        let (d_u, d_f_turned) = discrepancies(&s, elbow_half, a_u, &forearm);
         let (r_u, lin_u) = residual(&d_u, cos_lin);
         // E r_f (module docs): |E r_f| = |r_f|, so the cost is the same.
         let (e_r_f, lin_f) = residual(&d_f_turned, cos_lin);
         let cost = r_u.norm_squared() + e_r_f.norm_squared();
         if cost < best.0 {
-            best = (cost, q_s, q_e);
+            best = (cost, q_s, q_e, s, elbow_half);
         }
         if cost <= tol_r * tol_r {
             // Every earlier cost was above the tolerance: this iterate is the best.
-            best = (cost, q_s, q_e);
+            best = (cost, q_s, q_e, s, elbow_half);
             break ArmExit::Residual(d_u, d_f_turned);
         }
         if iterations >= config.max_iterations {
@@ -706,7 +726,8 @@ fn solve_arm_quat(
             // turned by E, which keeps its norm: E (r_f − Eᵀ ξ − a δq_e) = E r_f − ξ − a δq_e.
             let post_u = r_u - xi;
             let post_f = e_r_f - xi - axis * d_e;
-            best = (cost, next_s, next_e);
+            best.1 = next_s;
+            best.2 = next_e;
             break ArmExit::Step([
                 residual_angle(&post_u, lin_u),
                 residual_angle(&post_f, lin_f),
@@ -715,18 +736,16 @@ fn solve_arm_quat(
         q_s = next_s;
         q_e = next_e;
     };
-    let (_, q_s, q_e) = best;
+    let (best_cost, q_s, q_e, best_s, best_elbow_half) = best;
     let converged = !matches!(exit, ArmExit::Stopped);
     let [res_u, res_f] = match exit {
         ArmExit::Step(residuals) => residuals,
         ArmExit::Residual(d_u, d_f) => [so3::angle_quat(&d_u), so3::angle_quat(&d_f)],
         // No iterate was ever better than infinity (a cost that is not finite): as the
         // identity discrepancies this used to keep.
-        ArmExit::Stopped if best.0 == f64::INFINITY => [0.0, 0.0],
+        ArmExit::Stopped if best_cost == f64::INFINITY => [0.0, 0.0],
         ArmExit::Stopped => {
-            let s = so3::exp_quat(&q_s);
-            let e = elbow_quat(&axis, q_e);
-            let (d_u, d_f) = discrepancies(&s, &e, a_u, a_f);
+            let (d_u, d_f) = discrepancies(&best_s, best_elbow_half, a_u, &forearm);
             [so3::angle_quat(&d_u), so3::angle_quat(&d_f)]
         }
     };

@@ -260,6 +260,26 @@ pub fn exp_quat(omega: &Vec3) -> Quat {
 /// operator applies [`right_jacobian_inv`]'s matrix to rounding.
 #[inline(always)]
 pub fn exp_quat_and_right_jacobian_inv(omega: &Vec3) -> (Quat, RightJacobianInv) {
+    exp_quat_and_right_jacobian_inv_with(omega, math::sin_cos)
+}
+
+/// [`exp_quat_and_right_jacobian_inv`] for an `ω` whose angle is near the one of the last
+/// call with the same `memo` (a Newton iteration's next iterate): the half angle's sine and
+/// cosine from [`SinCosMemo::sin_cos`]. Equal to it to a few ε.
+#[inline(always)]
+pub fn exp_quat_and_right_jacobian_inv_near(
+    omega: &Vec3,
+    memo: &mut SinCosMemo,
+) -> (Quat, RightJacobianInv) {
+    exp_quat_and_right_jacobian_inv_with(omega, |x| memo.sin_cos(x))
+}
+
+/// The two above, with `sin_cos` for the half angle.
+#[inline(always)]
+fn exp_quat_and_right_jacobian_inv_with(
+    omega: &Vec3,
+    mut sin_cos: impl FnMut(f64) -> (f64, f64),
+) -> (Quat, RightJacobianInv) {
     let theta_sq = omega.norm_squared();
     // The quaternion's (cos(θ/2), sin(θ/2)/θ) and J_r⁻¹'s coefficient, as in `coeffs` (whose
     // comment says why the same threshold holds for all three).
@@ -271,7 +291,7 @@ pub fn exp_quat_and_right_jacobian_inv(omega: &Vec3) -> (Quat, RightJacobianInv)
         )
     } else {
         let theta = math::sqrt(theta_sq);
-        let (s, c) = math::sin_cos(0.5 * theta);
+        let (s, c) = sin_cos(0.5 * theta);
         let jr_inv = if theta < JR_INV_MAX_THETA_RAD {
             1.0 / theta_sq - c / (2.0 * theta * s)
         } else {
@@ -287,6 +307,70 @@ pub fn exp_quat_and_right_jacobian_inv(omega: &Vec3) -> (Quat, RightJacobianInv)
             coeff: jr_inv,
         },
     )
+}
+
+/// The sine and cosine of the last angle [`SinCosMemo::sin_cos`] was asked for, to give those
+/// of a nearby angle for a fraction of a `sin_cos` call: an iteration whose angles move by
+/// small steps (the IK's Newton iterates) pays one `sin_cos` per solve instead of one per
+/// iterate.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SinCosMemo {
+    /// The last angle (rad); NaN: none yet.
+    x: f64,
+    sin: f64,
+    cos: f64,
+}
+
+impl Default for SinCosMemo {
+    fn default() -> Self {
+        Self::EMPTY
+    }
+}
+
+impl SinCosMemo {
+    /// No angle yet: the next [`SinCosMemo::sin_cos`] calls `sin_cos`.
+    pub const EMPTY: Self = Self {
+        x: f64::NAN,
+        sin: 0.0,
+        cos: 1.0,
+    };
+
+    /// Steps up to this (rad) from the last angle take the series (see
+    /// [`SinCosMemo::sin_cos`]).
+    pub const NEAR_RAD: f64 = 1.0 / 16.0;
+
+    /// `(sin x, cos x)`, and remembers `x`. Within [`SinCosMemo::NEAR_RAD`] of the last angle
+    /// `x₀`: the angle-addition formulas with `h = x − x₀`, whose `sin h` and `cos h − 1` come
+    /// from their Taylor series to the h⁹ and h⁸ terms (the first dropped ones, h¹¹/11! and
+    /// h¹⁰/10!, are below 2e-20 relative at |h| = 1/16). Each such step adds a few ε of
+    /// rounding, so a chain of them stays within (steps · a few ε) of `sin_cos(x)`. Farther
+    /// (or the first time, or for a non-finite `x`): `sin_cos(x)`.
+    #[inline(always)]
+    pub fn sin_cos(&mut self, x: f64) -> (f64, f64) {
+        let h = x - self.x;
+        let (sin, cos) = if math::abs(h) <= Self::NEAR_RAD {
+            let h2 = h * h;
+            // Horner's form, with reciprocals (folded at compile time) instead of divisions.
+            let sin_h = h
+                * (1.0
+                    - h2 * (1.0 / 6.0)
+                        * (1.0
+                            - h2 * (1.0 / 20.0)
+                                * (1.0 - h2 * (1.0 / 42.0) * (1.0 - h2 * (1.0 / 72.0)))));
+            // cos h − 1, kept apart from the 1 so that small steps lose nothing to rounding.
+            let cos_h_m1 = -h2
+                * 0.5
+                * (1.0 - h2 * (1.0 / 12.0) * (1.0 - h2 * (1.0 / 30.0) * (1.0 - h2 * (1.0 / 56.0))));
+            (
+                self.sin + (self.sin * cos_h_m1 + self.cos * sin_h),
+                self.cos + (self.cos * cos_h_m1 - self.sin * sin_h),
+            )
+        } else {
+            math::sin_cos(x)
+        };
+        *self = Self { x, sin, cos };
+        (sin, cos)
+    }
 }
 
 /// The inverse right Jacobian `J_r⁻¹(ω) = I + ½[ω]× + c [ω]×²` of one `ω`, kept as `ω` and
@@ -617,6 +701,58 @@ mod quat_form_tests {
                 prop_assert!((a - theta).abs() < tol, "{a} vs {theta}");
             }
         }
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(512))]
+
+        #[test]
+        fn the_memo_gives_sin_cos_along_a_chain_of_steps(
+            x0 in -7.0..7.0f64,
+            steps in proptest::collection::vec(
+                prop_oneof![-0.07..0.07f64, -1e-6..1e-6f64, -2.0..2.0f64], 1..40),
+        ) {
+            // Near steps take the series, far ones sin_cos: the error stays at rounding.
+            let mut memo = SinCosMemo::EMPTY;
+            let mut x = x0;
+            prop_assert_eq!(memo.sin_cos(x), math::sin_cos(x));
+            for (k, h) in steps.iter().enumerate() {
+                x += h;
+                let (s, c) = memo.sin_cos(x);
+                let (s0, c0) = math::sin_cos(x);
+                let tol = 4.0 * f64::EPSILON * (k + 2) as f64;
+                prop_assert!((s - s0).abs() < tol && (c - c0).abs() < tol,
+                    "step {k}: ({s}, {c}) vs ({s0}, {c0})");
+            }
+        }
+
+        #[test]
+        fn the_near_form_is_the_fresh_one_to_rounding(
+            w in rotvec(-3.0, 0.79),
+            d in (-0.05..0.05f64, -0.05..0.05f64, -0.05..0.05f64),
+        ) {
+            let mut memo = SinCosMemo::EMPTY;
+            let first = exp_quat_and_right_jacobian_inv_near(&w, &mut memo);
+            prop_assert_eq!(first, exp_quat_and_right_jacobian_inv(&w));
+            let w2 = w + Vec3::new(d.0, d.1, d.2);
+            let (q, jr) = exp_quat_and_right_jacobian_inv_near(&w2, &mut memo);
+            let (q0, jr0) = exp_quat_and_right_jacobian_inv(&w2);
+            prop_assert!((q.coords - q0.coords).amax() < 8.0 * f64::EPSILON, "{q} vs {q0}");
+            let v = Vec3::new(0.3, -0.7, 0.2);
+            let tol = 64.0 * f64::EPSILON * (1.0 + w2.norm_squared());
+            prop_assert!((jr.apply(&v) - jr0.apply(&v)).norm() < tol);
+        }
+    }
+
+    #[test]
+    fn the_memo_recomputes_far_and_non_finite_angles() {
+        let mut memo = SinCosMemo::EMPTY;
+        assert_eq!(memo.sin_cos(1.0), math::sin_cos(1.0));
+        assert_eq!(memo.sin_cos(1.5), math::sin_cos(1.5));
+        let (s, c) = memo.sin_cos(f64::NAN);
+        assert!(s.is_nan() && c.is_nan());
+        // After a NaN the next angle is computed afresh, not from the NaN.
+        assert_eq!(memo.sin_cos(1.51), math::sin_cos(1.51));
     }
 
     #[test]
