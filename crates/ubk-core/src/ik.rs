@@ -554,9 +554,8 @@ fn residual_angle(r: &Vec3, is_lin: bool) -> f64 {
         return n;
     }
     // |lin| = sin θ, and `lin` is used only below `lin_below_rad` (0.3 rad by default, well
-    // inside π/2), so cos θ = √(1 − sin²θ).
-    let n = if n > 1.0 { 1.0 } else { n };
-    so3::angle_from_sin_cos(n, math::sqrt(1.0 - n * n))
+    // inside π/2): θ = asin |lin|.
+    so3::angle_from_sin(n)
 }
 
 /// The least-squares step `J⁺ [r_u; r_f]` of eq. (11), in closed form (module docs), given
@@ -686,6 +685,7 @@ fn solve_arm_quat(
     let mut best = (f64::INFINITY, q_s, q_e, Quat::identity(), (0.0, 1.0));
     let mut iterations: u16 = 0;
     let tol_r = config.residual_tolerance_rad;
+    let max_step_sq = config.max_step_rad * config.max_step_rad;
     let exit = loop {
         let (s, jr_inv) = so3::exp_quat_and_right_jacobian_inv_near(&q_s, &mut shoulder_memo);
         let elbow_half = elbow_memo.sin_cos(0.5 * q_e);
@@ -707,19 +707,26 @@ fn solve_arm_quat(
         }
         let (xi, mut d_e) = body_step(&axis, &r_u, &e_r_f);
         let mut d_s = jr_inv.apply(&xi);
-        let step = math::sqrt(d_s.norm_squared() + d_e * d_e);
-        if !step.is_finite() {
+        // The step's length squared: its root only for a step the trust region shortens.
+        let step_sq = d_s.norm_squared() + d_e * d_e;
+        if !step_sq.is_finite() {
             break ArmExit::Stopped;
         }
-        if step > config.max_step_rad {
-            let k = config.max_step_rad / step;
+        if step_sq > max_step_sq {
+            let k = config.max_step_rad / math::sqrt(step_sq);
             d_s *= k;
             d_e *= k;
         }
         let next_s = wrap_rotvec(q_s + d_s);
         let next_e = wrap_angle(q_e + d_e);
         iterations += 1;
-        if d_s.amax().max(math::abs(d_e)) <= config.step_tolerance_rad {
+        // The largest component (the step is finite here).
+        let tol_s = config.step_tolerance_rad;
+        if math::abs(d_s.x) <= tol_s
+            && math::abs(d_s.y) <= tol_s
+            && math::abs(d_s.z) <= tol_s
+            && math::abs(d_e) <= tol_s
+        {
             // Newton converges quadratically: after a step this short the remaining error is
             // of the order of its square, so take it and stop without another evaluation.
             // Its residual is the linear model's, r − J δq, to O(|δq|²); the forearm's

@@ -342,25 +342,38 @@ impl SinCosMemo {
     /// `(sin x, cos x)`, and remembers `x`. Within [`SinCosMemo::NEAR_RAD`] of the last angle
     /// `x₀`: the angle-addition formulas with `h = x − x₀`, whose `sin h` and `cos h − 1` come
     /// from their Taylor series to the h⁹ and h⁸ terms (the first dropped ones, h¹¹/11! and
-    /// h¹⁰/10!, are below 2e-20 relative at |h| = 1/16). Each such step adds a few ε of
+    /// h¹⁰/10!, are below 2e-20 relative at |h| = 1/16), or to the h³ and h⁴ terms for
+    /// |h| ≤ 1/2048. Each such step adds a few ε of
     /// rounding, so a chain of them stays within (steps · a few ε) of `sin_cos(x)`. Farther
     /// (or the first time, or for a non-finite `x`): `sin_cos(x)`.
     #[inline(always)]
     pub fn sin_cos(&mut self, x: f64) -> (f64, f64) {
         let h = x - self.x;
-        let (sin, cos) = if math::abs(h) <= Self::NEAR_RAD {
+        let abs_h = math::abs(h);
+        let (sin, cos) = if abs_h <= Self::NEAR_RAD {
             let h2 = h * h;
-            // Horner's form, with reciprocals (folded at compile time) instead of divisions.
-            let sin_h = h
-                * (1.0
-                    - h2 * (1.0 / 6.0)
+            // sin h and cos h − 1 (kept apart from the 1, so that short steps lose nothing to
+            // rounding), in Horner's form with reciprocals folded at compile time.
+            let (sin_h, cos_h_m1) = if abs_h <= 1.0 / 2048.0 {
+                // A Newton iteration's last steps: the first dropped terms, h⁵/120 and
+                // h⁶/720, are below 2.5e-19 here.
+                (
+                    h * (1.0 - h2 * (1.0 / 6.0)),
+                    -h2 * 0.5 * (1.0 - h2 * (1.0 / 12.0)),
+                )
+            } else {
+                (
+                    h * (1.0
+                        - h2 * (1.0 / 6.0)
+                            * (1.0
+                                - h2 * (1.0 / 20.0)
+                                    * (1.0 - h2 * (1.0 / 42.0) * (1.0 - h2 * (1.0 / 72.0))))),
+                    -h2 * 0.5
                         * (1.0
-                            - h2 * (1.0 / 20.0)
-                                * (1.0 - h2 * (1.0 / 42.0) * (1.0 - h2 * (1.0 / 72.0)))));
-            // cos h − 1, kept apart from the 1 so that small steps lose nothing to rounding.
-            let cos_h_m1 = -h2
-                * 0.5
-                * (1.0 - h2 * (1.0 / 12.0) * (1.0 - h2 * (1.0 / 30.0) * (1.0 - h2 * (1.0 / 56.0))));
+                            - h2 * (1.0 / 12.0)
+                                * (1.0 - h2 * (1.0 / 30.0) * (1.0 - h2 * (1.0 / 56.0)))),
+                )
+            };
             (
                 self.sin + (self.sin * cos_h_m1 + self.cos * sin_h),
                 self.cos + (self.cos * cos_h_m1 - self.sin * sin_h),
@@ -496,6 +509,27 @@ pub fn angle_quat(q: &Quat) -> f64 {
     let (w, v) = (q.w, q.imag());
     let v_sq = v.norm_squared();
     angle_from_sin_cos(2.0 * math::abs(w) * math::sqrt(v_sq), w * w - v_sq)
+}
+
+/// The angle θ ∈ [0, π/2] from `sin_theta = sin θ` (clamped to [0, 1]): `asin`. Up to 1/16
+/// from its Taylor series to the s¹³ term, whose first dropped term, `143 s¹⁵/10240`, is
+/// below 2e-19 relative there (no `atan2` for the residuals of a converged solve with
+/// noisy sensors, a few degrees); above, [`angle_from_sin_cos`] with `cos θ = √(1 − s²)`.
+#[inline]
+pub fn angle_from_sin(sin_theta: f64) -> f64 {
+    let s = math::clamp(sin_theta, 0.0, 1.0);
+    if s > 1.0 / 16.0 {
+        return angle_from_sin_cos(s, math::sqrt(1.0 - s * s));
+    }
+    let s2 = s * s;
+    // asin s = Σ (2k)! / (4ᵏ (k!)² (2k + 1)) s²ᵏ⁺¹, in Horner's form.
+    let p = 231.0 / 13312.0;
+    let p = p * s2 + 63.0 / 2816.0;
+    let p = p * s2 + 35.0 / 1152.0;
+    let p = p * s2 + 5.0 / 112.0;
+    let p = p * s2 + 3.0 / 40.0;
+    let p = p * s2 + 1.0 / 6.0;
+    s + s * s2 * p
 }
 
 /// The right Jacobian of SO(3), `J_r(ω) = I − (1 − cos θ)/θ² [ω]× + (θ − sin θ)/θ³ [ω]×²`
@@ -742,6 +776,26 @@ mod quat_form_tests {
             let tol = 64.0 * f64::EPSILON * (1.0 + w2.norm_squared());
             prop_assert!((jr.apply(&v) - jr0.apply(&v)).norm() < tol);
         }
+    }
+
+    proptest! {
+        #[test]
+        fn the_angle_from_its_sine_is_asin(
+            t in prop_oneof![0.0..1e-3f64, 0.0..0.07f64, 0.0..core::f64::consts::FRAC_PI_2],
+        ) {
+            let s = math::sin_cos(t).0;
+            let expected = s.asin();
+            prop_assert!((angle_from_sin(s) - expected).abs() <= 2.0 * f64::EPSILON * expected,
+                "{t}: {} vs {expected}", angle_from_sin(s));
+        }
+    }
+
+    #[test]
+    fn the_angle_from_its_sine_is_total() {
+        assert_eq!(angle_from_sin(0.0), 0.0);
+        assert_eq!(angle_from_sin(-1e-9), 0.0);
+        assert_eq!(angle_from_sin(1.5), core::f64::consts::FRAC_PI_2);
+        assert_eq!(angle_from_sin(1.0), core::f64::consts::FRAC_PI_2);
     }
 
     #[test]

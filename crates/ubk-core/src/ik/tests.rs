@@ -592,6 +592,15 @@ mod reference {
         (xi, 2.0 * b2 - ab1)
     }
 
+    fn residual_angle(r: &Vec3, is_lin: bool) -> f64 {
+        let n = r.norm();
+        if !is_lin {
+            return n;
+        }
+        let n = if n > 1.0 { 1.0 } else { n };
+        so3::angle_from_sin_cos(n, math::sqrt(1.0 - n * n))
+    }
+
     enum Exit {
         Residual(Mat3, Mat3),
         Step([f64; 2]),
