@@ -502,7 +502,7 @@ pub fn angle_from_sin_cos(sin_theta: f64, cos_theta: f64) -> f64 {
 }
 
 /// The rotation angle θ ∈ [0, π] of a unit quaternion `q = (w, v)` (either sign), from the
-/// sine and cosine of θ as [`angle_mat`] reads them from a matrix: `sin θ = 2|w||v|`,
+/// sine and cosine of θ as [`angle`] reads them from a matrix: `sin θ = 2|w||v|`,
 /// `cos θ = w² − |v|²` (no `atan2` for small angles, see [`angle_from_sin_cos`]).
 #[inline]
 pub fn angle_quat(q: &Quat) -> f64 {
