@@ -251,15 +251,158 @@ pub fn exp_and_right_jacobian_inv(omega: &Vec3) -> (RotMat, Mat3) {
 /// The exponential map as a unit quaternion: `(cos(θ/2), sin(θ/2) ω/θ)`.
 #[inline]
 pub fn exp_quat(omega: &Vec3) -> Quat {
+    exp_quat_and_right_jacobian_inv(omega).0
+}
+
+/// `exp(ω)` as a unit quaternion and the inverse right Jacobian `J_r⁻¹(ω)` as an operator,
+/// from one `sin_cos`: the quaternion form of [`exp_and_right_jacobian_inv`], for a Newton
+/// step on `exp(ω)` (the IK, eq. (11)). The quaternion is [`exp_quat`]'s bit for bit; the
+/// operator applies [`right_jacobian_inv`]'s matrix to rounding.
+#[inline(always)]
+pub fn exp_quat_and_right_jacobian_inv(omega: &Vec3) -> (Quat, RightJacobianInv) {
+    exp_quat_and_right_jacobian_inv_with(omega, math::sin_cos)
+}
+
+/// [`exp_quat_and_right_jacobian_inv`] for an `ω` whose angle is near the one of the last
+/// call with the same `memo` (a Newton iteration's next iterate): the half angle's sine and
+/// cosine from [`SinCosMemo::sin_cos`]. Equal to it to a few ε.
+#[inline(always)]
+pub fn exp_quat_and_right_jacobian_inv_near(
+    omega: &Vec3,
+    memo: &mut SinCosMemo,
+) -> (Quat, RightJacobianInv) {
+    exp_quat_and_right_jacobian_inv_with(omega, |x| memo.sin_cos(x))
+}
+
+/// The two above, with `sin_cos` for the half angle.
+#[inline(always)]
+fn exp_quat_and_right_jacobian_inv_with(
+    omega: &Vec3,
+    mut sin_cos: impl FnMut(f64) -> (f64, f64),
+) -> (Quat, RightJacobianInv) {
     let theta_sq = omega.norm_squared();
-    let (w, k) = if theta_sq < SMALL_ANGLE_RAD * SMALL_ANGLE_RAD {
-        (1.0 - theta_sq / 8.0, 0.5 - theta_sq / 48.0)
+    // The quaternion's (cos(θ/2), sin(θ/2)/θ) and J_r⁻¹'s coefficient, as in `coeffs` (whose
+    // comment says why the same threshold holds for all three).
+    let (w, k, jr_inv) = if theta_sq < SMALL_ANGLE_RAD * SMALL_ANGLE_RAD {
+        (
+            1.0 - theta_sq / 8.0,
+            0.5 - theta_sq / 48.0,
+            1.0 / 12.0 + theta_sq / 720.0,
+        )
     } else {
         let theta = math::sqrt(theta_sq);
-        let (s, c) = math::sin_cos(0.5 * theta);
-        (c, s / theta)
+        let (s, c) = sin_cos(0.5 * theta);
+        let jr_inv = if theta < JR_INV_MAX_THETA_RAD {
+            1.0 / theta_sq - c / (2.0 * theta * s)
+        } else {
+            jr_inv_saturated()
+        };
+        (c, s / theta, jr_inv)
     };
-    Quat::new_unchecked(Quaternion::new(w, k * omega.x, k * omega.y, k * omega.z))
+    (
+        Quat::new_unchecked(Quaternion::new(w, k * omega.x, k * omega.y, k * omega.z)),
+        RightJacobianInv {
+            omega: *omega,
+            theta_sq,
+            coeff: jr_inv,
+        },
+    )
+}
+
+/// The sine and cosine of the last angle [`SinCosMemo::sin_cos`] was asked for, to give those
+/// of a nearby angle for a fraction of a `sin_cos` call: an iteration whose angles move by
+/// small steps (the IK's Newton iterates) pays one `sin_cos` per solve instead of one per
+/// iterate.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SinCosMemo {
+    /// The last angle (rad); NaN: none yet.
+    x: f64,
+    sin: f64,
+    cos: f64,
+}
+
+impl Default for SinCosMemo {
+    fn default() -> Self {
+        Self::EMPTY
+    }
+}
+
+impl SinCosMemo {
+    /// No angle yet: the next [`SinCosMemo::sin_cos`] calls `sin_cos`.
+    pub const EMPTY: Self = Self {
+        x: f64::NAN,
+        sin: 0.0,
+        cos: 1.0,
+    };
+
+    /// Steps up to this (rad) from the last angle take the series (see
+    /// [`SinCosMemo::sin_cos`]).
+    pub const NEAR_RAD: f64 = 1.0 / 16.0;
+
+    /// `(sin x, cos x)`, and remembers `x`. Within [`SinCosMemo::NEAR_RAD`] of the last angle
+    /// `x₀`: the angle-addition formulas with `h = x − x₀`, whose `sin h` and `cos h − 1` come
+    /// from their Taylor series to the h⁹ and h⁸ terms (the first dropped ones, h¹¹/11! and
+    /// h¹⁰/10!, are below 2e-20 relative at |h| = 1/16), or to the h³ and h⁴ terms for
+    /// |h| ≤ 1/2048. Each such step adds a few ε of
+    /// rounding, so a chain of them stays within (steps · a few ε) of `sin_cos(x)`. Farther
+    /// (or the first time, or for a non-finite `x`): `sin_cos(x)`.
+    #[inline(always)]
+    pub fn sin_cos(&mut self, x: f64) -> (f64, f64) {
+        let h = x - self.x;
+        let abs_h = math::abs(h);
+        let (sin, cos) = if abs_h <= Self::NEAR_RAD {
+            let h2 = h * h;
+            // sin h and cos h − 1 (kept apart from the 1, so that short steps lose nothing to
+            // rounding), in Horner's form with reciprocals folded at compile time.
+            let (sin_h, cos_h_m1) = if abs_h <= 1.0 / 2048.0 {
+                // A Newton iteration's last steps: the first dropped terms, h⁵/120 and
+                // h⁶/720, are below 2.5e-19 here.
+                (
+                    h * (1.0 - h2 * (1.0 / 6.0)),
+                    -h2 * 0.5 * (1.0 - h2 * (1.0 / 12.0)),
+                )
+            } else {
+                (
+                    h * (1.0
+                        - h2 * (1.0 / 6.0)
+                            * (1.0
+                                - h2 * (1.0 / 20.0)
+                                    * (1.0 - h2 * (1.0 / 42.0) * (1.0 - h2 * (1.0 / 72.0))))),
+                    -h2 * 0.5
+                        * (1.0
+                            - h2 * (1.0 / 12.0)
+                                * (1.0 - h2 * (1.0 / 30.0) * (1.0 - h2 * (1.0 / 56.0)))),
+                )
+            };
+            (
+                self.sin + (self.sin * cos_h_m1 + self.cos * sin_h),
+                self.cos + (self.cos * cos_h_m1 - self.sin * sin_h),
+            )
+        } else {
+            math::sin_cos(x)
+        };
+        *self = Self { x, sin, cos };
+        (sin, cos)
+    }
+}
+
+/// The inverse right Jacobian `J_r⁻¹(ω) = I + ½[ω]× + c [ω]×²` of one `ω`, kept as `ω` and
+/// its coefficient `c` (from [`exp_quat_and_right_jacobian_inv`]), to apply it to a vector
+/// without forming the matrix.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RightJacobianInv {
+    omega: Vec3,
+    theta_sq: f64,
+    coeff: f64,
+}
+
+impl RightJacobianInv {
+    /// `J_r⁻¹(ω) v = v + ½ ω × v + c (ω (ω·v) − |ω|² v)`, using `[ω]×² = ωωᵀ − |ω|² I`.
+    #[inline(always)]
+    pub fn apply(&self, v: &Vec3) -> Vec3 {
+        let w = &self.omega;
+        v + w.cross(v) * 0.5 + (w * w.dot(v) - v * self.theta_sq) * self.coeff
+    }
 }
 
 /// The logarithm map of a rotation matrix: the rotation vector `ω` with `|ω| ≤ π` and
@@ -356,6 +499,37 @@ pub fn angle_from_sin_cos(sin_theta: f64, cos_theta: f64) -> f64 {
     } else {
         math::atan2(s, cos_theta)
     }
+}
+
+/// The rotation angle θ ∈ [0, π] of a unit quaternion `q = (w, v)` (either sign), from the
+/// sine and cosine of θ as [`angle`] reads them from a matrix: `sin θ = 2|w||v|`,
+/// `cos θ = w² − |v|²` (no `atan2` for small angles, see [`angle_from_sin_cos`]).
+#[inline]
+pub fn angle_quat(q: &Quat) -> f64 {
+    let (w, v) = (q.w, q.imag());
+    let v_sq = v.norm_squared();
+    angle_from_sin_cos(2.0 * math::abs(w) * math::sqrt(v_sq), w * w - v_sq)
+}
+
+/// The angle θ ∈ [0, π/2] from `sin_theta = sin θ` (clamped to [0, 1]): `asin`. Up to 1/16
+/// from its Taylor series to the s¹³ term, whose first dropped term, `143 s¹⁵/10240`, is
+/// below 2e-19 relative there (no `atan2` for the residuals of a converged solve with
+/// noisy sensors, a few degrees); above, [`angle_from_sin_cos`] with `cos θ = √(1 − s²)`.
+#[inline]
+pub fn angle_from_sin(sin_theta: f64) -> f64 {
+    let s = math::clamp(sin_theta, 0.0, 1.0);
+    if s > 1.0 / 16.0 {
+        return angle_from_sin_cos(s, math::sqrt(1.0 - s * s));
+    }
+    let s2 = s * s;
+    // asin s = Σ (2k)! / (4ᵏ (k!)² (2k + 1)) s²ᵏ⁺¹, in Horner's form.
+    let p = 231.0 / 13312.0;
+    let p = p * s2 + 63.0 / 2816.0;
+    let p = p * s2 + 35.0 / 1152.0;
+    let p = p * s2 + 5.0 / 112.0;
+    let p = p * s2 + 3.0 / 40.0;
+    let p = p * s2 + 1.0 / 6.0;
+    s + s * s2 * p
 }
 
 /// The right Jacobian of SO(3), `J_r(ω) = I − (1 − cos θ)/θ² [ω]× + (θ − sin θ)/θ³ [ω]×²`
@@ -503,3 +677,154 @@ pub fn mat_to_quat(r: &RotMat) -> Quat {
 
 #[cfg(test)]
 mod tests;
+
+/// The quaternion forms the IK uses ([`exp_quat_and_right_jacobian_inv`], [`angle_quat`]),
+/// against the matrix forms they replace.
+#[cfg(test)]
+mod quat_form_tests {
+    use super::*;
+    use core::f64::consts::PI;
+    use proptest::prelude::*;
+
+    /// A rotation vector with a random direction and a length log-uniform in
+    /// `[10^lo, 10^hi]`.
+    fn rotvec(lo: f64, hi: f64) -> impl Strategy<Value = Vec3> {
+        (-1.0..1.0f64, -1.0..1.0f64, -1.0..1.0f64, lo..hi).prop_filter_map(
+            "axis",
+            |(x, y, z, e)| {
+                let a = Vec3::new(x, y, z);
+                let n = a.norm();
+                (n > 1e-3).then(|| a * (10f64.powf(e) / n))
+            },
+        )
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(512))]
+
+        #[test]
+        fn the_fused_quaternion_form_is_exp_and_the_inverse_jacobian(
+            // Both sides of SMALL_ANGLE_RAD, and up to 2π (the pole of J_r⁻¹ is beyond).
+            w in prop_oneof![rotvec(-9.0, -3.0), rotvec(-3.0, 0.79)],
+            v in (-1.0..1.0f64, -1.0..1.0f64, -1.0..1.0f64),
+        ) {
+            let v = Vec3::new(v.0, v.1, v.2);
+            let (q, jr_inv) = exp_quat_and_right_jacobian_inv(&w);
+            prop_assert_eq!(q, exp_quat(&w));
+            let m = exp(&w);
+            let diff = q.to_rotation_matrix().matrix() - m.matrix();
+            prop_assert!(diff.iter().all(|d| d.abs() < 4.0 * f64::EPSILON), "{}", diff);
+            let expected = right_jacobian_inv(&w) * v;
+            // |J_r⁻¹| grows to ~θ near 2π: allow rounding relative to it.
+            let tol = 16.0 * f64::EPSILON * (1.0 + w.norm_squared()) * (1.0 + v.norm());
+            prop_assert!((jr_inv.apply(&v) - expected).norm() < tol,
+                "{} vs {}", jr_inv.apply(&v), expected);
+        }
+
+        #[test]
+        fn the_quaternion_angle_is_the_matrix_angle(
+            w in prop_oneof![rotvec(-9.0, -3.0), rotvec(-3.0, 0.497)],
+        ) {
+            // 10^0.497 < π: |w| is then the angle itself.
+            let q = exp_quat(&w);
+            let minus_q = Quat::new_unchecked(-q.into_inner());
+            let theta = w.norm();
+            for a in [angle_quat(&q), angle_quat(&minus_q)] {
+                let tol = 8.0 * f64::EPSILON * (1.0 + theta);
+                prop_assert!((a - angle(&exp(&w))).abs() < tol, "{a} vs {}", angle(&exp(&w)));
+                prop_assert!((a - theta).abs() < tol, "{a} vs {theta}");
+            }
+        }
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(512))]
+
+        #[test]
+        fn the_memo_gives_sin_cos_along_a_chain_of_steps(
+            x0 in -7.0..7.0f64,
+            steps in proptest::collection::vec(
+                prop_oneof![-0.07..0.07f64, -1e-6..1e-6f64, -2.0..2.0f64], 1..40),
+        ) {
+            // Near steps take the series, far ones sin_cos: the error stays at rounding.
+            let mut memo = SinCosMemo::EMPTY;
+            let mut x = x0;
+            prop_assert_eq!(memo.sin_cos(x), math::sin_cos(x));
+            for (k, h) in steps.iter().enumerate() {
+                x += h;
+                let (s, c) = memo.sin_cos(x);
+                let (s0, c0) = math::sin_cos(x);
+                let tol = 4.0 * f64::EPSILON * (k + 2) as f64;
+                prop_assert!((s - s0).abs() < tol && (c - c0).abs() < tol,
+                    "step {k}: ({s}, {c}) vs ({s0}, {c0})");
+            }
+        }
+
+        #[test]
+        fn the_near_form_is_the_fresh_one_to_rounding(
+            w in rotvec(-3.0, 0.79),
+            d in (-0.05..0.05f64, -0.05..0.05f64, -0.05..0.05f64),
+        ) {
+            let mut memo = SinCosMemo::EMPTY;
+            let first = exp_quat_and_right_jacobian_inv_near(&w, &mut memo);
+            prop_assert_eq!(first, exp_quat_and_right_jacobian_inv(&w));
+            let w2 = w + Vec3::new(d.0, d.1, d.2);
+            let (q, jr) = exp_quat_and_right_jacobian_inv_near(&w2, &mut memo);
+            let (q0, jr0) = exp_quat_and_right_jacobian_inv(&w2);
+            prop_assert!((q.coords - q0.coords).amax() < 8.0 * f64::EPSILON, "{q} vs {q0}");
+            let v = Vec3::new(0.3, -0.7, 0.2);
+            let tol = 64.0 * f64::EPSILON * (1.0 + w2.norm_squared());
+            prop_assert!((jr.apply(&v) - jr0.apply(&v)).norm() < tol);
+        }
+    }
+
+    proptest! {
+        #[test]
+        fn the_angle_from_its_sine_is_asin(
+            t in prop_oneof![0.0..1e-3f64, 0.0..0.07f64, 0.0..core::f64::consts::FRAC_PI_2],
+        ) {
+            let s = math::sin_cos(t).0;
+            let got = angle_from_sin(s);
+            if s <= 1.0 / 16.0 {
+                // The series: asin to rounding.
+                let expected = s.asin();
+                prop_assert!((got - expected).abs() <= 2.0 * f64::EPSILON * expected,
+                    "{t}: {got} vs {expected}");
+            } else {
+                // Above it, the atan2 form as it was (ill-conditioned towards π/2, as asin is).
+                prop_assert_eq!(got, angle_from_sin_cos(s, math::sqrt(1.0 - s * s)));
+            }
+        }
+    }
+
+    #[test]
+    fn the_angle_from_its_sine_is_total() {
+        assert_eq!(angle_from_sin(0.0), 0.0);
+        assert_eq!(angle_from_sin(-1e-9), 0.0);
+        assert_eq!(angle_from_sin(1.5), core::f64::consts::FRAC_PI_2);
+        assert_eq!(angle_from_sin(1.0), core::f64::consts::FRAC_PI_2);
+    }
+
+    #[test]
+    fn the_memo_recomputes_far_and_non_finite_angles() {
+        let mut memo = SinCosMemo::EMPTY;
+        assert_eq!(memo.sin_cos(1.0), math::sin_cos(1.0));
+        assert_eq!(memo.sin_cos(1.5), math::sin_cos(1.5));
+        let (s, c) = memo.sin_cos(f64::NAN);
+        assert!(s.is_nan() && c.is_nan());
+        // After a NaN the next angle is computed afresh, not from the NaN.
+        assert_eq!(memo.sin_cos(1.51), math::sin_cos(1.51));
+    }
+
+    #[test]
+    fn the_quaternion_forms_are_finite_at_and_beyond_two_pi() {
+        let v = Vec3::new(0.3, -0.4, 0.5);
+        for t in [PI, 2.0 * PI - 1e-7, 2.0 * PI, 7.0, 1e6] {
+            let w = Vec3::new(0.6, 0.0, 0.8) * t;
+            let (q, jr_inv) = exp_quat_and_right_jacobian_inv(&w);
+            assert!(jr_inv.apply(&v).iter().all(|x| x.is_finite()), "{t}");
+            assert!(angle_quat(&q).is_finite() && angle_quat(&q) <= PI, "{t}");
+        }
+        assert_eq!(angle_quat(&Quat::identity()), 0.0);
+    }
+}
