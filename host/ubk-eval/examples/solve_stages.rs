@@ -39,9 +39,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     std::fs::write(&sto_path, sto_text(&model, frames))?;
     let names = SegmentMap::from_fn(|s| default_sto_column(s).to_string());
     let mut best = [f64::INFINITY; 5];
+    // The best whole pass, read to export: what `ubk bench solve` reports.
+    let mut best_pass = f64::INFINITY;
     let mut memory = Vec::new();
     let mut joints = Vec::new();
     for _ in 0..3 {
+        // As in the bench: each pass writes a new file, not over the last pass's (see
+        // `ubk_eval::bench_solve::fresh_output`).
+        ubk_eval::bench_solve::fresh_output(&csv_path)?;
         let t0 = Instant::now();
         let text = std::fs::read_to_string(&sto_path)?;
         let t1 = Instant::now();
@@ -65,11 +70,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         for (b, (a, z)) in best.iter_mut().zip(stages) {
             *b = b.min(1e6 * (z - a).as_secs_f64() / n);
         }
+        best_pass = best_pass.min(1e6 * (t4 - t0).as_secs_f64() / n);
     }
     let total: f64 = best[..4].iter().sum();
     println!(
-        "µs/frame (best of 3 per stage): read {:.3}  parse {:.3}  solve {:.3}  export {:.3}  sum {:.3}  (CSV into memory {:.3})",
-        best[0], best[1], best[2], best[3], total, best[4]
+        "µs/frame (best of 3 per stage): read {:.3}  parse {:.3}  solve {:.3}  export {:.3}  sum {:.3}  (CSV into memory {:.3}); best pass {:.3}",
+        best[0], best[1], best[2], best[3], total, best[4], best_pass
     );
     if keep.is_some() {
         std::fs::write(dir.join("joints.bin"), &joints)?;

@@ -304,13 +304,35 @@ pub fn sto_text(model: &BodyModel, frames: usize) -> String {
     text
 }
 
-/// Microseconds per frame of `f`, which returns the frames it handled (best of `passes`).
+/// Removes the last pass's output `path` before a timed pass, so that every pass writes a
+/// new file, as a solve into a new output name does.
+///
+/// Replacing an existing file makes the kernel free the old file's cached pages when the new
+/// one is renamed over it: 15–16 ms for a cached 22 MB file on this machine (Python's
+/// `os.unlink` of one took as long), half a microsecond per frame of the 30,000-frame `.sto`.
+/// That is the file system discarding the last result, not the solve's read, solve and
+/// write, and only the passes after the first would pay it.
+pub fn fresh_output(path: &Path) -> anyhow::Result<()> {
+    match std::fs::remove_file(path) {
+        Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+            Err(anyhow!("{}: {e}", path.display()))
+        }
+        _ => Ok(()),
+    }
+}
+
+/// Microseconds per frame of `f`, which returns the frames it handled (best of `passes`),
+/// each pass into a new file at `output` if it writes one ([`fresh_output`]).
 fn time_per_frame(
     passes: usize,
+    output: Option<&Path>,
     mut f: impl FnMut() -> anyhow::Result<usize>,
 ) -> anyhow::Result<f64> {
     let mut best = f64::INFINITY;
     for _ in 0..passes {
+        if let Some(path) = output {
+            fresh_output(path)?;
+        }
         let t0 = Instant::now();
         let n = f()?;
         let dt = t0.elapsed().as_secs_f64();
@@ -358,7 +380,7 @@ fn measure_sto(model: &BodyModel, tmp: &Path, frames: usize) -> anyhow::Result<(
     let csv = tmp.join("out.csv");
     let names = SegmentMap::from_fn(|s| default_sto_column(s).to_string());
     let mut sto_frames = Vec::new();
-    let sto_us = time_per_frame(3, || {
+    let sto_us = time_per_frame(3, Some(&csv), || {
         let text = std::fs::read_to_string(&sto_path)?;
         let rows = read_sto(&text, &names, UpAxis::Y).map_err(|e| anyhow!("{e}"))?;
         let (frames, _) = solve_rows(&rows, model, None, &mut |_| {});
@@ -367,7 +389,7 @@ fn measure_sto(model: &BodyModel, tmp: &Path, frames: usize) -> anyhow::Result<(
         sto_frames = frames;
         Ok(n)
     })?;
-    let smooth_us = time_per_frame(3, || {
+    let smooth_us = time_per_frame(3, None, || {
         let (f, _) = smooth_frames(black_box(&sto_frames), model, &SmootherConfig::default());
         Ok(f.len())
     })?;
@@ -386,7 +408,7 @@ fn measure_recording(model: &BodyModel, tmp: &Path, secs: f64) -> anyhow::Result
         .map_err(|e| anyhow!("{}: {e}", rec_path.display()))?;
     let csv = tmp.join("out.csv");
     let mut recording_frames = 0;
-    let recording_us = time_per_frame(2, || {
+    let recording_us = time_per_frame(2, Some(&csv), || {
         let capture = Capture::read(&rec_path).map_err(|e| anyhow!("{e}"))?;
         let m = capture
             .calibrated_model
