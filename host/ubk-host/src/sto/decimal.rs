@@ -50,7 +50,16 @@ pub(super) fn fast_prefix(bytes: &[u8]) -> Option<(f64, usize)> {
         Some(b'-') => (true, 1),
         _ => (false, 0),
     };
-    let mut run = digit_run(bytes, Run::new(start))?;
+    // A quaternion component, the commonest cell: one whole digit and the point, read
+    // without trying eight digits first.
+    let mut run = match bytes.get(start..start + 2) {
+        Some(&[d, b'.']) if d.is_ascii_digit() => Run {
+            mantissa: u64::from(d - b'0'),
+            digits: 1,
+            end: start + 1,
+        },
+        _ => digit_run(bytes, Run::new(start))?,
+    };
     let mut decimals = 0;
     if bytes.get(run.end) == Some(&b'.') {
         let whole_digits = run.digits;
