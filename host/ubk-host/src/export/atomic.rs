@@ -13,7 +13,7 @@
 //! last block; the sync itself, and so the guarantee, is unchanged.
 
 use super::ExportError;
-use std::fs::{File, OpenOptions};
+use std::fs::OpenOptions;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -40,29 +40,93 @@ pub(super) fn write_atomically(
     dest: &Path,
     body: impl FnOnce(&mut dyn Write) -> Result<(), ExportError>,
 ) -> Result<(), ExportError> {
-    let temp = temp_path(dest)?;
-    let file = OpenOptions::new()
-        .write(true)
-        .create_new(true)
-        .open(&temp)
-        .map_err(|e| with_path(dest, e.into()))?;
-    let result = finish(file, &temp, dest, body);
-    if result.is_err() {
-        // Best effort: the error being reported is the write's; a temp file that cannot be
-        // removed either is in a directory that is failing anyway.
-        let _ = std::fs::remove_file(&temp);
-    }
-    result.map_err(|e| with_path(dest, e))
+    let mut file = AtomicFile::create(dest)?;
+    body(&mut file).map_err(|e| with_path(dest, e))?;
+    file.commit()
 }
 
-fn finish(
-    file: File,
-    temp: &Path,
-    dest: &Path,
-    body: impl FnOnce(&mut dyn Write) -> Result<(), ExportError>,
-) -> Result<(), ExportError> {
-    let mut out = BufWriter::new(writeback::Early::new(file));
-    body(&mut out)?;
+/// A file written in place of a destination (see the module docs): a temporary file until
+/// [`AtomicFile::commit`] renames it over the destination; dropped before that (an error, a
+/// refusal), the temporary file is removed and the destination is untouched.
+pub(super) struct AtomicFile {
+    dest: PathBuf,
+    temp: PathBuf,
+    /// The temporary file; `None` once committed.
+    out: Option<BufWriter<writeback::Early>>,
+}
+
+impl AtomicFile {
+    /// Creates the temporary file for `dest` (exclusively: it never clobbers anything).
+    pub(super) fn create(dest: &Path) -> Result<Self, ExportError> {
+        let temp = temp_path(dest)?;
+        let file = OpenOptions::new()
+            .write(true)
+            .create_new(true)
+            .open(&temp)
+            .map_err(|e| with_path(dest, e.into()))?;
+        Ok(Self {
+            dest: dest.to_path_buf(),
+            temp,
+            out: Some(BufWriter::new(writeback::Early::new(file))),
+        })
+    }
+
+    /// Syncs the temporary file and renames it over the destination. Errors name the
+    /// destination; the temporary file is then removed.
+    pub(super) fn commit(mut self) -> Result<(), ExportError> {
+        let result = match self.out.take() {
+            Some(out) => finish(out, &self.temp, &self.dest),
+            None => Ok(()),
+        };
+        if result.is_err() {
+            // Best effort: the error being reported is the write's; a temp file that cannot
+            // be removed either is in a directory that is failing anyway.
+            let _ = std::fs::remove_file(&self.temp);
+        }
+        result.map_err(|e| with_path(&self.dest, e))
+    }
+}
+
+impl AtomicFile {
+    /// `e` naming the destination when it is a pathless I/O error.
+    pub(super) fn name_error(&self, e: ExportError) -> ExportError {
+        with_path(&self.dest, e)
+    }
+}
+
+impl Write for AtomicFile {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        match &mut self.out {
+            Some(out) => out.write(buf),
+            None => Err(std::io::Error::other("written after it was committed")),
+        }
+    }
+
+    fn write_all(&mut self, buf: &[u8]) -> std::io::Result<()> {
+        match &mut self.out {
+            Some(out) => out.write_all(buf),
+            None => Err(std::io::Error::other("written after it was committed")),
+        }
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
+        match &mut self.out {
+            Some(out) => out.flush(),
+            None => Ok(()),
+        }
+    }
+}
+
+impl Drop for AtomicFile {
+    fn drop(&mut self) {
+        if self.out.take().is_some() {
+            // Never committed: what was written is not the destination's.
+            let _ = std::fs::remove_file(&self.temp);
+        }
+    }
+}
+
+fn finish(out: BufWriter<writeback::Early>, temp: &Path, dest: &Path) -> Result<(), ExportError> {
     let file = out.into_inner().map_err(|e| e.into_error())?.into_inner();
     // On disk before the rename: a crash must leave the old file or the complete new one.
     file.sync_all()?;

@@ -1,8 +1,8 @@
 //! The BVH export.
 
-use super::grid::Grid;
+use super::ExportError;
+use super::grid::{GridFrame, GridPlan};
 use super::text::Rows;
-use super::{ExportError, report};
 use std::io::Write;
 use ubk_core::model::{BodyModel, Segment, Side};
 use ubk_core::types::{Mat3, Quat, Vec3};
@@ -30,13 +30,12 @@ fn rot_bvh(q: &Quat) -> Mat3 {
     p * q.to_rotation_matrix().matrix() * p.transpose()
 }
 
-/// Writes `grid` as BVH (see the [module docs](super)): one motion frame per slot,
-/// `Frame Time` the grid step.
-pub(super) fn write(
+/// Writes the BVH hierarchy of `model` and the motion header (see the [module
+/// docs](super)): one motion frame per slot of `plan`, `Frame Time` its step.
+pub(super) fn begin(
     out: &mut dyn Write,
-    grid: &Grid<'_>,
+    plan: &GridPlan,
     model: &BodyModel,
-    progress: &mut dyn FnMut(f64),
 ) -> Result<(), ExportError> {
     let cm = |v: &Vec3| {
         let b = to_bvh(v) * 100.0;
@@ -75,8 +74,13 @@ pub(super) fn write(
     writeln!(out, "\t}}")?;
     writeln!(out, "}}")?;
     writeln!(out, "MOTION")?;
-    writeln!(out, "Frames: {}", grid.slots.len())?;
-    writeln!(out, "Frame Time: {:.6}", grid.dt_secs)?;
+    writeln!(out, "Frames: {}", plan.slots)?;
+    writeln!(out, "Frame Time: {:.6}", plan.dt_secs)?;
+    Ok(())
+}
+
+/// Appends `slot`'s motion frame (without its newline).
+pub(super) fn row(row: &mut Rows, slot: &GridFrame<'_>) {
     let order = [
         (None, Segment::Pelvis),
         (Some(Segment::Pelvis), Segment::Torso),
@@ -85,25 +89,17 @@ pub(super) fn write(
         (Some(Segment::Torso), Segment::UpperArmL),
         (Some(Segment::UpperArmL), Segment::ForearmL),
     ];
-    let n = grid.slots.len();
-    let mut row = Rows::new(out);
-    for (i, slot) in grid.slots.iter().enumerate() {
-        let w = &slot.frame.pose.world_from_segment;
-        // The root's position: the pelvis stays at the origin.
-        row.text("0.0000 0.0000 0.0000");
-        for (parent, child) in order {
-            let local = match parent {
-                None => w[child],
-                Some(p) => w[p].inverse() * w[child],
-            };
-            for angle in euler_zxy_deg(&rot_bvh(&local)) {
-                row.byte(b' ');
-                row.fixed(angle, 4);
-            }
+    let w = &slot.frame.pose.world_from_segment;
+    // The root's position: the pelvis stays at the origin.
+    row.text("0.0000 0.0000 0.0000");
+    for (parent, child) in order {
+        let local = match parent {
+            None => w[child],
+            Some(p) => w[p].inverse() * w[child],
+        };
+        for angle in euler_zxy_deg(&rot_bvh(&local)) {
+            row.byte(b' ');
+            row.fixed(angle, 4);
         }
-        row.end_row()?;
-        report(progress, i, n);
     }
-    row.finish()?;
-    Ok(())
 }

@@ -1,11 +1,9 @@
 //! The CSV export: every value ubk solves, one column each, the unit in every name.
 
-use super::grid::Grid;
+use super::grid::GridFrame;
 use super::hold::{ANGLE_MASKS, Point, Presentable, orientation_depends_on, validity_cells};
 use super::text::Rows;
-use super::{
-    CLINICAL_FULL_NAMES, ExportError, JOINT_NAMES, clinical_angles_full, continuous_wxyz, report,
-};
+use super::{CLINICAL_FULL_NAMES, ExportError, JOINT_NAMES, clinical_angles_full, continuous_wxyz};
 use std::io::Write;
 use ubk_core::kinematics::BodyPose;
 use ubk_core::model::{Segment, SegmentMap, Side};
@@ -15,7 +13,7 @@ use ubk_core::types::{Quat, Vec3};
 /// is not presentable or not finite. Always inlined: every caller passes constant
 /// decimals, which [`Rows::fixed`] dispatches on.
 #[inline(always)]
-fn cell(row: &mut Rows<'_>, value: f64, decimals: usize, presentable: bool) {
+fn cell(row: &mut Rows, value: f64, decimals: usize, presentable: bool) {
     if presentable && value.is_finite() {
         row.separated_fixed(b',', value, decimals);
     } else {
@@ -58,7 +56,7 @@ pub(super) fn header() -> Vec<String> {
 
 /// Appends the three cells of a position.
 #[inline(always)]
-fn position(row: &mut Rows<'_>, p: &Vec3, presentable: bool) {
+fn position(row: &mut Rows, p: &Vec3, presentable: bool) {
     for v in [p.x, p.y, p.z] {
         cell(row, v, 5, presentable);
     }
@@ -76,7 +74,7 @@ fn point_in_world_m(pose: &BodyPose, point: Point, side: Side) -> Vec3 {
 
 /// Appends the arm residuals and every joint's confidence and σ. A slot filled over a hole
 /// holds a frame that was not measured there: its joints are unknown.
-fn quality_cells(row: &mut Rows<'_>, slot: &super::grid::GridFrame<'_>) {
+fn quality_cells(row: &mut Rows, slot: &GridFrame<'_>) {
     let q = if slot.filled {
         crate::confidence::FrameQuality::default()
     } else {
@@ -91,17 +89,22 @@ fn quality_cells(row: &mut Rows<'_>, slot: &super::grid::GridFrame<'_>) {
     }
 }
 
-/// Writes `grid` as CSV (see the [module docs](super)).
-pub(super) fn write(
-    out: &mut dyn Write,
-    grid: &Grid<'_>,
-    progress: &mut dyn FnMut(f64),
-) -> Result<(), ExportError> {
+/// Writes the column line.
+pub(super) fn begin(out: &mut dyn Write) -> Result<(), ExportError> {
     writeln!(out, "{}", header().join(","))?;
-    let n = grid.slots.len();
-    let mut row = Rows::new(out);
-    let mut last_quat: SegmentMap<Option<Quat>> = SegmentMap::splat(None);
-    for (i, slot) in grid.slots.iter().enumerate() {
+    Ok(())
+}
+
+/// The CSV rows (see the [module docs](super)): what one row carries to the next, each
+/// orientation's sign (kept continuous).
+#[derive(Debug, Default)]
+pub(super) struct CsvRows {
+    last_quat: SegmentMap<Option<Quat>>,
+}
+
+impl CsvRows {
+    /// Appends `slot`'s row (without its newline).
+    pub(super) fn row(&mut self, row: &mut Rows, slot: &GridFrame<'_>) {
         let f = slot.frame;
         row.fixed(slot.t_secs, 6);
         let ok = Presentable::of(slot);
@@ -110,32 +113,28 @@ pub(super) fn write(
             *shown = ok.all_of(mask);
         }
         for (v, shown) in f.joints.to_array().into_iter().zip(shown) {
-            cell(&mut row, v, 6, shown);
+            cell(row, v, 6, shown);
         }
         for (v, shown) in clinical_angles_full(f).into_iter().zip(shown) {
-            cell(&mut row, v, 3, shown);
+            cell(row, v, 3, shown);
         }
         let waist_shown = ok.all(Point::Waist.depends_on(Side::Right));
         let waist = point_in_world_m(&f.pose, Point::Waist, Side::Right);
-        position(&mut row, &waist, waist_shown);
+        position(row, &waist, waist_shown);
         for point in Point::SIDED {
             for side in Side::ALL {
                 let p = point_in_world_m(&f.pose, point, side);
-                position(&mut row, &p, ok.all(point.depends_on(side)));
+                position(row, &p, ok.all(point.depends_on(side)));
             }
         }
         for s in Segment::ALL {
-            let q = continuous_wxyz(&f.pose.world_from_segment[s], &mut last_quat[s]);
+            let q = continuous_wxyz(&f.pose.world_from_segment[s], &mut self.last_quat[s]);
             let shown = ok.all(orientation_depends_on(s));
             for v in q {
-                cell(&mut row, v, 8, shown);
+                cell(row, v, 8, shown);
             }
         }
-        validity_cells(&mut row, slot, b',');
-        quality_cells(&mut row, slot);
-        row.end_row()?;
-        report(progress, i, n);
+        validity_cells(row, slot, b',');
+        quality_cells(row, slot);
     }
-    row.finish()?;
-    Ok(())
 }

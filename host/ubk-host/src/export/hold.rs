@@ -162,7 +162,7 @@ pub(super) const ANGLE_MASKS: [u8; 11] = {
 
 /// Appends the validity cells of `slot` to `row`, each after `separator`: `valid` (every
 /// segment), then one per segment in [`Segment::ALL`] order.
-pub(super) fn validity_cells(row: &mut Rows<'_>, slot: &GridFrame<'_>, separator: u8) {
+pub(super) fn validity_cells(row: &mut Rows, slot: &GridFrame<'_>, separator: u8) {
     // Gathered first, then appended at once: one check of the buffer's room, not fourteen.
     let mut cells = [separator; 2 * (1 + Segment::COUNT)];
     let flags = std::iter::once(slot.all_valid()).chain(slot.valid.0);

@@ -56,13 +56,18 @@ mod interop_tests;
 mod mot;
 pub mod opensim;
 mod orientations;
+mod stream;
 #[cfg(test)]
 mod tests;
 mod text;
 
 pub use bvh::euler_zxy_deg;
-pub use grid::{FALLBACK_PERIOD_SECS, Grid, GridFrame, MAX_FILL_SECS, on_grid};
+pub use grid::{
+    FALLBACK_PERIOD_SECS, Grid, GridFrame, GridPlan, MAX_FILL_SECS, SlotInfo, Slotter, on_grid,
+};
 pub use hold::MAX_HOLD_SECS;
+pub use stream::ExportStream;
+use stream::SlotWriter;
 
 use crate::pipeline::BodyFrame;
 use std::io::Write;
@@ -152,6 +157,12 @@ impl ExportFormat {
             _ => Err(ExportError::UnknownFormat(path.display().to_string())),
         }
     }
+
+    /// Written frame by frame as a take is solved ([`ExportStream`]): every format but the
+    /// OpenSense `.sto`, which picks its columns and rows from the whole take first.
+    pub fn streams(self) -> bool {
+        !matches!(self, Self::Sto)
+    }
 }
 
 /// Writes `frames` to `path` in the format of its extension, atomically (see the module
@@ -165,12 +176,9 @@ pub fn export_file(
     let format = ExportFormat::from_path(path)?;
     // Before anything is created: no frames, too many holes.
     let grid = on_grid(frames)?;
-    atomic::write_atomically(path, |out| match format {
-        ExportFormat::Csv => csv::write(out, &grid, progress),
-        ExportFormat::Mot => mot::write_rajagopal(out, &grid, progress),
-        ExportFormat::JointsMot => mot::write_joints(out, &grid, progress),
-        ExportFormat::Sto => orientations::write(out, &grid, model, progress),
-        ExportFormat::Bvh => bvh::write(out, &grid, model, progress),
+    atomic::write_atomically(path, |out| match SlotWriter::of(format, model) {
+        Some(writer) => writer.write_grid(out, &grid, progress),
+        None => orientations::write(out, &grid, model, progress),
     })
 }
 
@@ -180,7 +188,7 @@ pub fn write_csv(
     frames: &[BodyFrame],
     progress: &mut dyn FnMut(f64),
 ) -> Result<(), ExportError> {
-    csv::write(out, &on_grid(frames)?, progress)
+    SlotWriter::Csv(Default::default()).write_grid(out, &on_grid(frames)?, progress)
 }
 
 /// Writes the OpenSim `.mot` export of `frames` (the Rajagopal 2015 model's coordinates, on
@@ -190,7 +198,7 @@ pub fn write_mot(
     frames: &[BodyFrame],
     progress: &mut dyn FnMut(f64),
 ) -> Result<(), ExportError> {
-    mot::write_rajagopal(out, &on_grid(frames)?, progress)
+    SlotWriter::Mot(Default::default()).write_grid(out, &on_grid(frames)?, progress)
 }
 
 /// Writes the `_joints.mot` export of `frames` (ubk's joint variables, on their grid, see the
@@ -200,7 +208,7 @@ pub fn write_joints_mot(
     frames: &[BodyFrame],
     progress: &mut dyn FnMut(f64),
 ) -> Result<(), ExportError> {
-    mot::write_joints(out, &on_grid(frames)?, progress)
+    SlotWriter::JointsMot.write_grid(out, &on_grid(frames)?, progress)
 }
 
 /// Writes the OpenSense orientation `.sto` export of `frames` (on their grid, see the module
@@ -221,7 +229,7 @@ pub fn write_bvh(
     model: &BodyModel,
     progress: &mut dyn FnMut(f64),
 ) -> Result<(), ExportError> {
-    bvh::write(out, &on_grid(frames)?, model, progress)
+    SlotWriter::Bvh(model).write_grid(out, &on_grid(frames)?, progress)
 }
 
 /// The joint variables' column names, in

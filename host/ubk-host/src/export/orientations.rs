@@ -60,7 +60,7 @@ pub(super) fn write(
     writeln!(out, "{}", names.join("\t"))?;
     let ground = ground_from_world();
     let mut last: SegmentMap<Option<Quat>> = SegmentMap::splat(None);
-    let mut row = Rows::new(out);
+    let mut row = Rows::new();
     for (i, k) in rows.iter().enumerate() {
         let slot = &grid.slots[*k];
         let world_from_sensor = slot.frame.pose.world_from_sensor(model);
@@ -72,9 +72,9 @@ pub(super) fn write(
                 row.fixed(part, 9);
             }
         }
-        row.end_row()?;
+        row.end_row(out)?;
         report(progress, i, rows.len());
     }
-    row.finish()?;
+    row.flush(out)?;
     Ok(())
 }

@@ -437,3 +437,169 @@ fn a_refused_solve_is_exported_as_invalid_for_every_segment() {
         assert_eq!(row[pelvis], expected, "row {k}");
     }
 }
+
+/// Frames of every kind the grid handles: a gap, a refused solve, a frame off the grid, two
+/// frames in one slot and a hole.
+fn frames_of_every_kind() -> Vec<BodyFrame> {
+    let mut frames = run(10.0, 300);
+    frames[20].gaps[Segment::ForearmL] = true;
+    frames[21].refused = true;
+    frames[40].t_secs += 0.3 * DT;
+    // A frame 0.2 steps after frame 60: both in frame 60's slot, the first the nearer.
+    let mut close = frames[60];
+    close.t_secs += 0.2 * DT;
+    close.joints.elbow_rad.right = 2.0;
+    frames.insert(61, close);
+    // A 0.4 s hole, longer than the hold limit's slack (0.5 s from the last valid slot).
+    frames.retain(|f| !(10.9..11.3).contains(&f.t_secs));
+    frames
+}
+
+/// The frames' export through an [`ExportStream`] to `path`, one frame at a time.
+fn stream_to(path: &Path, frames: &[BodyFrame]) -> Result<(), ExportError> {
+    let times: Vec<f64> = frames.iter().map(|f| f.t_secs).collect();
+    let plan = GridPlan::of_sorted_times(&times)?;
+    let model = model();
+    let mut stream = ExportStream::create(path, plan, &model)?.expect("streams");
+    for f in frames {
+        stream.push(*f)?;
+    }
+    stream.finish()
+}
+
+#[test]
+fn a_streamed_export_is_the_whole_take_export_byte_for_byte() {
+    let dir = test_dir("stream-same");
+    let frames = frames_of_every_kind();
+    for name in ["take.csv", "take.mot", "take_joints.mot", "take.bvh"] {
+        let (whole, streamed) = (dir.join(format!("whole-{name}")), dir.join(name));
+        export_file(&whole, &frames, &model(), &mut |_| {}).unwrap();
+        stream_to(&streamed, &frames).unwrap();
+        let (a, b) = (
+            std::fs::read(&whole).unwrap(),
+            std::fs::read(&streamed).unwrap(),
+        );
+        assert!(a.len() > 1000, "{name}");
+        assert!(a == b, "{name}: the streamed export differs");
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// The slots as `on_grid` found them before the [`Slotter`]: every frame's nearest slot in
+/// one table, then the holes held: per slot, its time, the right elbow of its frame (to
+/// tell frames apart) and whether it is filled.
+fn slots_by_table(frames: &[BodyFrame]) -> Vec<(f64, f64, bool)> {
+    let times: Vec<f64> = frames.iter().map(|f| f.t_secs).collect();
+    let plan = GridPlan::of_sorted_times(&times).unwrap();
+    let (t0, dt, n) = (plan.t0_secs, plan.dt_secs, plan.slots);
+    let mut nearest: Vec<Option<(usize, f64)>> = vec![None; n];
+    for (i, f) in frames.iter().enumerate() {
+        let k = (((f.t_secs - t0) / dt).round() as usize).min(n - 1);
+        let d = (f.t_secs - (t0 + k as f64 * dt)).abs();
+        if nearest[k].is_none_or(|(_, best)| d < best) {
+            nearest[k] = Some((i, d));
+        }
+    }
+    let mut held = 0;
+    nearest
+        .iter()
+        .enumerate()
+        .map(|(k, slot)| {
+            let filled = slot.is_none();
+            if let Some((i, _)) = slot {
+                held = *i;
+            }
+            (
+                t0 + k as f64 * dt,
+                frames[held].joints.elbow_rad.right,
+                filled,
+            )
+        })
+        .collect()
+}
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(256))]
+
+    #[test]
+    fn the_slotter_puts_each_frame_where_the_table_did(
+        jitter in proptest::collection::vec(-0.49f64..0.49, 50..300),
+        holes in proptest::collection::vec((0usize..300, 1usize..40), 0..4),
+        doubles in proptest::collection::vec(0usize..300, 0..6),
+    ) {
+        // Jittered ticks (up to half a step), some runs left out, some ticks twice.
+        let mut frames: Vec<BodyFrame> = jitter
+            .iter()
+            .enumerate()
+            .filter(|(k, _)| k == &0 || !holes.iter().any(|(at, len)| (*at..at + len).contains(k)))
+            .flat_map(|(k, j)| {
+                let f = frame(2.0 + (k as f64 + j) * DT, k as f64);
+                let mut twin = f;
+                twin.t_secs += 0.3 * DT;
+                twin.joints.elbow_rad.right += 0.5;
+                if doubles.contains(&k) { vec![f, twin] } else { vec![f] }
+            })
+            .collect();
+        frames.sort_by(|a, b| a.t_secs.total_cmp(&b.t_secs));
+        let times: Vec<f64> = frames.iter().map(|f| f.t_secs).collect();
+        let mut slotter = Slotter::new(GridPlan::of_sorted_times(&times).unwrap());
+        let mut emitted = Vec::new();
+        let mut emit = |info: SlotInfo, f: &BodyFrame| {
+            emitted.push((info.t_secs, f.joints.elbow_rad.right, info.filled));
+            Ok::<(), ()>(())
+        };
+        for f in &frames {
+            slotter.push(f.t_secs, *f, &mut emit).unwrap();
+        }
+        slotter.finish(&mut emit).unwrap();
+        proptest::prop_assert_eq!(&emitted, &slots_by_table(&frames));
+        let grid: Vec<_> = on_grid(&frames)
+            .unwrap()
+            .slots
+            .iter()
+            .map(|s| (s.t_secs, s.frame.joints.elbow_rad.right, s.filled))
+            .collect();
+        proptest::prop_assert_eq!(grid, emitted);
+    }
+}
+
+#[test]
+fn an_orientation_sto_is_not_streamed() {
+    let dir = test_dir("stream-sto");
+    let plan = GridPlan::of_sorted_times(&[0.0, DT]).unwrap();
+    let model = model();
+    assert!(
+        ExportStream::create(&dir.join("take.sto"), plan, &model)
+            .unwrap()
+            .is_none()
+    );
+    assert!(entries(&dir).is_empty());
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn a_stream_dropped_before_it_finishes_leaves_the_old_file_and_no_temp_file() {
+    let dir = test_dir("stream-drop");
+    let path = dir.join("take.csv");
+    std::fs::write(&path, "the old take\n").unwrap();
+    let frames = run(0.0, 5000);
+    let times: Vec<f64> = frames.iter().map(|f| f.t_secs).collect();
+    let model = model();
+    let mut stream =
+        ExportStream::create(&path, GridPlan::of_sorted_times(&times).unwrap(), &model)
+            .unwrap()
+            .unwrap();
+    // Enough rows that blocks were written to the temporary file.
+    for f in &frames[..4000] {
+        stream.push(*f).unwrap();
+    }
+    assert_eq!(
+        entries(&dir).len(),
+        2,
+        "the temporary file is being written"
+    );
+    drop(stream);
+    assert_eq!(std::fs::read_to_string(&path).unwrap(), "the old take\n");
+    assert_eq!(entries(&dir), vec!["take.csv".to_string()]);
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -261,14 +261,15 @@ fn fixed_in_place<const D: u32>(
     Some(at + D as usize)
 }
 
-/// Rows of an export, gathered in one reused buffer and written in blocks of about
-/// [`BLOCK_BYTES`]: no allocation per row or cell, and few calls into the writer (which may
-/// be a caller's unbuffered one).
+/// Rows of an export, gathered in one reused buffer and handed to a writer in blocks of
+/// about [`BLOCK_BYTES`]: no allocation per row or cell, and few calls into the writer (which
+/// may be a caller's unbuffered one). The writer is passed where the rows are handed over
+/// ([`Rows::end_row`], [`Rows::finish`]), so that one `Rows` can serve a writer it does not
+/// borrow for its whole life (an export written frame by frame).
 ///
 /// The buffer is kept longer than its text, the rest zeros: numbers are written in place
 /// into the room after the text ([`fixed_in_place`]), with no capacity check per byte.
-pub(super) struct Rows<'a> {
-    out: &'a mut dyn Write,
+pub(super) struct Rows {
     /// `buf[..at]` is the text not yet written (the row being built at its end); the bytes
     /// after it are room to write into, at least [`CELL_ROOM`] of them.
     buf: Vec<u8>,
@@ -278,11 +279,10 @@ pub(super) struct Rows<'a> {
     slow: Vec<u8>,
 }
 
-impl<'a> Rows<'a> {
-    /// Rows for `out`.
-    pub(super) fn new(out: &'a mut dyn Write) -> Self {
+impl Rows {
+    /// No rows yet.
+    pub(super) fn new() -> Self {
         Self {
-            out,
             buf: vec![0; BLOCK_BYTES + 4096],
             at: 0,
             slow: Vec::new(),
@@ -394,25 +394,21 @@ impl<'a> Rows<'a> {
         }
     }
 
-    /// Ends the row with a newline, and writes the gathered rows once there are many.
-    pub(super) fn end_row(&mut self) -> std::io::Result<()> {
+    /// Ends the row with a newline, and writes the gathered rows to `out` once there are
+    /// many.
+    pub(super) fn end_row(&mut self, out: &mut dyn Write) -> std::io::Result<()> {
         self.byte(b'\n');
         if self.at >= BLOCK_BYTES {
-            self.flush()?;
+            self.flush(out)?;
         }
         Ok(())
     }
 
-    /// Writes the gathered text.
-    fn flush(&mut self) -> std::io::Result<()> {
-        self.out.write_all(&self.buf[..self.at])?;
+    /// Writes the gathered text to `out`.
+    pub(super) fn flush(&mut self, out: &mut dyn Write) -> std::io::Result<()> {
+        out.write_all(&self.buf[..self.at])?;
         self.at = 0;
         Ok(())
-    }
-
-    /// Writes what is left.
-    pub(super) fn finish(mut self) -> std::io::Result<()> {
-        self.flush()
     }
 }
 
@@ -427,8 +423,7 @@ mod tests {
         let mut buf = Vec::new();
         push_fixed(&mut buf, value, decimals);
         let pushed = String::from_utf8(buf).unwrap();
-        let mut out = Vec::new();
-        let mut rows = Rows::new(&mut out);
+        let mut rows = Rows::new();
         rows.fixed(value, decimals);
         rows.separated_fixed(b',', value, decimals);
         let in_place = String::from_utf8(rows.pending().to_vec()).unwrap();
@@ -507,7 +502,7 @@ mod tests {
     #[test]
     fn a_row_longer_than_the_buffer_slack_is_written_whole() {
         let mut out = Vec::new();
-        let mut rows = Rows::new(&mut out);
+        let mut rows = Rows::new();
         let mut expected = String::new();
         // One row of about 200 kB, with cells of every kind, then a short one.
         for i in 0..20_000 {
@@ -518,10 +513,10 @@ mod tests {
             rows.fixed(f64::NAN, 3);
             expected.push_str(&format!("{v:.6},ab{:.3}", f64::NAN));
         }
-        rows.end_row().unwrap();
+        rows.end_row(&mut out).unwrap();
         rows.fixed(0.5, 3);
-        rows.end_row().unwrap();
-        rows.finish().unwrap();
+        rows.end_row(&mut out).unwrap();
+        rows.flush(&mut out).unwrap();
         expected.push_str("\n0.500\n");
         assert_eq!(String::from_utf8(out).unwrap(), expected);
     }
@@ -652,14 +647,14 @@ mod tests {
     #[test]
     fn rows_reach_the_writer_whole_and_in_order() {
         let mut out = Vec::new();
-        let mut rows = Rows::new(&mut out);
+        let mut rows = Rows::new();
         for i in 0..20_000 {
             rows.text("r");
             rows.byte(b',');
             rows.fixed(f64::from(i) / 8.0, 3);
-            rows.end_row().unwrap();
+            rows.end_row(&mut out).unwrap();
         }
-        rows.finish().unwrap();
+        rows.flush(&mut out).unwrap();
         let text = String::from_utf8(out).unwrap();
         let lines: Vec<&str> = text.lines().collect();
         assert_eq!(lines.len(), 20_000);
