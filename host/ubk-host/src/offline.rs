@@ -4,6 +4,7 @@ use crate::calibration::{CalibrationCollector, CalibrationOutcome};
 use crate::capture::Capture;
 use crate::ingest::{Ingest, IngestConfig, SensorFrame};
 use crate::pipeline::{BodyFrame, FrameSolver, SensorStates};
+use std::convert::Infallible;
 use std::ops::ControlFlow;
 use ubk_core::calib::StaticPose;
 use ubk_core::model::{BodyModel, Segment, SegmentMap};
@@ -350,20 +351,34 @@ pub fn solve_rows(
         }
         outcome = Some(o);
     }
-    let mut solver = FrameSolver::new(model);
-    let n = rows.len();
-    let frames = rows
-        .iter()
-        .enumerate()
-        .map(|(i, r)| {
-            if i % 4096 == 0 {
-                progress(i as f64 / n.max(1) as f64);
-            }
-            solver.solve(r.t_secs, &r.world_from_sensor, SensorStates::default())
-        })
-        .collect();
-    progress(1.0);
+    let mut frames = Vec::with_capacity(rows.len());
+    let Ok(()) = solve_rows_each(rows, &model, progress, &mut |frame| {
+        frames.push(frame);
+        Ok::<(), Infallible>(())
+    });
     (frames, outcome)
+}
+
+/// Solves every row per frame as [`solve_rows`] does (without its calibration window: pass
+/// the model it would use), handing each frame to `each` as soon as it is solved and keeping
+/// none: for a solve written out as it goes ([`crate::export::ExportStream`]). Stops at the
+/// first error `each` returns.
+pub fn solve_rows_each<E>(
+    rows: &[StoRow],
+    model: &BodyModel,
+    progress: &mut dyn FnMut(f64),
+    each: &mut dyn FnMut(BodyFrame) -> Result<(), E>,
+) -> Result<(), E> {
+    let mut solver = FrameSolver::new(*model);
+    let n = rows.len();
+    for (i, r) in rows.iter().enumerate() {
+        if i % 4096 == 0 {
+            progress(i as f64 / n.max(1) as f64);
+        }
+        each(solver.solve(r.t_secs, &r.world_from_sensor, SensorStates::default()))?;
+    }
+    progress(1.0);
+    Ok(())
 }
 
 #[cfg(test)]

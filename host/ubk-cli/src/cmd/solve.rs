@@ -13,15 +13,15 @@ use ubk_host::calibration::{
     functional_elbows_with_rates, raw_rates,
 };
 use ubk_host::capture::Capture;
-use ubk_host::export::{ExportFormat, export_file};
+use ubk_host::export::{ExportFormat, ExportStream, GridPlan, export_file};
 use ubk_host::offline::{
     SolvedWithInputs, solve_capture, solve_capture_parallel, solve_capture_parallel_with_inputs,
-    solve_capture_with_inputs, solve_rows,
+    solve_capture_with_inputs, solve_rows, solve_rows_each,
 };
 use ubk_host::pipeline::BodyFrame;
 use ubk_host::refuse::{ScaleCorrection, refuse_capture};
 use ubk_host::smooth::{BLOCK_NAMES, SmoothReport, SmootherConfig, smooth_frames};
-use ubk_host::sto::{UpAxis, default_sto_column, read_sto};
+use ubk_host::sto::{StoRow, UpAxis, default_sto_column, read_sto};
 
 /// Arguments of `ubk solve`.
 #[derive(clap::Args)]
@@ -245,6 +245,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .input
         .extension()
         .is_some_and(|e| e.eq_ignore_ascii_case("sto"));
+    if is_sto && args.per_frame && ExportFormat::from_path(&args.out).is_ok_and(|f| f.streams()) {
+        return run_sto_streamed(&args, &model, &input);
+    }
     let solving = bar(1000, "solve ");
     let mut progress = |f: f64| solving.set_position((f * 1000.0) as u64);
     let solved = if is_sto {
@@ -294,37 +297,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         frames = smoothed;
         smoothed_summary = Some(smooth_summary(&report));
     }
-    if let Some(c) = &calibration {
-        let heading = if c.heading_from_trunk_sensors {
-            "from the pelvis and torso sensors worn as the model says; pass --facing to state it"
-        } else {
-            "as stated"
-        };
-        let state = if c.still {
-            "ok"
-        } else {
-            "used despite motion (--allow-motion)"
-        };
-        eprintln!(
-            "calibration: {state} (largest drift {:.1}° of {:.1}° allowed, heading {:.1}° {heading})",
-            c.motion_rad.to_degrees(),
-            MAX_STILL_DRIFT_RAD.to_degrees(),
-            c.heading_rad.to_degrees(),
-        );
-    }
-    for line in &functional {
-        eprintln!("{line}");
-    }
+    report_model(&args, calibration.as_ref(), &functional, &model)?;
     let used_model = model;
-    if let Some(path) = &args.save_model {
-        let file = ubk_core::model::file::BodyModelFile::from_model(
-            args.height.unwrap_or(BodyModel::DEFAULT_HEIGHT_M),
-            &used_model,
-        );
-        let text = toml::to_string_pretty(&file).map_err(|e| anyhow!("{}: {e}", path.display()))?;
-        std::fs::write(path, text).map_err(|e| anyhow!("{}: {e}", path.display()))?;
-        eprintln!("model -> {}", path.display());
-    }
     let exporting = bar(1000, "export");
     let exported = export_file(&args.out, &frames, &used_model, &mut |f| {
         exporting.set_position((f * 1000.0) as u64)
@@ -351,12 +325,139 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// Reports the calibration and the functional step, and saves the model they gave when
+/// `--save-model` asks for it.
+fn report_model(
+    args: &Args,
+    calibration: Option<&CalibrationOutcome>,
+    functional: &[String],
+    model: &BodyModel,
+) -> anyhow::Result<()> {
+    if let Some(c) = calibration {
+        let heading = if c.heading_from_trunk_sensors {
+            "from the pelvis and torso sensors worn as the model says; pass --facing to state it"
+        } else {
+            "as stated"
+        };
+        let state = if c.still {
+            "ok"
+        } else {
+            "used despite motion (--allow-motion)"
+        };
+        eprintln!(
+            "calibration: {state} (largest drift {:.1}° of {:.1}° allowed, heading {:.1}° {heading})",
+            c.motion_rad.to_degrees(),
+            MAX_STILL_DRIFT_RAD.to_degrees(),
+            c.heading_rad.to_degrees(),
+        );
+    }
+    for line in functional {
+        eprintln!("{line}");
+    }
+    if let Some(path) = &args.save_model {
+        let file = ubk_core::model::file::BodyModelFile::from_model(
+            args.height.unwrap_or(BodyModel::DEFAULT_HEIGHT_M),
+            model,
+        );
+        let text = toml::to_string_pretty(&file).map_err(|e| anyhow!("{}: {e}", path.display()))?;
+        std::fs::write(path, text).map_err(|e| anyhow!("{}: {e}", path.display()))?;
+        eprintln!("model -> {}", path.display());
+    }
+    Ok(())
+}
+
+/// `ubk solve` of an `.sto` per frame into a format written as it goes
+/// ([`ExportStream`]): each frame is exported as soon as it is solved and none is kept. The
+/// same checks, messages and bytes as the whole-take path; a refusal writes nothing.
+fn run_sto_streamed(args: &Args, model: &BodyModel, input: &str) -> anyhow::Result<()> {
+    let PreparedSto {
+        rows,
+        calibration,
+        model,
+        functional,
+    } = prepare_sto(args, model).with_context(|| input.to_string())?;
+    report_model(args, calibration.as_ref(), &functional, &model)?;
+    let out = args.out.display().to_string();
+    // A failed export takes away what it wrote, as the whole-take path does.
+    let export_error = |e: ubk_host::export::ExportError| {
+        let _ = std::fs::remove_file(&args.out);
+        anyhow!("{out}: {e}")
+    };
+    let times: Vec<f64> = rows.iter().map(|r| r.t_secs).collect();
+    let plan = GridPlan::of_sorted_times(&times).map_err(export_error)?;
+    let Some(mut stream) = ExportStream::create(&args.out, plan, &model).map_err(export_error)?
+    else {
+        bail!("{out}: this format is written from the whole take (not frame by frame)");
+    };
+    let mut coverage = Coverage::default();
+    let mut gaps = 0usize;
+    let solving = bar(1000, "solve ");
+    let solved = solve_rows_each(
+        &rows,
+        &model,
+        &mut |f: f64| solving.set_position((f * 1000.0) as u64),
+        &mut |frame: BodyFrame| {
+            if !frame.joints.is_finite() {
+                bail!(
+                    "{input}: the solver gave non-finite joint angles at {:.3} s; nothing was \
+                     written",
+                    frame.t_secs
+                );
+            }
+            coverage.add(&frame);
+            gaps += usize::from(frame.any_gap());
+            stream.push(frame).map_err(export_error)
+        },
+    );
+    solving.finish_and_clear();
+    // On any refusal the stream is dropped unfinished: nothing is written.
+    solved?;
+    coverage
+        .check(args.allow_missing)
+        .with_context(|| input.to_string())?;
+    for w in coverage.warnings(args.allow_missing) {
+        eprintln!("warning: {input}: {w}");
+    }
+    stream.finish().map_err(export_error)?;
+    println!("{} frames ({gaps} with gaps) -> {out}", coverage.frames);
+    if gaps > 0 {
+        println!("gaps per segment: {}", coverage.gap_summary());
+    }
+    Ok(())
+}
+
+/// An `.sto` read, with the model its calibration and functional step gave.
+struct PreparedSto {
+    rows: Vec<StoRow>,
+    calibration: Option<CalibrationOutcome>,
+    model: BodyModel,
+    functional: Vec<String>,
+}
+
 /// Reads and solves an OpenSense `.sto`; errors are about the input file.
 fn solve_sto(
     args: &Args,
     model: &BodyModel,
     progress: &mut dyn FnMut(f64),
 ) -> anyhow::Result<Solved> {
+    let PreparedSto {
+        rows,
+        calibration,
+        model,
+        functional,
+    } = prepare_sto(args, model)?;
+    let (frames, _) = solve_rows(&rows, &model, None, progress);
+    Ok(Solved {
+        frames,
+        calibration,
+        model,
+        functional,
+    })
+}
+
+/// Reads an OpenSense `.sto` and runs its calibration and functional step; errors are about
+/// the input file.
+fn prepare_sto(args: &Args, model: &BodyModel) -> anyhow::Result<PreparedSto> {
     let mut columns = SegmentMap::from_fn(|s| default_sto_column(s).to_string());
     for m in &args.maps {
         let (seg, col) = m
@@ -397,9 +498,8 @@ fn solve_sto(
         model = m;
         functional = lines;
     }
-    let (frames, _) = solve_rows(&rows, &model, None, progress);
-    Ok(Solved {
-        frames,
+    Ok(PreparedSto {
+        rows,
         calibration,
         model,
         functional,
@@ -658,6 +758,7 @@ fn check_calibration(
 }
 
 /// How many solved frames had data for each segment.
+#[derive(Default)]
 struct Coverage {
     frames: usize,
     with_data: SegmentMap<usize>,
@@ -665,17 +766,20 @@ struct Coverage {
 
 impl Coverage {
     fn of(frames: &[BodyFrame]) -> Self {
-        let mut with_data = SegmentMap::splat(0usize);
+        let mut coverage = Self::default();
         for f in frames {
-            for s in Segment::ALL {
-                if !f.gaps[s] {
-                    with_data[s] += 1;
-                }
-            }
+            coverage.add(f);
         }
-        Self {
-            frames: frames.len(),
-            with_data,
+        coverage
+    }
+
+    /// Counts one more frame.
+    fn add(&mut self, frame: &BodyFrame) {
+        self.frames += 1;
+        for s in Segment::ALL {
+            if !frame.gaps[s] {
+                self.with_data[s] += 1;
+            }
         }
     }
 
