@@ -1,5 +1,7 @@
 //! The stages of `ubk bench solve`'s `.sto` measurement, one by one: reading the file,
-//! parsing it, solving every row per frame on one thread, writing the CSV export.
+//! parsing it, solving every row per frame on one thread, writing the CSV export; then the
+//! whole of it as the bench times it, each frame exported as it is solved
+//! ([`ubk_eval::bench_solve::sto_per_frame`]).
 //!
 //! ```text
 //! cargo run --release -p ubk-eval --example solve_stages [frames] [keep_dir]
@@ -39,8 +41,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     std::fs::write(&sto_path, sto_text(&model, frames))?;
     let names = SegmentMap::from_fn(|s| default_sto_column(s).to_string());
     let mut best = [f64::INFINITY; 5];
-    // The best whole pass, read to export: what `ubk bench solve` reports.
-    let mut best_pass = f64::INFINITY;
+    // The best pass of the frame-by-frame solve and export: what `ubk bench solve` reports.
+    let mut best_streamed = f64::INFINITY;
     let mut memory = Vec::new();
     let mut joints = Vec::new();
     for _ in 0..3 {
@@ -70,12 +72,15 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         for (b, (a, z)) in best.iter_mut().zip(stages) {
             *b = b.min(1e6 * (z - a).as_secs_f64() / n);
         }
-        best_pass = best_pass.min(1e6 * (t4 - t0).as_secs_f64() / n);
+        ubk_eval::bench_solve::fresh_output(&csv_path)?;
+        let t6 = Instant::now();
+        ubk_eval::bench_solve::sto_per_frame(&sto_path, &csv_path, &model)?;
+        best_streamed = best_streamed.min(1e6 * t6.elapsed().as_secs_f64() / n);
     }
     let total: f64 = best[..4].iter().sum();
     println!(
-        "µs/frame (best of 3 per stage): read {:.3}  parse {:.3}  solve {:.3}  export {:.3}  sum {:.3}  (CSV into memory {:.3}); best pass {:.3}",
-        best[0], best[1], best[2], best[3], total, best[4], best_pass
+        "µs/frame (best of 3 per stage): read {:.3}  parse {:.3}  solve {:.3}  export {:.3}  sum {:.3}  (CSV into memory {:.3}); solved and exported frame by frame, the whole: {:.3}",
+        best[0], best[1], best[2], best[3], total, best[4], best_streamed
     );
     if keep.is_some() {
         std::fs::write(dir.join("joints.bin"), &joints)?;

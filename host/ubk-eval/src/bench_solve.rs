@@ -2,7 +2,8 @@
 //!
 //! * **Cost** (one thread, process start excluded): the library calls `ubk solve` makes —
 //!   read the input, solve every frame, write a CSV to a temporary file — on a generated
-//!   `.sto` (100 Hz) and on a simulated recording (200 Hz), per-frame mode; and the
+//!   `.sto` (100 Hz; each frame exported as it is solved, as `ubk solve --per-frame` does for
+//!   an `.sto`) and on a simulated recording (200 Hz), per-frame mode; and the
 //!   smoother's own cost per frame ([`ubk_host::smooth::smooth_frames`], everything included:
 //!   unwrap, noise estimate, the three blocks, forward kinematics).
 //! * **Accuracy**: synthetic takes made by forward kinematics of simulator motion at 100 Hz
@@ -27,8 +28,8 @@ use ubk_core::model::{BodyModel, Segment, SegmentMap, Side, Sides};
 use ubk_core::so3;
 use ubk_core::types::{Quat, Vec3};
 use ubk_host::capture::Capture;
-use ubk_host::export::export_file;
-use ubk_host::offline::{solve_capture, solve_rows};
+use ubk_host::export::{ExportStream, GridPlan, export_file};
+use ubk_host::offline::{solve_capture, solve_rows, solve_rows_each};
 use ubk_host::pipeline::{BodyFrame, FrameSolver, SensorStates};
 use ubk_host::smooth::{SmootherConfig, smooth_frames};
 use ubk_host::sto::{UpAxis, default_sto_column, read_sto};
@@ -371,29 +372,52 @@ struct Cost {
     recording_us: f64,
 }
 
-/// Times `ubk solve`'s library calls on a generated `.sto` of `frames` rows (read, solve,
-/// write a CSV) and the smoother on its frames, in `tmp`.
+/// Times `ubk solve`'s library calls on a generated `.sto` of `frames` rows, per frame (read,
+/// parse, solve each frame and write it to a CSV as it goes, as `ubk solve --per-frame`
+/// does: [`sto_per_frame`]), and the smoother on its frames, in `tmp`.
 fn measure_sto(model: &BodyModel, tmp: &Path, frames: usize) -> anyhow::Result<(usize, f64, f64)> {
     let sto_path = tmp.join("take.sto");
     std::fs::write(&sto_path, sto_text(model, frames))
         .with_context(|| sto_path.display().to_string())?;
     let csv = tmp.join("out.csv");
-    let names = SegmentMap::from_fn(|s| default_sto_column(s).to_string());
-    let mut sto_frames = Vec::new();
-    let sto_us = time_per_frame(3, Some(&csv), || {
-        let text = std::fs::read_to_string(&sto_path)?;
-        let rows = read_sto(&text, &names, UpAxis::Y).map_err(|e| anyhow!("{e}"))?;
-        let (frames, _) = solve_rows(&rows, model, None, &mut |_| {});
-        export_file(&csv, &frames, model, &mut |_| {}).map_err(|e| anyhow!("{e}"))?;
-        let n = frames.len();
-        sto_frames = frames;
-        Ok(n)
+    let sto_us = time_per_frame(STO_PASSES, Some(&csv), || {
+        sto_per_frame(&sto_path, &csv, model)
     })?;
+    let text = std::fs::read_to_string(&sto_path)?;
+    let names = SegmentMap::from_fn(|s| default_sto_column(s).to_string());
+    let rows = read_sto(&text, &names, UpAxis::Y).map_err(|e| anyhow!("{e}"))?;
+    let (sto_frames, _) = solve_rows(&rows, model, None, &mut |_| {});
     let smooth_us = time_per_frame(3, None, || {
         let (f, _) = smooth_frames(black_box(&sto_frames), model, &SmootherConfig::default());
         Ok(f.len())
     })?;
     Ok((sto_frames.len(), sto_us, smooth_us))
+}
+
+/// Timed passes over the `.sto` (best of them is reported): its passes take a tenth of a
+/// second each, and this machine's wall times swing by ±10 % from one to the next.
+const STO_PASSES: usize = 5;
+
+/// What `ubk solve take.sto --per-frame --out take.csv` does once the model is known: read
+/// and parse the `.sto`, solve each frame and write it to the CSV as it goes
+/// ([`ExportStream`]); the frames solved.
+pub fn sto_per_frame(sto: &Path, csv: &Path, model: &BodyModel) -> anyhow::Result<usize> {
+    let text = std::fs::read_to_string(sto)?;
+    let names = SegmentMap::from_fn(|s| default_sto_column(s).to_string());
+    let rows = read_sto(&text, &names, UpAxis::Y).map_err(|e| anyhow!("{e}"))?;
+    let times: Vec<f64> = rows.iter().map(|r| r.t_secs).collect();
+    let plan = GridPlan::of_sorted_times(&times).map_err(|e| anyhow!("{e}"))?;
+    let mut stream = ExportStream::create(csv, plan, model)
+        .map_err(|e| anyhow!("{e}"))?
+        .ok_or_else(|| anyhow!("{}: not a format written as it goes", csv.display()))?;
+    let mut n = 0;
+    solve_rows_each(&rows, model, &mut |_| {}, &mut |frame| {
+        n += 1;
+        stream.push(frame)
+    })
+    .map_err(|e| anyhow!("{e}"))?;
+    stream.finish().map_err(|e| anyhow!("{e}"))?;
+    Ok(n)
 }
 
 /// Times `ubk solve`'s library calls on a simulated recording of `secs` (read, solve, write
