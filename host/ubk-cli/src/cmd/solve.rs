@@ -13,7 +13,7 @@ use ubk_host::calibration::{
     functional_elbows_with_rates, raw_rates,
 };
 use ubk_host::capture::Capture;
-use ubk_host::export::{ExportFormat, ExportStream, GridPlan, export_file};
+use ubk_host::export::{ExportError, ExportFormat, ExportStream, GridPlan, export_file};
 use ubk_host::offline::{
     SolvedWithInputs, solve_capture, solve_capture_parallel, solve_capture_parallel_with_inputs,
     solve_capture_with_inputs, solve_rows, solve_rows_each,
@@ -304,11 +304,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         exporting.set_position((f * 1000.0) as u64)
     });
     exporting.finish_and_clear();
-    if let Err(e) = exported {
-        // A half-written export would pass for a result: take it away.
-        let _ = std::fs::remove_file(&args.out);
-        return Err(anyhow!("{}: {e}", args.out.display()));
-    }
+    exported.map_err(|e| export_failed(&args.out, e))?;
     if let Some(line) = smoothed_summary {
         eprintln!("{line}");
     }
@@ -378,11 +374,7 @@ fn run_sto_streamed(args: &Args, model: &BodyModel, input: &str) -> anyhow::Resu
     } = prepare_sto(args, model).with_context(|| input.to_string())?;
     report_model(args, calibration.as_ref(), &functional, &model)?;
     let out = args.out.display().to_string();
-    // A failed export takes away what it wrote, as the whole-take path does.
-    let export_error = |e: ubk_host::export::ExportError| {
-        let _ = std::fs::remove_file(&args.out);
-        anyhow!("{out}: {e}")
-    };
+    let export_error = |e: ExportError| export_failed(&args.out, e);
     let times: Vec<f64> = rows.iter().map(|r| r.t_secs).collect();
     let plan = GridPlan::of_sorted_times(&times).map_err(export_error)?;
     let Some(mut stream) = ExportStream::create(&args.out, plan, &model).map_err(export_error)?
@@ -424,6 +416,19 @@ fn run_sto_streamed(args: &Args, model: &BodyModel, input: &str) -> anyhow::Resu
         println!("gaps per segment: {}", coverage.gap_summary());
     }
     Ok(())
+}
+
+/// The one line for a failed export to `out`. The export is atomic (a temporary file renamed
+/// over `out` once complete), so nothing was written and a file already at `out` is as it
+/// was: the line says so.
+fn export_failed(out: &Path, e: ExportError) -> anyhow::Error {
+    match e {
+        // It names the file already.
+        ExportError::Io { .. } => {
+            anyhow!("{e}; nothing was written (a file already there is kept)")
+        }
+        _ => anyhow!("{}: {e}", out.display()),
+    }
 }
 
 /// An `.sto` read, with the model its calibration and functional step gave.

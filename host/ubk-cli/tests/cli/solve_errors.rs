@@ -330,3 +330,76 @@ fn a_usage_error_is_one_line_and_exit_code_2() {
     assert!(help.status.success());
     assert!(text(&help.stdout).lines().count() > 10);
 }
+
+/// `ubk solve INPUT --out OUT EXTRA…` with writes limited to `limit_bytes` a file: a write
+/// past it fails (EFBIG), as on a full disk.
+fn solve_on_a_full_disk(input: &Path, out: &Path, extra: &[&str], limit_bytes: u64) -> Output {
+    use std::os::unix::process::CommandExt;
+    let mut cmd = support::ubk();
+    cmd.arg("solve")
+        .arg(input)
+        .arg("--out")
+        .arg(out)
+        .args(extra);
+    // SAFETY: between fork and exec the closure only makes two system calls (setrlimit,
+    // sigaction), both async-signal-safe; it allocates nothing.
+    unsafe {
+        cmd.pre_exec(move || {
+            nix::sys::resource::setrlimit(
+                nix::sys::resource::Resource::RLIMIT_FSIZE,
+                limit_bytes,
+                limit_bytes,
+            )?;
+            // The write fails with EFBIG instead of the process being killed by SIGXFSZ.
+            nix::sys::signal::signal(
+                nix::sys::signal::Signal::SIGXFSZ,
+                nix::sys::signal::SigHandler::SigIgn,
+            )?;
+            Ok(())
+        });
+    }
+    cmd.output().expect("run ubk")
+}
+
+#[test]
+fn an_export_that_fails_on_a_full_disk_keeps_the_old_output_and_says_so_once() {
+    let dir = workdir("full_disk_sto");
+    let input = dir.join("take.sto");
+    // 2,000 rows: a CSV of about 1.5 MB, past the 200 kB limit.
+    let rows: Vec<String> = (0..2000)
+        .map(|i| row(&format!("{:.2}", i as f64 * 0.01), "1,0,0,0"))
+        .collect();
+    std::fs::write(&input, sto(&rows)).expect("write sto");
+    // The smoothed default (the whole take, then the export) and `--per-frame` (each frame
+    // exported as it is solved).
+    for extra in [&[][..], &["--per-frame"][..]] {
+        let out = dir.join("take.csv");
+        std::fs::write(&out, "the last good export\n").expect("write the old output");
+        let result = solve_on_a_full_disk(&input, &out, extra, 200_000);
+        let stderr = text(&result.stderr);
+        assert_eq!(result.status.code(), Some(1), "{extra:?}: {stderr}");
+        let lines: Vec<&str> = stderr.lines().collect();
+        assert_eq!(
+            lines.len(),
+            1,
+            "{extra:?}: stderr is not one line: {stderr}"
+        );
+        let named = lines[0].matches(&out.display().to_string()).count();
+        assert_eq!(
+            named, 1,
+            "{extra:?}: the file is not named once: {}",
+            lines[0]
+        );
+        assert_eq!(
+            std::fs::read_to_string(&out).ok().as_deref(),
+            Some("the last good export\n"),
+            "{extra:?}: the old output was not kept"
+        );
+        let left: Vec<String> = std::fs::read_dir(&dir)
+            .expect("list")
+            .map(|e| e.expect("entry").file_name().to_string_lossy().into_owned())
+            .filter(|n| n.ends_with(".tmp"))
+            .collect();
+        assert!(left.is_empty(), "{extra:?}: temporary files left: {left:?}");
+    }
+}
