@@ -130,6 +130,8 @@ pub struct TumbleRun {
     hello: Option<Hello>,
     before: Option<SensorCalibration>,
     samples: Vec<RawSample>,
+    /// The board was asked for its raw stream and not yet to stop it.
+    raw_streaming: bool,
     fit: Option<BoardFit>,
     written: Option<SensorCalibration>,
 }
@@ -151,6 +153,7 @@ impl TumbleRun {
             hello: None,
             before: None,
             samples: Vec::new(),
+            raw_streaming: false,
             fit: None,
             written: None,
         }
@@ -186,11 +189,23 @@ impl TumbleRun {
     /// calibration it had; its raw stream is asked to stop.
     pub fn abort(&mut self, reason: impl Into<String>) {
         if !self.is_finished() {
-            if matches!(self.phase, Phase::Collecting { .. }) {
-                self.queue_untracked(Action::StopStreaming);
-            }
             self.pending = None;
-            self.phase = Phase::Failed(reason.into());
+            self.fail(reason.into());
+        }
+    }
+
+    /// Ends the run as failed with `reason`, asking the board to stop its raw stream if it
+    /// was asked for it.
+    fn fail(&mut self, reason: String) {
+        self.stop_raw_stream();
+        self.phase = Phase::Failed(reason);
+    }
+
+    /// Asks the board to stop its raw stream, if it was asked for it.
+    fn stop_raw_stream(&mut self) {
+        if self.raw_streaming {
+            self.queue_untracked(Action::StopStreaming);
+            self.raw_streaming = false;
         }
     }
 
@@ -211,7 +226,7 @@ impl TumbleRun {
             if p.sends >= MAX_SENDS {
                 let what = p.name;
                 self.pending = None;
-                self.phase = Phase::Failed(format!(
+                self.fail(format!(
                     "no answer to {what} after {MAX_SENDS} tries: is the board connected and powered?"
                 ));
             } else {
@@ -242,6 +257,17 @@ impl TumbleRun {
             Ok(Answer::Before(cal)) => {
                 self.before = Some(cal);
                 self.phase = Phase::StartMotion;
+                // The raw stream first, so that it runs when the motion starts: the person's
+                // first still moment (the board held flat before it is turned) is recorded
+                // whole, however long the motion's answer and a command after it would take
+                // to go round. Asked for after the answer, it began that much into the
+                // motion: on a loaded host the first pause came out too short to count and
+                // the accelerometer had five still orientations of the six it needs.
+                self.queue_untracked(Action::StartStreaming {
+                    rate_hz: TUMBLE_RATE_HZ,
+                    streams: Streams::RAW,
+                });
+                self.raw_streaming = true;
                 let duration_ms = (self.motion_secs * 1000.0).round() as u16;
                 self.send(
                     StartCalibrationMotion { duration_ms },
@@ -250,11 +276,8 @@ impl TumbleRun {
                 );
             }
             Ok(Answer::MotionStarted) => {
+                // What streamed before the motion's answer is not of the motion.
                 self.samples.clear();
-                self.queue_untracked(Action::StartStreaming {
-                    rate_hz: TUMBLE_RATE_HZ,
-                    streams: Streams::RAW,
-                });
                 self.phase = Phase::Collecting {
                     until_secs: now_secs + self.motion_secs,
                 };
@@ -265,12 +288,12 @@ impl TumbleRun {
             }
             Ok(Answer::ReadBack(cal)) => self.verify(&cal),
             Err(ReplyError::Nacked(reason)) => {
-                self.phase = Phase::Failed(format!(
+                self.fail(format!(
                     "the board refused {what}: {reason}; its calibration is unchanged"
                 ));
             }
             Err(e) => {
-                self.phase = Phase::Failed(format!(
+                self.fail(format!(
                     "{what}: {e}; run again (the board's calibration is unchanged)"
                 ));
             }
@@ -279,14 +302,14 @@ impl TumbleRun {
 
     fn on_hello(&mut self, hello: Hello, now_secs: f64) {
         if hello.protocol_version < MIN_PROTOCOL_VERSION {
-            self.phase = Phase::Failed(format!(
+            self.fail(format!(
                 "the board speaks protocol {} and cannot keep a calibration: flash firmware of protocol {MIN_PROTOCOL_VERSION} or later (see firmware/README.md)",
                 hello.protocol_version
             ));
             return;
         }
         if !hello.sensors.contains(Sensors::MAG) || !hello.sensors.contains(Sensors::ACCEL) {
-            self.phase = Phase::Failed(
+            self.fail(
                 "the board's magnetometer or accelerometer did not answer at start-up: power-cycle it and check its hello (`ubk record` shows the sensors)".into(),
             );
             return;
@@ -323,15 +346,15 @@ impl TumbleRun {
     }
 
     fn finish_motion(&mut self, now_secs: f64) {
-        self.queue_untracked(Action::StopStreaming);
+        self.stop_raw_stream();
         let Some(hello) = self.hello else {
-            self.phase = Phase::Failed("no hello from the board".into());
+            self.fail("no hello from the board".into());
             return;
         };
         let fit = match fit_tumble(&self.samples, &hello.scales, f64::from(TUMBLE_RATE_HZ)) {
             Ok(fit) => fit,
             Err(e) => {
-                self.phase = Phase::Failed(format!("{e}; the board's calibration is unchanged"));
+                self.fail(format!("{e}; the board's calibration is unchanged"));
                 return;
             }
         };
@@ -359,7 +382,7 @@ impl TumbleRun {
                 self.send(WriteCalibration(cal), Awaiting::Write, now_secs);
             }
             Err(e) => {
-                self.phase = Phase::Failed(format!(
+                self.fail(format!(
                     "the fitted calibration cannot be stored ({e}): the sensors are far outside their specification; the board's calibration is unchanged"
                 ));
             }
@@ -368,11 +391,11 @@ impl TumbleRun {
 
     fn verify(&mut self, read_back: &SensorCalibration) {
         let (Some(hello), Some(fit), Some(written)) = (self.hello, self.fit, self.written) else {
-            self.phase = Phase::Failed("internal: verify without a write".into());
+            self.fail("internal: verify without a write".into());
             return;
         };
         if *read_back != written {
-            self.phase = Phase::Failed(
+            self.fail(
                 "the calibration read back differs from the one written: the board's storage may be failing; run again".into(),
             );
             return;
@@ -483,9 +506,18 @@ mod tests {
         run.on_message(&Message::Calibration(gyro(300)), 0.3);
         assert_eq!(*run.phase(), Phase::StartMotion);
         assert_eq!(run.before, Some(gyro(300)));
-        let [motion] = commands(&run.poll(0.4))[..] else {
-            panic!("not one StartCalibrationMotion");
+        // The raw stream is asked for before the motion, so that it runs from the motion's
+        // first moment (the board held still before it is turned).
+        let [stream, motion] = commands(&run.poll(0.4))[..] else {
+            panic!("not StartStreaming, then StartCalibrationMotion");
         };
+        assert_eq!(
+            stream.action,
+            Action::StartStreaming {
+                rate_hz: TUMBLE_RATE_HZ,
+                streams: Streams::RAW
+            }
+        );
         assert_eq!(
             motion.action,
             Action::StartCalibrationMotion {
@@ -507,6 +539,36 @@ mod tests {
                 "the board refused StartCalibrationMotion: busy with another command; its calibration is unchanged".into()
             )
         );
+        // The stream asked for is stopped again.
+        let stop: Vec<Action> = commands(&run.poll(0.6)).iter().map(|c| c.action).collect();
+        assert_eq!(stop, vec![Action::StopStreaming]);
+    }
+
+    #[test]
+    fn the_samples_of_the_motion_are_those_after_its_answer() {
+        let (mut run, read) = reading();
+        run.on_message(&ack(&read), 0.3);
+        run.on_message(&Message::Calibration(gyro(0)), 0.3);
+        let [_, motion] = commands(&run.poll(0.4))[..] else {
+            panic!("not StartStreaming, then StartCalibrationMotion");
+        };
+        let sample = |t_micros| {
+            Message::RawSample(RawSample {
+                seq: 0,
+                t_micros,
+                accel: [0, 0, 256],
+                gyro: [1500; 3],
+                mag: [100; 3],
+            })
+        };
+        // Streamed before the motion began: not part of it.
+        run.on_message(&sample(1), 0.45);
+        run.on_message(&ack(&motion), 0.5);
+        run.on_message(&sample(2), 0.55);
+        run.on_message(&sample(3), 0.56);
+        assert!(matches!(run.phase(), Phase::Collecting { .. }));
+        assert_eq!(run.samples_collected(), 2);
+        assert_eq!(run.samples[0].t_micros, 2);
     }
 
     #[test]
