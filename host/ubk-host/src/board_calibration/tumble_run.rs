@@ -36,6 +36,10 @@ pub const ANSWER_TIMEOUT_SECS: f64 = 1.0;
 pub const MAX_SENDS: u32 = 5;
 /// The oldest protocol version that keeps a calibration.
 pub const MIN_PROTOCOL_VERSION: u16 = 2;
+/// After the motion's end by the host's clock, how long the run waits for the board's
+/// samples of the motion's last moments (they may still be on their way: a link's buffering,
+/// a busy host or board) before it fits what came, seconds.
+pub const MOTION_END_GRACE_SECS: f64 = 2.0;
 
 /// Where a run is.
 #[derive(Debug, Clone, PartialEq)]
@@ -46,9 +50,11 @@ pub enum Phase {
     ReadBefore,
     /// Telling the board the motion starts.
     StartMotion,
-    /// The person turns the board; raw samples are collected until `until_secs`.
+    /// The person turns the board; raw samples are collected until the board's clock says
+    /// the motion ended (its samples' times against the motion's answer), or, failing that,
+    /// [`MOTION_END_GRACE_SECS`] after `until_secs`.
     Collecting {
-        /// When the motion ends.
+        /// When the motion ends, by the host's clock.
         until_secs: f64,
     },
     /// Writing the fitted calibration.
@@ -132,6 +138,9 @@ pub struct TumbleRun {
     samples: Vec<RawSample>,
     /// The board was asked for its raw stream and not yet to stop it.
     raw_streaming: bool,
+    /// When the motion ends by the board's clock, µs (its answer's time plus the motion's
+    /// length): the samples up to here are the motion's.
+    motion_end_micros: Option<u32>,
     fit: Option<BoardFit>,
     written: Option<SensorCalibration>,
 }
@@ -154,6 +163,7 @@ impl TumbleRun {
             before: None,
             samples: Vec::new(),
             raw_streaming: false,
+            motion_end_micros: None,
             fit: None,
             written: None,
         }
@@ -215,10 +225,17 @@ impl TumbleRun {
         if self.phase == Phase::Identify && self.pending.is_none() {
             self.send(GetInfo, Awaiting::Hello, now_secs);
         }
-        if let Phase::Collecting { until_secs } = self.phase
-            && now_secs >= until_secs
-        {
-            self.finish_motion(now_secs);
+        if let Phase::Collecting { until_secs } = self.phase {
+            // With the board's clock to go by, its samples end the motion; this is for a
+            // board whose last samples never come.
+            let grace = if self.motion_end_micros.is_some() {
+                MOTION_END_GRACE_SECS
+            } else {
+                0.0
+            };
+            if now_secs >= until_secs + grace {
+                self.finish_motion(now_secs);
+            }
         }
         if let Some(p) = &mut self.pending
             && now_secs - p.sent_at_secs >= ANSWER_TIMEOUT_SECS
@@ -241,9 +258,21 @@ impl TumbleRun {
     /// Takes one message from the board.
     pub fn on_message(&mut self, message: &Message, now_secs: f64) {
         if let (Phase::Collecting { .. }, Message::RawSample(s)) = (&self.phase, message) {
-            self.samples.push(*s);
+            let ended = self.motion_end_micros.is_some_and(|end| {
+                // Board times wrap at 2³² µs: compared by their difference.
+                (s.t_micros.wrapping_sub(end) as i32) >= 0
+            });
+            if ended {
+                self.finish_motion(now_secs);
+            } else {
+                self.samples.push(*s);
+            }
             return;
         }
+        let acked_at_micros = match message {
+            Message::Ack(a) => Some(a.t_micros),
+            _ => None,
+        };
         let Some(pending) = &mut self.pending else {
             return;
         };
@@ -278,6 +307,9 @@ impl TumbleRun {
             Ok(Answer::MotionStarted) => {
                 // What streamed before the motion's answer is not of the motion.
                 self.samples.clear();
+                // The board started the motion when it answered; it lasts what was asked.
+                let duration_micros = (self.motion_secs * 1e6).round() as u32;
+                self.motion_end_micros = acked_at_micros.map(|t| t.wrapping_add(duration_micros));
                 self.phase = Phase::Collecting {
                     until_secs: now_secs + self.motion_secs,
                 };
@@ -544,6 +576,72 @@ mod tests {
         assert_eq!(stop, vec![Action::StopStreaming]);
     }
 
+    /// A raw sample at board time `t_micros`.
+    fn raw(t_micros: u32) -> Message {
+        Message::RawSample(RawSample {
+            seq: 0,
+            t_micros,
+            accel: [0, 0, 256],
+            gyro: [1500; 3],
+            mag: [100; 3],
+        })
+    }
+
+    #[test]
+    fn the_motion_is_collected_until_the_board_says_it_ended() {
+        let (mut run, read) = reading();
+        run.on_message(&ack(&read), 0.3);
+        run.on_message(&Message::Calibration(gyro(0)), 0.3);
+        let [_, motion] = commands(&run.poll(0.4))[..] else {
+            panic!("not StartStreaming, then StartCalibrationMotion");
+        };
+        // The board starts the 20 s motion at its time 5 s; the host hears of it at 0.5 s.
+        let start = 5_000_000u32;
+        run.on_message(
+            &Message::Ack(Ack {
+                command_id: motion.id,
+                command_type: motion.action.msg_type(),
+                t_micros: start,
+            }),
+            0.5,
+        );
+        for k in 0..3_900u32 {
+            run.on_message(&raw(start + 5_000 * k), 0.5 + 0.005 * f64::from(k));
+        }
+        // 20 s after the answer by the host's clock, the motion's last 0.5 s (the board
+        // held still in its last orientation) are still on their way: the run waits.
+        run.poll(20.6);
+        assert!(
+            matches!(run.phase(), Phase::Collecting { .. }),
+            "{:?}",
+            run.phase()
+        );
+        for k in 3_900..4_000u32 {
+            run.on_message(&raw(start + 5_000 * k), 20.7);
+        }
+        assert!(matches!(run.phase(), Phase::Collecting { .. }));
+        // The first sample past the motion's end ends it, with all of the motion's samples.
+        run.on_message(&raw(start + 20_000_000), 20.7);
+        assert_eq!(run.samples_collected(), 4_000);
+        assert!(!matches!(run.phase(), Phase::Collecting { .. }));
+    }
+
+    #[test]
+    fn a_board_whose_last_samples_never_come_is_fitted_after_the_grace() {
+        let (mut run, read) = reading();
+        run.on_message(&ack(&read), 0.3);
+        run.on_message(&Message::Calibration(gyro(0)), 0.3);
+        let [_, motion] = commands(&run.poll(0.4))[..] else {
+            panic!("not StartStreaming, then StartCalibrationMotion");
+        };
+        run.on_message(&ack(&motion), 0.5);
+        run.on_message(&raw(10), 0.6);
+        run.poll(20.5 + MOTION_END_GRACE_SECS - 0.01);
+        assert!(matches!(run.phase(), Phase::Collecting { .. }));
+        run.poll(20.5 + MOTION_END_GRACE_SECS);
+        assert!(!matches!(run.phase(), Phase::Collecting { .. }));
+    }
+
     #[test]
     fn the_samples_of_the_motion_are_those_after_its_answer() {
         let (mut run, read) = reading();
@@ -552,20 +650,11 @@ mod tests {
         let [_, motion] = commands(&run.poll(0.4))[..] else {
             panic!("not StartStreaming, then StartCalibrationMotion");
         };
-        let sample = |t_micros| {
-            Message::RawSample(RawSample {
-                seq: 0,
-                t_micros,
-                accel: [0, 0, 256],
-                gyro: [1500; 3],
-                mag: [100; 3],
-            })
-        };
         // Streamed before the motion began: not part of it.
-        run.on_message(&sample(1), 0.45);
+        run.on_message(&raw(1), 0.45);
         run.on_message(&ack(&motion), 0.5);
-        run.on_message(&sample(2), 0.55);
-        run.on_message(&sample(3), 0.56);
+        run.on_message(&raw(2), 0.55);
+        run.on_message(&raw(3), 0.56);
         assert!(matches!(run.phase(), Phase::Collecting { .. }));
         assert_eq!(run.samples_collected(), 2);
         assert_eq!(run.samples[0].t_micros, 2);
