@@ -1,9 +1,11 @@
 //! The board-calibration procedure as a state machine, independent of the port under it.
 //!
 //! One run per board: ask who it is ([`Action::GetInfo`]), read the calibration it applies
-//! now, tell it a calibration motion starts ([`Action::StartCalibrationMotion`]: the board
-//! blinks, a simulated subject tumbles it) and stream its raw counts while the person turns
-//! it, fit ([`fit_tumble`]), write the result ([`Action::WriteCalibration`]) and read it back.
+//! now, start its raw stream and tell it a calibration motion starts
+//! ([`Action::StartCalibrationMotion`]: the board blinks, a simulated subject tumbles it),
+//! collect the raw counts while the person turns it (from the motion's answer to the end of
+//! the motion by the board's own clock, so that neither end of it is lost to a link's delay),
+//! fit ([`fit_tumble`]), write the result ([`Action::WriteCalibration`]) and read it back.
 //! A fit that is refused, a board that refuses the write, or a read-back that differs ends
 //! the run as failed with the reason, and the board keeps the calibration it had.
 //!
