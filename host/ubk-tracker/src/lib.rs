@@ -83,8 +83,9 @@ impl eframe::App for TrackerApp {
     }
 
     fn save(&mut self, storage: &mut dyn eframe::Storage) {
-        if self.options.test_pose.is_some() {
-            // A test pose's camera and empty source are not the user's settings.
+        if self.options.test_pose.is_some() || self.options.bench_frames.is_some() {
+            // A test pose's camera and empty source, and a bench's replay of the recording it
+            // made in a temporary folder, are not the user's settings.
             return;
         }
         eframe::set_value(storage, SETTINGS_KEY, &self.settings);

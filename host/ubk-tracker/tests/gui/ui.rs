@@ -245,3 +245,56 @@ fn the_sensors_tab_shows_its_boards_in_the_frame_it_is_opened() {
     assert!(h.query_by_label("Move this sensor:").is_some());
     assert_eq!(h.query_all_by_label("segment").count(), 6);
 }
+
+/// eframe's settings storage, in memory.
+#[derive(Default)]
+struct MemoryStorage(std::collections::BTreeMap<String, String>);
+
+impl eframe::Storage for MemoryStorage {
+    fn get_string(&self, key: &str) -> Option<String> {
+        self.0.get(key).cloned()
+    }
+
+    fn set_string(&mut self, key: &str, value: String) {
+        self.0.insert(key.to_string(), value);
+    }
+
+    fn remove_string(&mut self, key: &str) {
+        self.0.remove(key);
+    }
+
+    fn flush(&mut self) {}
+}
+
+#[test]
+fn a_bench_run_leaves_the_users_settings_alone() {
+    // The bench replays a recording it makes in a temporary folder: saved as the user's
+    // settings, the next ordinary start tried to replay a file that was gone, with no
+    // source running, instead of starting on the simulator.
+    let bench_settings = Settings {
+        source: SourceKind::Replay,
+        replay_path: "/tmp/ubk-tracker-bench-1/bench.ubkrec".into(),
+        ..Settings::default()
+    };
+    for (options, saved) in [
+        (
+            RunOptions {
+                bench_frames: Some(10),
+                ..RunOptions::default()
+            },
+            false,
+        ),
+        (RunOptions::default(), true),
+    ] {
+        let ctx = egui::Context::default();
+        let mut app = TrackerApp::new(&ctx, bench_settings.clone(), options).unwrap();
+        let mut storage = MemoryStorage::default();
+        eframe::App::save(&mut app, &mut storage);
+        assert_eq!(
+            storage.0.contains_key(ubk_tracker::SETTINGS_KEY),
+            saved,
+            "bench run saved its settings: {}",
+            !saved
+        );
+    }
+}
