@@ -32,7 +32,7 @@ use ubk_host::export::{ExportStream, GridPlan, export_file};
 use ubk_host::offline::{solve_capture, solve_rows, solve_rows_each};
 use ubk_host::pipeline::{BodyFrame, FrameSolver, SensorStates};
 use ubk_host::smooth::{SmootherConfig, smooth_frames};
-use ubk_host::sto::{UpAxis, default_sto_column, read_sto};
+use ubk_host::sto::{StoRow, UpAxis, default_sto_column, read_sto};
 use ubk_sim::motion::{Motion, MotionScript};
 use ubk_sim::rig::{OfflineRun, RigConfig};
 use ubk_sim::rng::SimRng;
@@ -383,10 +383,7 @@ fn measure_sto(model: &BodyModel, tmp: &Path, frames: usize) -> anyhow::Result<(
     let sto_us = time_per_frame(STO_PASSES, Some(&csv), || {
         sto_per_frame(&sto_path, &csv, model)
     })?;
-    let text = std::fs::read_to_string(&sto_path)?;
-    let names = SegmentMap::from_fn(|s| default_sto_column(s).to_string());
-    let rows = read_sto(&text, &names, UpAxis::Y).map_err(|e| anyhow!("{e}"))?;
-    let (sto_frames, _) = solve_rows(&rows, model, None, &mut |_| {});
+    let (sto_frames, _) = solve_rows(&bench_rows(&sto_path)?, model, None, &mut |_| {});
     let smooth_us = time_per_frame(3, None, || {
         let (f, _) = smooth_frames(black_box(&sto_frames), model, &SmootherConfig::default());
         Ok(f.len())
@@ -398,13 +395,18 @@ fn measure_sto(model: &BodyModel, tmp: &Path, frames: usize) -> anyhow::Result<(
 /// second each, and this machine's wall times swing by ±10 % from one to the next.
 const STO_PASSES: usize = 5;
 
+/// The rows of the bench's `.sto` at `path` (its default columns, Y up).
+fn bench_rows(path: &Path) -> anyhow::Result<Vec<StoRow>> {
+    let text = std::fs::read_to_string(path).with_context(|| path.display().to_string())?;
+    let names = SegmentMap::from_fn(|s| default_sto_column(s).to_string());
+    read_sto(&text, &names, UpAxis::Y).map_err(|e| anyhow!("{}: {e}", path.display()))
+}
+
 /// What `ubk solve take.sto --per-frame --out take.csv` does once the model is known: read
 /// and parse the `.sto`, solve each frame and write it to the CSV as it goes
 /// ([`ExportStream`]); the frames solved.
 pub fn sto_per_frame(sto: &Path, csv: &Path, model: &BodyModel) -> anyhow::Result<usize> {
-    let text = std::fs::read_to_string(sto)?;
-    let names = SegmentMap::from_fn(|s| default_sto_column(s).to_string());
-    let rows = read_sto(&text, &names, UpAxis::Y).map_err(|e| anyhow!("{e}"))?;
+    let rows = bench_rows(sto)?;
     let times: Vec<f64> = rows.iter().map(|r| r.t_secs).collect();
     let plan = GridPlan::of_sorted_times(&times).map_err(|e| anyhow!("{e}"))?;
     let mut stream = ExportStream::create(csv, plan, model)

@@ -102,13 +102,6 @@ impl Write for AtomicFile {
         }
     }
 
-    fn write_all(&mut self, buf: &[u8]) -> std::io::Result<()> {
-        match &mut self.out {
-            Some(out) => out.write_all(buf),
-            None => Err(std::io::Error::other("written after it was committed")),
-        }
-    }
-
     fn flush(&mut self) -> std::io::Result<()> {
         match &mut self.out {
             Some(out) => out.flush(),
